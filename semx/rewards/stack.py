@@ -1,0 +1,92 @@
+"""The layered reward: ``R_C`` on a collision, otherwise ``Σ_i w_i · r_i`` (eq. 1 and eq. 2).
+
+The stack owns the weighting. Layers return raw terms; every raw term goes into
+``info["reward_terms"]`` so that the replay buffer can store them and re-weight them when a
+curriculum phase changes the weights (:func:`combine` is the one formula both use).
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+
+from semx.protocols import RewardLayer, StepContext
+
+
+def combine(
+    terms: Mapping[str, float] | np.ndarray,
+    weights: Mapping[str, float] | np.ndarray,
+    collided: bool | np.ndarray,
+    collision_penalty: float,
+    names: list[str] | None = None,
+):
+    """The reward of eq. 1/2 for one step (mappings) or a batch (arrays ``[B, L]``, ``[L]``).
+
+    With arrays, ``names`` is not needed: ``terms[:, i]`` pairs with ``weights[i]``.
+    """
+    if isinstance(terms, Mapping):
+        if collided:
+            return float(collision_penalty)
+        return float(sum(weights.get(k, 0.0) * float(v) for k, v in terms.items()))
+    t = np.asarray(terms, dtype=np.float64)
+    w = np.asarray(weights, dtype=np.float64)
+    explore = t @ w if t.size else np.zeros(t.shape[:-1])
+    return np.where(np.asarray(collided, dtype=bool), collision_penalty, explore)
+
+
+class RewardStack:
+    """Scores a step with every layer and combines the raw terms with the current weights."""
+
+    def __init__(
+        self,
+        layers: Mapping[str, RewardLayer],
+        weights: Mapping[str, float] | None = None,
+        collision_penalty: float = -1.0,
+    ):
+        self.layers = dict(layers)
+        self.collision_penalty = float(collision_penalty)
+        self.weights: dict[str, float] = {}
+        self.set_weights(weights or {})
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.layers)
+
+    @property
+    def requires(self) -> frozenset[str]:
+        """What any layer with a non-zero weight needs: "detections", "vlm"."""
+        need: set[str] = set()
+        for name, layer in self.layers.items():
+            if self.weights.get(name, 0.0) != 0.0:
+                need |= set(getattr(layer, "requires", frozenset()))
+        return frozenset(need)
+
+    def set_weights(self, weights: Mapping[str, float]) -> None:
+        unknown = sorted(set(weights) - set(self.layers))
+        if unknown:
+            raise KeyError(f"weights for unconfigured layers: {', '.join(unknown)}")
+        self.weights = {name: float(weights.get(name, 0.0)) for name in self.layers}
+
+    def weight_vector(self) -> np.ndarray:
+        return np.array([self.weights[n] for n in self.layers], dtype=np.float32)
+
+    def reset(self) -> None:
+        for layer in self.layers.values():
+            layer.reset()
+
+    def score(self, step: StepContext) -> tuple[float, dict[str, float], dict[str, float]]:
+        """``(reward, raw terms by layer, metrics by "layer/metric")`` for one step.
+
+        Every layer scores every step, even on a collision or at weight 0, so its per-episode
+        memory (seen keypoints, seen classes) stays true to what the agent saw.
+        """
+        terms: dict[str, float] = {}
+        metrics: dict[str, float] = {}
+        for name, layer in self.layers.items():
+            out = layer.score(step)
+            terms[name] = float(out.value)
+            for key, value in out.metrics.items():
+                metrics[f"{name}/{key}"] = float(value)
+        reward = combine(terms, self.weights, step.frame.collided, self.collision_penalty)
+        return reward, terms, metrics
