@@ -1,0 +1,96 @@
+"""The semantic (VLM) layer (eq. 4) and the penalty on consecutive queries.
+
+On a VLM-Query step whose VLM result is present and ok, the score ``SC`` in [-1, 1] is
+discretised with thresholds ``low`` and ``high`` (paper: -0.3 and +0.3)::
+
+    level(SC) = -1  if SC <  low
+                 0  if low <= SC < high
+                +1  if SC >= high
+
+and ``r_sem = level(SC) - consecutive_penalty·[previous action was a query] - query_cost``.
+
+* A step that is not a query earns 0.
+* A failed query (``vlm.ok`` False) earns no level (0) and is counted in the metrics; it still
+  pays the consecutive penalty and the query cost, since the agent chose the action.
+* A query without a VLM result (the query target is the detector or nothing) is scored like a
+  failed query but not counted as a failure.
+* "Consecutive" uses ``step.previous_action`` when the host gives it, otherwise the layer's own
+  memory of the last step it scored (cleared by ``reset``).
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from semx.protocols import Action, LayerOutput, PluginContext, StepContext
+
+
+def discretise(score: float, low: float = -0.3, high: float = 0.3) -> float:
+    """Eq. 4: -1, 0 or +1 for a score in [-1, 1]."""
+    if score < low:
+        return -1.0
+    if score < high:
+        return 0.0
+    return 1.0
+
+
+class SemanticLayer:
+    """Discretised VLM score on a query, minus a penalty for a query right after a query."""
+
+    class Params(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+
+        low: float = Field(-0.3, ge=-1.0, le=1.0, description="SC below this pays -1 (paper: -0.3).")
+        high: float = Field(0.3, ge=-1.0, le=1.0, description="SC at or above this pays +1 (paper: +0.3).")
+        consecutive_penalty: float = Field(
+            0.5, ge=0.0, le=100.0,
+            description="Subtracted when a query directly follows a query (paper: penalised, amount unstated).",
+        )
+        query_cost: float = Field(
+            0.0, ge=0.0, le=100.0, description="Subtracted on every query (0: only the paper's terms)."
+        )
+
+        @model_validator(mode="after")
+        def _order(self) -> "SemanticLayer.Params":
+            if not self.low < self.high:
+                raise ValueError(f"low ({self.low}) must be below high ({self.high})")
+            return self
+
+    requires: ClassVar[frozenset[str]] = frozenset({"vlm"})
+
+    def __init__(self, params: "SemanticLayer.Params", ctx: PluginContext | None = None):
+        self.params = params
+        self.reset()
+
+    def reset(self) -> None:
+        self._last: Action | None = None
+        self._queries = 0
+        self._failed = 0
+        self._consecutive = 0
+
+    def score(self, step: StepContext) -> LayerOutput:
+        prev = step.previous_action if step.previous_action is not None else self._last
+        self._last = step.action
+        if not step.query:
+            return LayerOutput(0.0, {"query": 0.0, "failed": 0.0, "consecutive": 0.0})
+        self._queries += 1
+        consecutive = prev == Action.QUERY
+        self._consecutive += int(consecutive)
+        value = -self.params.query_cost - (self.params.consecutive_penalty if consecutive else 0.0)
+        metrics = {"query": 1.0, "consecutive": float(consecutive), "failed": 0.0}
+        vlm = step.vlm
+        if vlm is not None and vlm.ok and vlm.score is not None:
+            level = discretise(float(vlm.score), self.params.low, self.params.high)
+            value += level
+            metrics.update(score=float(vlm.score), level=level)
+        elif vlm is not None:
+            self._failed += 1
+            metrics["failed"] = 1.0
+        metrics.update(
+            episode_queries=float(self._queries),
+            episode_failed=float(self._failed),
+            episode_consecutive=float(self._consecutive),
+        )
+        return LayerOutput(float(value), metrics)
