@@ -415,8 +415,22 @@ def load_spec(path: str | Path, overrides: Sequence[str] = ()) -> RunSpec:
     data = read_yaml(path)
     if data is not None and not isinstance(data, Mapping):
         raise SpecError([Problem(str(path), "", "a spec must be a YAML mapping at the top level")])
-    data = apply_overrides(dict(data or {}), overrides, str(path))
+    data = dict(data or {})
+    if overrides:
+        # override the file laid over the defaults, so that a default list (the curriculum) or
+        # part (agent.noise) can be reached by its path
+        data = apply_overrides(_deep_merge(RunSpec().model_dump(mode="json"), data), overrides, str(path))
     return spec_from_mapping(data, source=str(path))
+
+
+def _deep_merge(base: dict[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in top.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), dict) and key != "params":
+            out[key] = _deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def apply_overrides(data: dict[str, Any], overrides: Sequence[str], source: str) -> dict[str, Any]:

@@ -1,0 +1,1 @@
+"""An example semx plugin distribution (see semx's docs/plugins.md)."""
