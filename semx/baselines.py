@@ -1,0 +1,348 @@
+"""Baseline explorers that need no training: ``random`` and ``frontier``.
+
+A policy is any callable ``policy(obs, env) -> Action``; the evaluator also calls
+``policy.reset(seed)`` at the start of each episode when the policy has one. The baselines read
+the env's ``last_frame`` (depth, pose, camera) and never its ground truth.
+
+``frontier`` is the classic frontier-based explorer of Yamauchi (1997), adapted to the four
+discrete actions:
+
+1. It keeps its *own* occupancy grid (unknown / free / occupied), centred on the start pose,
+   built from each depth frame by ray casting along image columns (:mod:`semx.mapping`), plus
+   the cell in front of it whenever a move is blocked.
+2. A *frontier* is a known-free cell with an unknown 4-neighbour; frontier cells are grouped into
+   8-connected regions and regions smaller than ``min_frontier_cells`` are ignored.
+3. It plans a breadth-first wavefront over free cells that are at least ``robot_radius_m`` from
+   any occupied cell, to the nearest cell next to a frontier region, and follows that path by
+   turning towards a waypoint ``lookahead_m`` ahead and moving forward when facing it.
+4. It starts with a full turn in place, and on reaching a frontier turns to look at the unknown
+   cells beyond it. With no frontier left it keeps turning (the room is explored).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from semx.errors import SemxError, did_you_mean
+from semx.mapping import column_rays, free_and_hit_points
+from semx.protocols import Action, CameraIntrinsics, Frame
+
+UNKNOWN, FREE, OCCUPIED = 0, 1, 2
+
+
+class Policy(Protocol):
+    """What the evaluator runs: a name, a per-episode reset, and a step function."""
+
+    name: str
+
+    def reset(self, seed: int) -> None: ...
+
+    def __call__(self, obs: Any, env: Any) -> Action: ...
+
+
+class RandomPolicy:
+    """Uniform over the four actions, from a Generator reseeded every episode."""
+
+    name = "random"
+
+    def __init__(self) -> None:
+        self.rng = np.random.default_rng(0)
+
+    def reset(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, obs: Any, env: Any) -> Action:
+        return Action(int(self.rng.integers(len(Action))))
+
+
+@dataclass
+class FrontierParams:
+    """Tuning of the frontier explorer (see ``docs/metrics.md``, baselines)."""
+
+    cell_m: float = 0.1
+    extent_m: float = 32.0  # side of the square map, centred on the start pose
+    max_range_m: float = 4.0  # depth used for mapping
+    robot_radius_m: float = 0.2
+    lookahead_m: float = 0.5
+    min_frontier_cells: int = 3
+    arrive_m: float = 0.3
+
+
+def _dilate(mask: np.ndarray, eight: bool = True) -> np.ndarray:
+    out = mask.copy()
+    out[1:, :] |= mask[:-1, :]
+    out[:-1, :] |= mask[1:, :]
+    out[:, 1:] |= mask[:, :-1]
+    out[:, :-1] |= mask[:, 1:]
+    if eight:
+        out[1:, 1:] |= mask[:-1, :-1]
+        out[:-1, :-1] |= mask[1:, 1:]
+        out[1:, :-1] |= mask[:-1, 1:]
+        out[:-1, 1:] |= mask[1:, :-1]
+    return out
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class OccupancyMap:
+    """A square occupancy grid in world coordinates, built from what the agent has seen."""
+
+    def __init__(self, centre: tuple[float, float], params: FrontierParams):
+        self.p = params
+        n = int(math.ceil(params.extent_m / params.cell_m))
+        self.n = n
+        self.origin = (centre[0] - n * params.cell_m / 2, centre[1] - n * params.cell_m / 2)
+        self.state = np.zeros((n, n), dtype=np.uint8)
+
+    def cell(self, x: float, y: float) -> tuple[int, int]:
+        return (
+            int(math.floor((y - self.origin[1]) / self.p.cell_m)),
+            int(math.floor((x - self.origin[0]) / self.p.cell_m)),
+        )
+
+    def centre(self, rc: tuple[int, int]) -> tuple[float, float]:
+        return (
+            self.origin[0] + (rc[1] + 0.5) * self.p.cell_m,
+            self.origin[1] + (rc[0] + 0.5) * self.p.cell_m,
+        )
+
+    def _cells(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not len(pts):
+            return np.zeros(0, int), np.zeros(0, int)
+        rows = np.floor((pts[:, 1] - self.origin[1]) / self.p.cell_m).astype(int)
+        cols = np.floor((pts[:, 0] - self.origin[0]) / self.p.cell_m).astype(int)
+        ok = (rows >= 0) & (rows < self.n) & (cols >= 0) & (cols < self.n)
+        return rows[ok], cols[ok]
+
+    def integrate(self, frame: Frame, camera: CameraIntrinsics) -> None:
+        rays = column_rays(frame.depth, frame.pose, camera)
+        free, hits = free_and_hit_points(rays, self.p.max_range_m, step=self.p.cell_m * 0.5)
+        r, c = self._cells(free)
+        # free space never erases an obstacle seen before: occupied cells are sticky
+        known_occ = self.state[r, c] == OCCUPIED
+        self.state[r[~known_occ], c[~known_occ]] = FREE
+        r, c = self._cells(hits)
+        self.state[r, c] = OCCUPIED
+        ar, ac = self.cell(frame.pose.x, frame.pose.y)
+        if 0 <= ar < self.n and 0 <= ac < self.n:
+            self.state[ar, ac] = FREE  # the agent stands there
+
+    def mark_blocked(self, x: float, y: float) -> None:
+        r, c = self.cell(x, y)
+        if 0 <= r < self.n and 0 <= c < self.n:
+            self.state[r, c] = OCCUPIED
+
+    def frontiers(self, min_cells: int) -> np.ndarray:
+        """Free cells with an unknown 4-neighbour, in regions of at least ``min_cells`` cells."""
+        free = self.state == FREE
+        unknown = self.state == UNKNOWN
+        front = free & _dilate(unknown, eight=False)
+        if min_cells <= 1 or not front.any():
+            return front
+        keep = np.zeros_like(front)
+        seen = np.zeros_like(front)
+        for r0, c0 in zip(*np.nonzero(front)):
+            if seen[r0, c0]:
+                continue
+            stack, comp = [(r0, c0)], []
+            seen[r0, c0] = True
+            while stack:
+                r, c = stack.pop()
+                comp.append((r, c))
+                for dr in (-1, 0, 1):
+                    for dc in (-1, 0, 1):
+                        rr, cc = r + dr, c + dc
+                        if 0 <= rr < self.n and 0 <= cc < self.n and front[rr, cc] and not seen[rr, cc]:
+                            seen[rr, cc] = True
+                            stack.append((rr, cc))
+            if len(comp) >= min_cells:
+                rs, cs = zip(*comp)
+                keep[list(rs), list(cs)] = True
+        return keep
+
+
+class FrontierPolicy:
+    """Yamauchi-style frontier exploration on the agent's own occupancy grid."""
+
+    name = "frontier"
+
+    def __init__(
+        self,
+        step_size_m: float = 0.25,
+        rotation_deg: float = 30.0,
+        camera: CameraIntrinsics | None = None,
+        params: FrontierParams | None = None,
+    ):
+        self.step_size_m = step_size_m
+        self.rotation = math.radians(rotation_deg)
+        self.camera = camera
+        self.p = params or FrontierParams()
+        self.map: OccupancyMap | None = None
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        self.map = None
+        self.spin_left = int(math.ceil(2 * math.pi / self.rotation))
+        self.look_heading: float | None = None
+        self.last_action: Action | None = None
+        self.last_pose: tuple[float, float, float] | None = None
+        self.path: list[tuple[int, int]] = []
+        self.target: tuple[int, int] | None = None
+
+    # -- planning -------------------------------------------------------------------------
+
+    def _plan(self, start: tuple[int, int]) -> tuple[list[tuple[int, int]], tuple[int, int] | None]:
+        """Wavefront from ``start`` over safe free cells to the nearest cell by a frontier."""
+        m = self.map
+        assert m is not None
+        front = m.frontiers(self.p.min_frontier_cells)
+        if not front.any():
+            return [], None
+        occ = m.state == OCCUPIED
+        inflate = max(0, int(round(self.p.robot_radius_m / self.p.cell_m)))
+        near_occ = occ
+        for _ in range(inflate):
+            near_occ = _dilate(near_occ)
+        safe = (m.state == FREE) & ~near_occ
+        safe[start] = True
+        goal = _dilate(front) & safe
+        # ignore the frontier right under the agent: it would be "reached" without moving
+        rr, cc = start
+        k = max(1, int(self.p.arrive_m / self.p.cell_m))
+        goal[max(0, rr - k) : rr + k + 1, max(0, cc - k) : cc + k + 1] = False
+        if not goal.any():
+            return [], None
+        dist = np.full(safe.shape, -1, dtype=np.int32)
+        dist[start] = 0
+        wave = np.zeros_like(safe)
+        wave[start] = True
+        reached = wave.copy()
+        level = 0
+        hit = None
+        while True:
+            level += 1
+            nxt = _dilate(wave) & safe & ~reached
+            if not nxt.any():
+                break
+            dist[nxt] = level
+            reached |= nxt
+            g = nxt & goal
+            if g.any():
+                cand = np.argwhere(g)
+                d2 = (cand[:, 0] - rr) ** 2 + (cand[:, 1] - cc) ** 2
+                hit = tuple(int(v) for v in cand[int(np.argmin(d2))])
+                break
+            wave = nxt
+        if hit is None:
+            return [], None
+        path = [hit]
+        cur = hit
+        n = m.n
+        while dist[cur] > 0:
+            r, c = cur
+            best = None
+            for dr in (-1, 0, 1):
+                for dc in (-1, 0, 1):
+                    q = (r + dr, c + dc)
+                    if (dr or dc) and 0 <= q[0] < n and 0 <= q[1] < n and dist[q] == dist[cur] - 1:
+                        # prefer straight moves for a smoother path
+                        if best is None or (dr == 0 or dc == 0):
+                            best = q
+            assert best is not None
+            cur = best
+            path.append(cur)
+        path.reverse()
+        return path, hit
+
+    def _turn_towards(self, yaw: float, heading: float) -> Action | None:
+        err = _wrap(heading - yaw)
+        if abs(err) <= self.rotation / 2:
+            return None
+        return Action.ROTATE_LEFT if err > 0 else Action.ROTATE_RIGHT
+
+    # -- acting ---------------------------------------------------------------------------
+
+    def __call__(self, obs: Any, env: Any) -> Action:
+        frame: Frame = env.last_frame
+        camera = frame.camera or self.camera
+        if camera is None:
+            raise SemxError("frontier: the frame carries no camera intrinsics")
+        pose = frame.pose
+        if self.map is None:
+            self.map = OccupancyMap((pose.x, pose.y), self.p)
+        moved = self.last_pose is not None and (
+            abs(self.last_pose[0] - pose.x) + abs(self.last_pose[1] - pose.y) > 1e-6
+        )
+        if self.last_action == Action.MOVE_FORWARD and (frame.collided or not moved):
+            ahead = self.p.robot_radius_m + 0.5 * self.step_size_m
+            self.map.mark_blocked(pose.x + ahead * math.cos(pose.yaw), pose.y + ahead * math.sin(pose.yaw))
+        self.map.integrate(frame, camera)
+        action = self._decide(pose.x, pose.y, pose.yaw)
+        self.last_action, self.last_pose = action, (pose.x, pose.y, pose.yaw)
+        return action
+
+    def _decide(self, x: float, y: float, yaw: float) -> Action:
+        m = self.map
+        assert m is not None
+        if self.spin_left > 0:
+            self.spin_left -= 1
+            return Action.ROTATE_LEFT
+        if self.look_heading is not None:
+            turn = self._turn_towards(yaw, self.look_heading)
+            if turn is not None:
+                return turn
+            self.look_heading = None
+        start = m.cell(x, y)
+        path, target = self._plan(start)
+        self.path, self.target = path, target
+        if target is None:
+            return Action.ROTATE_LEFT  # nothing left to explore: keep looking around
+        tx, ty = m.centre(target)
+        if math.hypot(tx - x, ty - y) <= self.p.arrive_m:
+            self.look_heading = self._unknown_heading(target, x, y)
+            turn = self._turn_towards(yaw, self.look_heading)
+            if turn is not None:
+                return turn
+        k = max(1, int(round(self.p.lookahead_m / self.p.cell_m)))
+        wx, wy = m.centre(path[min(k, len(path) - 1)])
+        turn = self._turn_towards(yaw, math.atan2(wy - y, wx - x))
+        return turn if turn is not None else Action.MOVE_FORWARD
+
+    def _unknown_heading(self, target: tuple[int, int], x: float, y: float) -> float:
+        """Heading from the agent to the centroid of the unknown cells around ``target``."""
+        m = self.map
+        assert m is not None
+        r, c = target
+        k = max(2, int(round(1.0 / self.p.cell_m)))
+        win = m.state[max(0, r - k) : r + k + 1, max(0, c - k) : c + k + 1] == UNKNOWN
+        if not win.any():
+            tx, ty = m.centre(target)
+            return math.atan2(ty - y, tx - x)
+        rs, cs = np.nonzero(win)
+        ux, uy = m.centre((int(rs.mean()) + max(0, r - k), int(cs.mean()) + max(0, c - k)))
+        return math.atan2(uy - y, ux - x)
+
+
+BASELINES: dict[str, Callable[..., Policy]] = {
+    "random": lambda **kw: RandomPolicy(),
+    "frontier": lambda **kw: FrontierPolicy(**kw),
+}
+
+
+def make_baseline(
+    name: str,
+    *,
+    step_size_m: float = 0.25,
+    rotation_deg: float = 30.0,
+    camera: CameraIntrinsics | None = None,
+) -> Policy:
+    """A baseline policy by name (``random`` or ``frontier``)."""
+    if name not in BASELINES:
+        raise SemxError(f"unknown baseline {name!r}{did_you_mean(name, BASELINES)}; choose from {', '.join(BASELINES)}")
+    return BASELINES[name](step_size_m=step_size_m, rotation_deg=rotation_deg, camera=camera)

@@ -1,0 +1,145 @@
+"""From one depth frame to the floor plane: which cells were seen free, which were hit.
+
+Both the coverage metric and the frontier baseline need the same geometry, so it lives here.
+The camera is level (no pitch), as in every semx scene: a pixel ``(u, v)`` with z-depth ``d``
+back-projects to ``forward = d``, ``left = (cx - u) d / fx``, ``up = (cy - v) d / fy`` in the
+camera frame, and to height ``camera.height_m + up`` above the floor.
+
+Per image column the visible floor is found by ray casting along that column's bearing:
+
+* *floor pixels* are those whose back-projected height is below ``floor_tol_m``;
+* *obstacle pixels* are the rest with a real return (depth below the far plane);
+* along the bearing, floor from the nearest visible floor point out to the nearest obstacle
+  (or the farthest floor point, when nothing blocks) is seen, capped at ``max_range_m``.
+
+Floor hidden below the camera (the blind zone in front of the feet) is not seen; floor seen over
+a low obstacle still counts through its individual floor pixels.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from semx.protocols import CameraIntrinsics, Pose
+
+
+@dataclass
+class ColumnRays:
+    """One depth frame reduced to its image columns, in the world's floor plane.
+
+    ``bearing`` (radians, world frame) of each kept column; ``floor_near`` and ``floor_far`` the
+    horizontal distances (m) of its nearest and farthest floor return (NaN when none);
+    ``block`` the horizontal distance of its nearest obstacle return (inf when none);
+    ``floor_points`` the world ``(x, y)`` of individual floor returns.
+    """
+
+    origin: tuple[float, float]
+    bearing: np.ndarray
+    floor_near: np.ndarray
+    floor_far: np.ndarray
+    block: np.ndarray
+    floor_points: np.ndarray
+
+
+def column_rays(
+    depth: np.ndarray,
+    pose: Pose,
+    camera: CameraIntrinsics,
+    *,
+    floor_tol_m: float = 0.05,
+    max_columns: int = 128,
+    max_rows: int = 96,
+) -> ColumnRays:
+    """Reduce a z-depth frame to per-column floor intervals (see the module doc)."""
+    d = np.asarray(depth, dtype=np.float64)
+    h, w = d.shape
+    # the frame may have been rendered at another size than the intrinsics say: rescale
+    fy = (h / 2.0) / math.tan(math.radians(camera.fov_deg) / 2.0)
+    fx = fy
+    cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
+    cols = np.unique(np.linspace(0, w - 1, min(w, max_columns)).round().astype(int))
+    rows = np.unique(np.linspace(0, h - 1, min(h, max_rows)).round().astype(int))
+    sub = d[np.ix_(rows, cols)]
+    u = cols[None, :].astype(np.float64)
+    v = rows[:, None].astype(np.float64)
+    valid = np.isfinite(sub) & (sub > camera.near * 0.5) & (sub < camera.far * 0.999)
+    left = (cx - u) * sub / fx
+    up = (cy - v) * sub / fy
+    height = camera.height_m + up
+    r = np.hypot(sub, left)
+    floor = valid & (height <= floor_tol_m)
+    obstacle = valid & ~floor
+    inf = np.inf
+    floor_near = np.where(floor, r, inf).min(axis=0)
+    floor_far = np.where(floor, r, -inf).max(axis=0)
+    floor_near[~np.isfinite(floor_near)] = np.nan
+    floor_far[~np.isfinite(floor_far)] = np.nan
+    block = np.where(obstacle, r, inf).min(axis=0)
+    bearing = pose.yaw + np.arctan2(cx - cols.astype(np.float64), fx)
+    # world coordinates of every floor return
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    fwd_f = sub[floor]
+    left_f = left[floor]
+    px = pose.x + c * fwd_f - s * left_f
+    py = pose.y + s * fwd_f + c * left_f
+    return ColumnRays(
+        origin=(pose.x, pose.y),
+        bearing=bearing,
+        floor_near=floor_near,
+        floor_far=floor_far,
+        block=block,
+        floor_points=np.stack([px, py], axis=1) if px.size else np.zeros((0, 2)),
+    )
+
+
+def _sample_segments(
+    origin: tuple[float, float], bearing: np.ndarray, r0: np.ndarray, r1: np.ndarray, step: float
+) -> np.ndarray:
+    """World points every ``step`` metres along each bearing between ``r0`` and ``r1``."""
+    ok = np.isfinite(r0) & np.isfinite(r1) & (r1 > r0)
+    if not ok.any():
+        return np.zeros((0, 2))
+    b, a, z = bearing[ok], r0[ok], r1[ok]
+    n = np.ceil((z - a) / step).astype(int) + 1
+    idx = np.repeat(np.arange(len(b)), n)
+    offs = np.concatenate([np.arange(k) for k in n]) * step
+    dist = np.minimum(a[idx] + offs, z[idx])
+    return np.stack(
+        [origin[0] + dist * np.cos(b[idx]), origin[1] + dist * np.sin(b[idx])], axis=1
+    )
+
+
+def seen_floor_points(rays: ColumnRays, max_range_m: float, step: float) -> np.ndarray:
+    """World ``(x, y)`` points of floor seen within ``max_range_m`` (dense along each column)."""
+    end = np.minimum(np.nan_to_num(rays.floor_far, nan=-1.0), rays.block)
+    end = np.minimum(end, max_range_m)
+    seg = _sample_segments(rays.origin, rays.bearing, rays.floor_near, end, step)
+    pts = rays.floor_points
+    if len(pts):
+        near = np.hypot(pts[:, 0] - rays.origin[0], pts[:, 1] - rays.origin[1]) <= max_range_m
+        pts = pts[near]
+    return np.concatenate([seg, pts], axis=0) if len(pts) else seg
+
+
+def free_and_hit_points(
+    rays: ColumnRays, max_range_m: float, step: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points of free space from the camera out to the first return, and the obstacle hits.
+
+    This is what an occupancy-grid mapper needs: unlike :func:`seen_floor_points` it treats the
+    blind zone under the camera as free (the agent stands there), and stops at the first
+    obstacle. Columns with no return at all (looking into the far plane) are free to the range.
+    """
+    far = np.where(np.isfinite(rays.floor_far), rays.floor_far, max_range_m)
+    end = np.minimum(np.minimum(far, rays.block), max_range_m)
+    zero = np.zeros_like(end)
+    free = _sample_segments(rays.origin, rays.bearing, zero, end, step)
+    hit_mask = np.isfinite(rays.block) & (rays.block <= max_range_m)
+    b, r = rays.bearing[hit_mask], rays.block[hit_mask]
+    hits = np.stack(
+        [rays.origin[0] + r * np.cos(b), rays.origin[1] + r * np.sin(b)], axis=1
+    ) if len(b) else np.zeros((0, 2))
+    return free, hits

@@ -1,0 +1,334 @@
+"""Per-episode exploration measures, and their aggregation.
+
+:class:`EpisodeMeter` watches one episode step by step (the frame and the env's ``info``) and
+produces an :class:`EpisodeRecord`. Every measure, its unit and where the paper is ambiguous
+are defined in ``docs/metrics.md``; the short version:
+
+=====================  ======  ==================================================================
+field                  unit    meaning
+=====================  ======  ==================================================================
+``path_length_m``      m       PL: sum of the distances between consecutive poses
+``tdo``                count   TDO: detections summed over every detector call (repeats count)
+``tcs``                —       TCS: sum of those detections' confidences
+``mc``                 —       MC = TCS / TDO (0 when TDO = 0)
+``tdc``                count   TDC: detector calls
+``unique_instances``   count   distinct object instances detected (instance id, else label)
+``unique_classes``     count   distinct labels detected
+``coverage``           0–1     share of reachable floor cells that came into view within
+                               ``eval.visibility_m`` (depth back-projected; :mod:`semx.mapping`)
+``explored_m2``        m²      those cells times the cell area
+``collisions``         count   steps whose move was blocked
+``vlm_queries``        count   steps on which the VLM was asked
+``vlm_query_rate``     1/step  ``vlm_queries / steps``
+``vlm_failed``         count   queries whose result was not ``ok``
+``vlm_cost_usd``       USD     summed cost the backend reported
+``steps_per_s``        1/s     env steps per wall-clock second, policy included
+=====================  ======  ==================================================================
+
+Max PL is a per-scene aggregate (the largest PL over a scene's episodes), see :func:`scene_rows`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from semx.mapping import column_rays, seen_floor_points
+from semx.protocols import Action, CameraIntrinsics, Detection, Frame, TopDownMap, VlmResult
+
+# ---------------------------------------------------------------------------------------------
+# One episode
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass
+class EpisodeRecord:
+    """Everything measured in one evaluation episode. ``trace`` holds the poses (x, y, yaw) from
+    the reset pose on, one per step; ``detect_steps`` and ``query_steps`` index into it."""
+
+    label: str
+    scene_id: str
+    episode: int
+    seed: int
+    steps: int = 0
+    path_length_m: float = 0.0
+    tdo: int = 0
+    tcs: float = 0.0
+    mc: float = 0.0
+    tdc: int = 0
+    unique_instances: int = 0
+    unique_classes: int = 0
+    coverage: float = 0.0
+    explored_m2: float = 0.0
+    reachable_m2: float = 0.0
+    collisions: int = 0
+    vlm_queries: int = 0
+    vlm_query_rate: float = 0.0
+    vlm_failed: int = 0
+    vlm_cost_usd: float = 0.0
+    wall_s: float = 0.0
+    steps_per_s: float = 0.0
+    phase: int | None = None  # 1-based phase index for agent rows, None for baselines
+    trace: list[tuple[float, float, float]] = field(default_factory=list)
+    detect_steps: list[tuple[int, int]] = field(default_factory=list)  # (trace index, count)
+    query_steps: list[int] = field(default_factory=list)
+
+    def to_json(self, with_trace: bool = True) -> dict[str, Any]:
+        d = asdict(self)
+        if not with_trace:
+            for k in ("trace", "detect_steps", "query_steps"):
+                d.pop(k)
+        return d
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "EpisodeRecord":
+        known = {f for f in cls.__dataclass_fields__}
+        data = {k: v for k, v in d.items() if k in known}
+        data["trace"] = [tuple(p) for p in data.get("trace", [])]
+        data["detect_steps"] = [tuple(p) for p in data.get("detect_steps", [])]
+        return cls(**data)
+
+
+def path_length(trace: Sequence[Sequence[float]]) -> float:
+    """Sum of the straight-line distances between consecutive (x, y, ...) points, metres."""
+    if len(trace) < 2:
+        return 0.0
+    xy = np.asarray([(p[0], p[1]) for p in trace], dtype=np.float64)
+    return float(np.hypot(*np.diff(xy, axis=0).T).sum())
+
+
+class CoverageGrid:
+    """The reachable floor cells of a scene's top-down map, and which of them were seen."""
+
+    def __init__(self, top_down: TopDownMap, visibility_m: float):
+        self.map = top_down
+        self.visibility_m = float(visibility_m)
+        self.reachable = np.asarray(top_down.reachable, dtype=bool)
+        self.seen = np.zeros_like(self.reachable)
+
+    @property
+    def cell_area(self) -> float:
+        return self.map.cell_size**2
+
+    def observe(self, frame: Frame, camera: CameraIntrinsics) -> None:
+        """Mark the floor cells this frame's depth shows (see :mod:`semx.mapping`)."""
+        rays = column_rays(frame.depth, frame.pose, camera)
+        pts = seen_floor_points(rays, self.visibility_m, step=self.map.cell_size * 0.5)
+        if not len(pts):
+            return
+        cs = self.map.cell_size
+        rows = np.floor((pts[:, 1] - self.map.origin[1]) / cs).astype(int)
+        cols = np.floor((pts[:, 0] - self.map.origin[0]) / cs).astype(int)
+        h, w = self.seen.shape
+        ok = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+        self.seen[rows[ok], cols[ok]] = True
+
+    def coverage(self) -> float:
+        n = int(self.reachable.sum())
+        return float((self.seen & self.reachable).sum() / n) if n else 0.0
+
+    def explored_m2(self) -> float:
+        return float((self.seen & self.reachable).sum() * self.cell_area)
+
+
+class EpisodeMeter:
+    """Accumulates one episode's measures from the reset frame and each step's ``info``.
+
+    ``info`` keys read (all optional): ``collided``, ``pose``, ``detector_called``,
+    ``detections`` (list of :class:`~semx.protocols.Detection`), ``vlm_queried``, ``vlm``
+    (:class:`~semx.protocols.VlmResult`).
+    """
+
+    def __init__(
+        self,
+        label: str,
+        scene_id: str,
+        episode: int,
+        seed: int,
+        top_down: TopDownMap | None,
+        visibility_m: float,
+        phase: int | None = None,
+    ):
+        self.record = EpisodeRecord(label=label, scene_id=scene_id, episode=episode, seed=seed, phase=phase)
+        self.grid = CoverageGrid(top_down, visibility_m) if top_down is not None else None
+        self._instances: set[Any] = set()
+        self._classes: set[str] = set()
+        self._t0 = time.perf_counter()
+
+    def start(self, frame: Frame) -> None:
+        p = frame.pose
+        self.record.trace = [(float(p.x), float(p.y), float(p.yaw))]
+        self._observe(frame)
+        self._t0 = time.perf_counter()
+
+    def _observe(self, frame: Frame) -> None:
+        if self.grid is not None and frame.camera is not None and frame.depth is not None:
+            self.grid.observe(frame, frame.camera)
+
+    def step(self, frame: Frame, info: Mapping[str, Any], action: Action | int | None = None) -> None:
+        r = self.record
+        r.steps += 1
+        pose = info.get("pose") or frame.pose
+        r.trace.append((float(pose.x), float(pose.y), float(pose.yaw)))
+        if info.get("collided", frame.collided):
+            r.collisions += 1
+        dets: list[Detection] | None = info.get("detections")
+        if info.get("detector_called", dets is not None):
+            r.tdc += 1
+        if dets:
+            r.tdo += len(dets)
+            r.tcs += float(sum(d.confidence for d in dets))
+            r.detect_steps.append((len(r.trace) - 1, len(dets)))
+            for d in dets:
+                self._instances.add(d.instance_id if d.instance_id >= 0 else ("label", d.label))
+                self._classes.add(d.label)
+        vlm: VlmResult | None = info.get("vlm")
+        if info.get("vlm_queried", vlm is not None):
+            r.vlm_queries += 1
+            r.query_steps.append(len(r.trace) - 1)
+            if vlm is None or not vlm.ok:
+                r.vlm_failed += 1
+            if vlm is not None:
+                r.vlm_cost_usd += float(vlm.cost_usd)
+        self._observe(frame)
+
+    def finish(self) -> EpisodeRecord:
+        r = self.record
+        r.wall_s = time.perf_counter() - self._t0
+        r.steps_per_s = r.steps / r.wall_s if r.wall_s > 0 else 0.0
+        r.path_length_m = path_length(r.trace)
+        r.mc = r.tcs / r.tdo if r.tdo else 0.0
+        r.unique_instances = len(self._instances)
+        r.unique_classes = len(self._classes)
+        r.vlm_query_rate = r.vlm_queries / r.steps if r.steps else 0.0
+        if self.grid is not None:
+            r.coverage = self.grid.coverage()
+            r.explored_m2 = self.grid.explored_m2()
+            r.reachable_m2 = float(self.grid.reachable.sum() * self.grid.cell_area)
+        return r
+
+
+# ---------------------------------------------------------------------------------------------
+# Aggregation
+# ---------------------------------------------------------------------------------------------
+
+# two-sided 95 % Student-t quantiles for 1..30 degrees of freedom; beyond that, the normal value
+_T975 = (
+    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228,
+    2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086,
+    2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+)
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A mean and the half-width of its 95 % Student-t interval (NaN with fewer than 2 values)."""
+
+    mean: float
+    ci95: float
+    n: int
+
+    def __str__(self) -> str:
+        return format_estimate(self)
+
+
+def t975(dof: int) -> float:
+    if dof < 1:
+        return math.nan
+    return _T975[dof - 1] if dof <= len(_T975) else 1.960
+
+
+def estimate(values: Iterable[float]) -> Estimate:
+    """Mean and 95 % interval half-width ``t · s / √n`` of a sample."""
+    x = np.asarray(list(values), dtype=np.float64)
+    n = len(x)
+    if n == 0:
+        return Estimate(math.nan, math.nan, 0)
+    if n == 1:
+        return Estimate(float(x[0]), math.nan, 1)
+    return Estimate(float(x.mean()), float(t975(n - 1) * x.std(ddof=1) / math.sqrt(n)), n)
+
+
+def format_estimate(e: Estimate, digits: int = 2) -> str:
+    if math.isnan(e.mean):
+        return "–"
+    if math.isnan(e.ci95):
+        return f"{e.mean:.{digits}f}"
+    return f"{e.mean:.{digits}f} ± {e.ci95:.{digits}f}"
+
+
+#: per-episode measures averaged (with an interval) in the tables, with their units
+EPISODE_MEASURES: dict[str, str] = {
+    "path_length_m": "m",
+    "tdo": "count",
+    "tcs": "",
+    "tdc": "count",
+    "unique_instances": "count",
+    "unique_classes": "count",
+    "coverage": "fraction",
+    "explored_m2": "m²",
+    "collisions": "count",
+    "vlm_queries": "count",
+    "vlm_query_rate": "1/step",
+    "vlm_failed": "count",
+    "vlm_cost_usd": "USD",
+    "steps_per_s": "1/s",
+}
+
+
+def group(records: Iterable[EpisodeRecord], *keys: str) -> dict[tuple, list[EpisodeRecord]]:
+    """Records grouped by the given attributes, in first-seen order."""
+    out: dict[tuple, list[EpisodeRecord]] = {}
+    for r in records:
+        out.setdefault(tuple(getattr(r, k) for k in keys), []).append(r)
+    return out
+
+
+def scene_summary(records: Sequence[EpisodeRecord]) -> dict[str, Any]:
+    """One (label, scene) cell of Table 2: PL mean, Max PL, TDO and TCS per episode, MC.
+
+    MC is ``TCS / TDO`` of the scene's summed detections (the ratio of the means), so the
+    table's MC always equals its TCS divided by its TDO.
+    """
+    tdo = estimate(r.tdo for r in records)
+    tcs = estimate(r.tcs for r in records)
+    total_tdo = sum(r.tdo for r in records)
+    return {
+        "pl": estimate(r.path_length_m for r in records),
+        "max_pl": max(r.path_length_m for r in records),
+        "tdo": tdo,
+        "tcs": tcs,
+        "mc": (sum(r.tcs for r in records) / total_tdo) if total_tdo else 0.0,
+        "coverage": estimate(r.coverage for r in records),
+        "episodes": len(records),
+    }
+
+
+def overall_summary(records: Sequence[EpisodeRecord]) -> dict[str, Any]:
+    """One row of Table 1 for one label (a phase or a baseline).
+
+    * ``max_pl``: the mean over scenes of each scene's Max PL, with an interval across scenes;
+    * ``tdo_total``/``tcs_total``: the sum over scenes of each scene's per-episode mean, which is
+      how the paper's Table 1 adds up (its TDO ≈ 30 scenes × Table 2's per-scene TDO);
+    * ``mc``: ``tcs_total / tdo_total``;
+    * every measure of :data:`EPISODE_MEASURES` as a mean over episodes with an interval.
+    """
+    by_scene = group(records, "scene_id")
+    scenes = {k[0]: scene_summary(v) for k, v in by_scene.items()}
+    tdo_total = sum(s["tdo"].mean for s in scenes.values())
+    tcs_total = sum(s["tcs"].mean for s in scenes.values())
+    out: dict[str, Any] = {
+        "scenes": len(scenes),
+        "episodes": len(records),
+        "max_pl": estimate(s["max_pl"] for s in scenes.values()),
+        "tdo_total": tdo_total,
+        "tcs_total": tcs_total,
+        "mc": tcs_total / tdo_total if tdo_total else 0.0,
+    }
+    for key in EPISODE_MEASURES:
+        out[key] = estimate(getattr(r, key) for r in records)
+    return out
