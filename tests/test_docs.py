@@ -1,0 +1,31 @@
+"""Docs that must stay true: the README's commands are the ones CI runs."""
+
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def readme_commands():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = re.search(r"```bash\n(.*?)```", text, re.S).group(1)
+    return [line for line in block.splitlines() if line and not line.startswith("#")]
+
+
+def test_readme_opens_with_two_commands():
+    install_and_train, install_and_test = readme_commands()
+    assert install_and_train.endswith("semx train")
+    assert "pip install torch==2.13.0" in install_and_train.split("&&")[1]
+    assert "pytest" in install_and_test and ".[test]" in install_and_test
+
+
+def test_ci_runs_exactly_the_readme_test_command():
+    _, test_command = readme_commands()
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8").splitlines()
+    assert test_command in ci
+
+
+def test_every_docs_page_the_readme_names_exists():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    for page in set(re.findall(r"`(docs/[a-z_]+\.md)`", text)):
+        assert (ROOT / page).exists(), page
