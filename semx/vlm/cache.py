@@ -1,0 +1,160 @@
+"""A record/replay cache of VLM answers in a SQLite file, wrapping any backend.
+
+The key is ``sha256(backend_name, model, sha256(prompt), sha256(image))``, the image hash
+covering its shape, dtype and bytes. Modes:
+
+* ``record``: a hit is served from the file (``cached=True``, no cost); a miss calls the wrapped
+  backend and stores its answer when it succeeded (failures are not stored, so a later record
+  run asks again);
+* ``replay``: a hit is served; a miss fails with ``error="cache_miss"`` and is counted, and the
+  wrapped backend is never called, so a replay run makes zero live calls;
+* ``off``: every query goes to the wrapped backend.
+
+A replayed GPT-4o run reproduces the recorded answers offline. Caching suits stateless backends
+(``openai``); a backend with per-episode memory (``scene-oracle``) answers the same image
+differently within an episode, and the cache would freeze its first answer.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sqlite3
+import threading
+import time
+from pathlib import Path
+from typing import Literal, Mapping
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from semx.errors import SemxError
+from semx.protocols import PluginContext, VlmBackend, VlmRequest, VlmResult
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS answers (
+    key TEXT PRIMARY KEY,
+    backend TEXT NOT NULL,
+    model TEXT NOT NULL,
+    prompt_sha TEXT NOT NULL,
+    image_sha TEXT NOT NULL,
+    score REAL NOT NULL,
+    reason TEXT NOT NULL,
+    prompt_tokens INTEGER NOT NULL,
+    completion_tokens INTEGER NOT NULL,
+    cost_usd REAL NOT NULL,
+    latency_s REAL NOT NULL,
+    created REAL NOT NULL
+)
+"""
+
+
+def image_hash(image: np.ndarray) -> str:
+    arr = np.ascontiguousarray(image)
+    h = hashlib.sha256()
+    h.update(f"{arr.shape}|{arr.dtype.str}|".encode())
+    h.update(arr.tobytes())
+    return h.hexdigest()
+
+
+def prompt_hash(prompt: str) -> str:
+    return hashlib.sha256(prompt.encode("utf-8")).hexdigest()
+
+
+def cache_key(backend: str, model: str, prompt_sha: str, image_sha: str) -> str:
+    return hashlib.sha256(json.dumps([backend, model, prompt_sha, image_sha]).encode()).hexdigest()
+
+
+class CachedBackend:
+    """A :class:`~semx.protocols.VlmBackend` that serves answers from a SQLite file."""
+
+    class Params(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+
+        path: str = Field("vlm_cache.sqlite", min_length=1, description="SQLite file of the cache.")
+        mode: Literal["off", "record", "replay"] = Field("record", description="Cache mode.")
+
+    def __init__(self, backend: VlmBackend, path: str | Path, mode: str = "record",
+                 ctx: PluginContext | None = None):
+        if mode not in ("off", "record", "replay"):
+            raise SemxError(f"vlm.cache.mode: {mode!r} is not one of off, record, replay")
+        self.inner = backend
+        self.mode = mode
+        self.path = Path(path)
+        self.params = self.Params(path=str(path), mode=mode)
+        self.backend_name = backend.backend_name
+        self.model = backend.model
+        if mode == "replay" and not self.path.exists():
+            raise SemxError(f"vlm.cache.path: replay mode needs an existing cache file, {str(self.path)!r} is missing")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._db = sqlite3.connect(str(self.path), timeout=30.0, check_same_thread=False)
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute(_SCHEMA)
+            self._db.commit()
+        except sqlite3.Error as err:
+            raise SemxError(f"vlm.cache.path: cannot open SQLite cache {str(self.path)!r}: {err}") from None
+        self._lock = threading.Lock()
+        self._c = {"queries": 0.0, "hits": 0.0, "misses": 0.0, "replay_misses": 0.0, "live_calls": 0.0,
+                   "stored": 0.0, "failures": 0.0}
+
+    def __repr__(self) -> str:
+        return f"CachedBackend({self.inner!r}, path={str(self.path)!r}, mode={self.mode!r})"
+
+    def reset(self, seed: int) -> None:
+        self.inner.reset(seed)
+
+    def close(self) -> None:
+        self._db.close()
+        close = getattr(self.inner, "close", None)
+        if callable(close):
+            close()
+
+    def key_of(self, request: VlmRequest) -> tuple[str, str, str]:
+        psha, isha = prompt_hash(request.prompt), image_hash(request.image)
+        return cache_key(self.backend_name, self.model, psha, isha), psha, isha
+
+    def __len__(self) -> int:
+        return int(self._db.execute("SELECT COUNT(*) FROM answers").fetchone()[0])
+
+    def stats(self) -> Mapping[str, float]:
+        out = dict(self._c)
+        out["ok"] = out["queries"] - out["failures"]
+        for k, v in self.inner.stats().items():
+            out[f"live/{k}"] = float(v)
+        return out
+
+    def query(self, request: VlmRequest) -> VlmResult:
+        self._c["queries"] += 1
+        if self.mode == "off":
+            return self._live(request, None)
+        key, psha, isha = self.key_of(request)
+        with self._lock:
+            row = self._db.execute("SELECT score, reason FROM answers WHERE key = ?", (key,)).fetchone()
+        if row is not None:
+            self._c["hits"] += 1
+            return VlmResult(ok=True, score=float(row[0]), reason=str(row[1]), cached=True)
+        self._c["misses"] += 1
+        if self.mode == "replay":
+            self._c["replay_misses"] += 1
+            self._c["failures"] += 1
+            return VlmResult(ok=False, error="cache_miss", reason="no recorded answer for this image and prompt")
+        return self._live(request, (key, psha, isha))
+
+    def _live(self, request: VlmRequest, key: tuple[str, str, str] | None) -> VlmResult:
+        self._c["live_calls"] += 1
+        result = self.inner.query(request)
+        if not result.ok:
+            self._c["failures"] += 1
+            return result
+        if key is not None and result.score is not None:
+            with self._lock:
+                self._db.execute(
+                    "INSERT OR REPLACE INTO answers VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
+                    (key[0], self.backend_name, self.model, key[1], key[2], float(result.score), result.reason,
+                     int(result.prompt_tokens), int(result.completion_tokens), float(result.cost_usd),
+                     float(result.latency_s), time.time()),
+                )
+                self._db.commit()
+            self._c["stored"] += 1
+        return result
