@@ -211,7 +211,11 @@ class FrontierPolicy:
             near_occ = _dilate(near_occ)
         safe = (m.state == FREE) & ~near_occ
         safe[start] = True
-        goal = _dilate(front) & safe
+        # a frontier by a wall lies inside the inflated margin: stand as close as is safe
+        near_front = front
+        for _ in range(inflate + 1):
+            near_front = _dilate(near_front)
+        goal = near_front & safe
         # ignore the frontier right under the agent: it would be "reached" without moving
         rr, cc = start
         k = max(1, int(self.p.arrive_m / self.p.cell_m))

@@ -8,7 +8,8 @@ camera frame, and to height ``camera.height_m + up`` above the floor.
 Per image column the visible floor is found by ray casting along that column's bearing:
 
 * *floor pixels* are those whose back-projected height is below ``floor_tol_m``;
-* *obstacle pixels* are the rest with a real return (depth below the far plane);
+* *obstacle pixels* are the rest with a real return (depth below the far plane), up to
+  ``overhead_m`` above the camera (higher returns, such as the ceiling, are ignored);
 * along the bearing, floor from the nearest visible floor point out to the nearest obstacle
   (or the farthest floor point, when nothing blocks) is seen, capped at ``max_range_m``.
 
@@ -50,10 +51,15 @@ def column_rays(
     camera: CameraIntrinsics,
     *,
     floor_tol_m: float = 0.05,
+    overhead_m: float = 0.3,
     max_columns: int = 128,
     max_rows: int = 96,
 ) -> ColumnRays:
-    """Reduce a z-depth frame to per-column floor intervals (see the module doc)."""
+    """Reduce a z-depth frame to per-column floor intervals (see the module doc).
+
+    Returns higher than ``overhead_m`` above the camera (a ceiling, a high shelf) are neither
+    floor nor obstacle: the agent passes under them.
+    """
     d = np.asarray(depth, dtype=np.float64)
     h, w = d.shape
     # the frame may have been rendered at another size than the intrinsics say: rescale
@@ -71,7 +77,7 @@ def column_rays(
     height = camera.height_m + up
     r = np.hypot(sub, left)
     floor = valid & (height <= floor_tol_m)
-    obstacle = valid & ~floor
+    obstacle = valid & ~floor & (height <= camera.height_m + overhead_m)
     inf = np.inf
     floor_near = np.where(floor, r, inf).min(axis=0)
     floor_far = np.where(floor, r, -inf).max(axis=0)
