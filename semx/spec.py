@@ -271,7 +271,14 @@ class EvalSpec(StrictModel):
     max_steps: int | None = Field(None, ge=1, description="Episode length; null uses `env.max_steps`.")
     seed: int = Field(1000, ge=0, description="Seed of the evaluation episodes (start poses).")
     visibility_m: float = Field(
-        3.0, gt=0.0, description="Floor cells within this distance in view count as covered, metres."
+        3.0, gt=0.0, le=100.0,
+        description="Floor cells within this distance in view count as covered, metres.",
+    )
+    detections: Literal["every_step", "as_run"] = Field(
+        "every_step",
+        description="`every_step`: the evaluator runs the detector on every step, so TDO/TCS of "
+        "every phase and baseline are comparable; `as_run`: count only the detections the env "
+        "made for its reward (none in a phase without a detection layer, shown as '/').",
     )
 
 
