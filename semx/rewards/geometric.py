@@ -137,7 +137,7 @@ class GeometricLayer:
             gt=0.0,
             description="r_geom = C_t / normalizer; null uses max_features, so r_geom is in [0, 1].",
         )
-        voxel_m: float = Field(0.1, gt=0.0, le=5.0, description="Voxel edge in metres (mode: world).")
+        voxel_m: float = Field(0.25, gt=0.0, le=5.0, description="Voxel edge in metres (mode: world).")
         max_depth_m: float = Field(
             10.0, gt=0.0, le=1000.0, description="Keypoints deeper than this are ignored (mode: world)."
         )

@@ -1,0 +1,123 @@
+"""The SQLite record/replay cache, wrapping the openai backend on a loopback server."""
+
+from __future__ import annotations
+
+import sqlite3
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _chat_server import ChatServer  # noqa: E402
+
+from semx.errors import SemxError
+from semx.protocols import PluginContext, VlmRequest
+from semx.registry import Registry, protocol_problems
+from semx.spec import VlmSpec
+from semx.vlm import build_backend
+from semx.vlm.cache import CachedBackend
+from semx.vlm.openai_backend import OpenAIBackend
+
+
+@pytest.fixture(autouse=True)
+def _key(monkeypatch):
+    monkeypatch.setenv("SEMX_TEST_KEY", "sk-cache-test")
+
+
+def images(n):
+    rng = np.random.default_rng(7)
+    return [(rng.random((16, 20, 3)) * 255).astype(np.uint8) for _ in range(n)]
+
+
+def live(server, **kw):
+    return OpenAIBackend(OpenAIBackend.Params(base_url=server.base_url, api_key_env="SEMX_TEST_KEY",
+                                              timeout_s=0.2, max_retries=0, **kw), None)
+
+
+def run(backend, imgs, prompt="p"):
+    return [backend.query(VlmRequest(image=im, prompt=prompt)) for im in imgs]
+
+
+def test_record_then_replay_makes_zero_live_calls(tmp_path):
+    path = tmp_path / "cache.sqlite"
+    imgs = images(4)
+    script = [{"content": f'{{"score": {s}, "reason": "r{i}"}}'} for i, s in enumerate([0.9, -0.5, 0.1, 0.4])]
+    with ChatServer(script) as srv:
+        rec = CachedBackend(live(srv), path=path, mode="record")
+        first = run(rec, imgs)
+        assert srv.count == 4 and len(rec) == 4
+        again = run(rec, imgs)  # record mode serves hits too
+        assert srv.count == 4 and all(r.cached for r in again)
+        assert [r.score for r in again] == [r.score for r in first]
+        rec.close()
+    with ChatServer([{"content": '{"score": -1, "reason": "must not be asked"}'}]) as srv:
+        rep = CachedBackend(live(srv), path=path, mode="replay")
+        replayed = run(rep, imgs)
+        assert srv.count == 0  # zero live calls
+        assert [r.score for r in replayed] == [0.9, -0.5, 0.1, 0.4]
+        assert [r.reason for r in replayed] == ["r0", "r1", "r2", "r3"]
+        assert all(r.ok and r.cached and r.cost_usd == 0 for r in replayed)
+        s = rep.stats()
+        assert s["hits"] == 4 and s["live_calls"] == 0 and s["live/requests"] == 0
+
+
+def test_replay_miss_fails_and_is_counted_without_a_call(tmp_path):
+    path = tmp_path / "cache.sqlite"
+    a, b = images(2)
+    with ChatServer([{"content": '{"score": 0.5, "reason": "x"}'}]) as srv:
+        CachedBackend(live(srv), path=path, mode="record").query(VlmRequest(a, "p"))
+        rep = CachedBackend(live(srv), path=path, mode="replay")
+        before = srv.count
+        miss_image = rep.query(VlmRequest(b, "p"))
+        miss_prompt = rep.query(VlmRequest(a, "another prompt"))
+        hit = rep.query(VlmRequest(a, "p"))
+        assert srv.count == before
+        assert not miss_image.ok and miss_image.error == "cache_miss"
+        assert not miss_prompt.ok and miss_prompt.error == "cache_miss"
+        assert hit.ok and hit.score == 0.5
+        s = rep.stats()
+        assert s["replay_misses"] == 2 and s["failures"] == 2 and s["hits"] == 1
+
+
+def test_key_separates_model_and_failures_are_not_stored(tmp_path):
+    path = tmp_path / "cache.sqlite"
+    (a,) = images(1)
+    with ChatServer([{"content": "not json"}, {"content": '{"score": 0.2, "reason": "y"}'}]) as srv:
+        rec = CachedBackend(live(srv), path=path, mode="record")
+        assert not rec.query(VlmRequest(a, "p")).ok and len(rec) == 0
+        assert rec.query(VlmRequest(a, "p")).score == 0.2 and len(rec) == 1
+        other = CachedBackend(live(srv, model="llava"), path=path, mode="record")
+        other.query(VlmRequest(a, "p"))
+        assert srv.count == 3 and len(other) == 2
+    rows = sqlite3.connect(str(path)).execute("SELECT backend, model FROM answers ORDER BY model").fetchall()
+    assert rows == [("openai", "gpt-4o"), ("openai", "llava")]
+
+
+def test_off_mode_passes_through(tmp_path):
+    with ChatServer([{"content": '{"score": 0.3, "reason": "z"}'}]) as srv:
+        c = CachedBackend(live(srv), path=tmp_path / "c.sqlite", mode="off")
+        run(c, images(2) * 2)
+        assert srv.count == 4 and len(c) == 0
+
+
+def test_cached_backend_honours_the_protocol_and_build_backend_wraps(tmp_path):
+    reg = Registry()
+    spec = VlmSpec(plugin="scene-oracle", cache={"mode": "record", "path": str(tmp_path / "o.sqlite")})
+    b = build_backend(spec, reg, PluginContext(seed=1))
+    assert isinstance(b, CachedBackend)
+    assert protocol_problems("vlm_backend", b) == []
+    assert protocol_problems("vlm_backend", CachedBackend) == []
+    assert b.backend_name == "scene-oracle" and b.model == b.inner.model
+    b.reset(3)
+    assert set(b.stats()) >= {"queries", "hits", "misses", "live_calls"}
+
+
+def test_replay_without_a_file_is_a_clear_error(tmp_path):
+    reg = Registry()
+    inner = reg.create("vlm_backend", "scene-oracle")
+    with pytest.raises(SemxError, match="vlm.cache.path"):
+        CachedBackend(inner, path=tmp_path / "missing.sqlite", mode="replay")
+    with pytest.raises(SemxError, match="vlm.cache.mode"):
+        CachedBackend(inner, path=tmp_path / "x.sqlite", mode="sometimes")
