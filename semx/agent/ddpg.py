@@ -1,0 +1,186 @@
+"""DDPG (Lillicrap et al. 2015) as the paper's decision module (Section 3.2, eq. 5).
+
+The actor maps a state to a continuous action through a tanh output, scaled to the action
+box; in semx that box is ``[-1, 1]^4`` and the env executes the argmax as one of the four
+discrete actions. The critic scores ``Q(s, a)`` of the continuous vector. Both have target
+copies that follow by Polyak averaging with factor τ, and both train with Adam. The whole
+update is :meth:`DDPG.update`; it works for any gymnasium env with Box observations and actions.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from semx.agent.buffer import Batch
+
+
+def mlp(sizes: Sequence[int]) -> nn.Sequential:
+    """Linear layers with ReLU between them (none after the last)."""
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class Actor(nn.Module):
+    """``μ(s) = bias + scale · tanh(MLP(s))``: a deterministic policy inside the action box."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], low: np.ndarray, high: np.ndarray):
+        super().__init__()
+        self.net = mlp([obs_dim, *hidden, act_dim])
+        self.register_buffer("scale", torch.as_tensor((high - low) / 2.0, dtype=torch.float32))
+        self.register_buffer("bias", torch.as_tensor((high + low) / 2.0, dtype=torch.float32))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.bias + self.scale * torch.tanh(self.net(obs))
+
+
+class Critic(nn.Module):
+    """``Q(s, a)``: an MLP over the concatenated state and continuous action."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int]):
+        super().__init__()
+        self.net = mlp([obs_dim + act_dim, *hidden, 1])
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([obs, action], dim=-1)).squeeze(-1)
+
+
+def polyak(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """``θ' ← τ θ + (1 − τ) θ'``."""
+    with torch.no_grad():
+        for t, s in zip(target.parameters(), source.parameters()):
+            t.mul_(1.0 - tau).add_(s, alpha=tau)
+
+
+class DDPG:
+    """Actor, critic, their targets and optimisers. Build with :meth:`from_spaces`."""
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        low: np.ndarray,
+        high: np.ndarray,
+        *,
+        actor_hidden: Sequence[int] = (256, 256),
+        critic_hidden: Sequence[int] = (256, 256),
+        actor_lr: float = 1e-4,
+        critic_lr: float = 1e-3,
+        gamma: float = 0.99,
+        tau: float = 0.005,
+        device: str | torch.device = "cpu",
+    ):
+        self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
+        self.low = np.asarray(low, dtype=np.float32).reshape(act_dim)
+        self.high = np.asarray(high, dtype=np.float32).reshape(act_dim)
+        self.gamma, self.tau = float(gamma), float(tau)
+        self.device = torch.device(device)
+        self.actor = Actor(obs_dim, act_dim, actor_hidden, self.low, self.high).to(self.device)
+        self.critic = Critic(obs_dim, act_dim, critic_hidden).to(self.device)
+        self.actor_target = Actor(obs_dim, act_dim, actor_hidden, self.low, self.high).to(self.device)
+        self.critic_target = Critic(obs_dim, act_dim, critic_hidden).to(self.device)
+        self.actor_target.load_state_dict(self.actor.state_dict())
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=actor_lr)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=critic_lr)
+        self.updates = 0
+
+    @classmethod
+    def from_spaces(cls, observation_space: Any, action_space: Any, agent: Any, device: str | None = None) -> "DDPG":
+        """Build for a gymnasium Box observation and Box action space from an ``AgentSpec``."""
+        for what, space in (("observation", observation_space), ("action", action_space)):
+            if type(space).__name__ != "Box":
+                raise TypeError(f"DDPG needs a Box {what} space, got {space}")
+        if len(action_space.shape) != 1:
+            raise TypeError(f"DDPG needs a 1-D action space, got shape {action_space.shape}")
+        dev = device or ("cuda" if agent.device == "auto" and torch.cuda.is_available() else
+                         "cpu" if agent.device == "auto" else agent.device)
+        return cls(
+            int(np.prod(observation_space.shape)),
+            int(action_space.shape[0]),
+            action_space.low,
+            action_space.high,
+            actor_hidden=agent.actor_hidden,
+            critic_hidden=agent.critic_hidden,
+            actor_lr=agent.actor_lr,
+            critic_lr=agent.critic_lr,
+            gamma=agent.gamma,
+            tau=agent.tau,
+            device=dev,
+        )
+
+    # -- acting ---------------------------------------------------------------------------
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
+        """The actor's action for one observation, plus ``noise`` in units of the half-range."""
+        x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1), device=self.device)
+        action = self.actor(x)[0].cpu().numpy()
+        if noise is not None:
+            action = action + noise.astype(np.float32) * (self.high - self.low) / 2.0
+        return np.clip(action, self.low, self.high).astype(np.float32)
+
+    # -- learning -------------------------------------------------------------------------
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        """One DDPG step on a minibatch; returns the losses.
+
+        Critic: minimise ``(r + γ(1−d) Q'(s', μ'(s')) − Q(s, a))²`` (eq. 5, with ``d`` = 1 only
+        for a true terminal state; a time-limit truncation bootstraps). Actor: maximise
+        ``Q(s, μ(s))``. Targets: Polyak averaging with τ.
+        """
+        with torch.no_grad():
+            next_q = self.critic_target(batch.next_obs, self.actor_target(batch.next_obs))
+            target = batch.rewards + self.gamma * (1.0 - batch.dones) * next_q
+        q = self.critic(batch.obs, batch.actions)
+        critic_loss = F.mse_loss(q, target)
+        self.critic_opt.zero_grad()
+        critic_loss.backward()
+        self.critic_opt.step()
+
+        actor_loss = -self.critic(batch.obs, self.actor(batch.obs)).mean()
+        self.actor_opt.zero_grad()
+        actor_loss.backward()
+        self.actor_opt.step()
+
+        polyak(self.actor_target, self.actor, self.tau)
+        polyak(self.critic_target, self.critic, self.tau)
+        self.updates += 1
+        return {
+            "critic": float(critic_loss.item()),
+            "actor": float(actor_loss.item()),
+            "q_mean": float(q.mean().item()),
+        }
+
+    # -- checkpointing --------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "actor_target": self.actor_target.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "updates": self.updates,
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+        }
+
+    def load_state_dict(self, state: dict[str, Any], *, networks_only: bool = False) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.actor_target.load_state_dict(state.get("actor_target", state["actor"]))
+        self.critic_target.load_state_dict(state.get("critic_target", state["critic"]))
+        if not networks_only and "actor_opt" in state:
+            self.actor_opt.load_state_dict(state["actor_opt"])
+            self.critic_opt.load_state_dict(state["critic_opt"])
+        self.updates = int(state.get("updates", 0))

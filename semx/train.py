@@ -1,0 +1,403 @@
+"""The curriculum runner: phases in order, one agent and one buffer carried through them.
+
+Training is split behind two seams:
+
+* a :class:`Collector` steps an environment with the agent's noisy policy and writes
+  transitions (raw reward terms included) into the replay buffer;
+* a :class:`Learner` samples the buffer and runs :meth:`semx.agent.DDPG.update`.
+
+:class:`Trainer` only sequences them: for each phase it sets the env's weights, scenes and
+episode length, re-weights the buffer, then alternates one collector step and the learner's
+updates for that step. A multi-process collector can replace :class:`Collector` (same
+``step()``/``end_episode()``/``state_dict()``) without touching the algorithm.
+
+Everything around the loop is a :class:`Callback`: logging, checkpointing, progress and
+stopping on a signal. ``on_step`` returning ``False`` stops the run after that step.
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable, Sequence
+
+import numpy as np
+import torch
+
+from semx.agent.buffer import ReplayBuffer
+from semx.agent.ddpg import DDPG
+from semx.agent.noise import GaussianNoise, OUNoise, make_noise
+from semx.seeding import derive, generator
+
+
+# --------------------------------------------------------------------------------------------
+# What flows out of the loop
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class EpisodeStats:
+    """One finished episode, as the collector saw it."""
+
+    index: int
+    phase: int
+    length: int
+    reward: float  # summed reward under the phase's weights
+    terms: dict[str, float]  # summed raw term per layer
+    collisions: int
+    vlm_queries: int
+    detector_calls: int
+    terminated: bool
+    scene: str = ""
+
+
+@dataclass
+class StepResult:
+    """What one collector step did."""
+
+    reward: float
+    collided: bool
+    vlm_queried: bool
+    episode: EpisodeStats | None  # set when this step ended an episode
+
+
+@dataclass
+class StepEvent:
+    """What ``Callback.on_step`` sees after each env step (and the learner's updates)."""
+
+    global_step: int
+    phase_index: int
+    phase_step: int
+    phase_steps: int
+    result: StepResult
+    losses: dict[str, float] | None  # the last update's losses, None if no update ran
+    noise_scale: float
+
+
+@dataclass
+class TrainResult:
+    """How a :meth:`Trainer.run` ended."""
+
+    global_step: int
+    phase_index: int  # phases completed
+    completed: bool
+    interrupted: bool
+    episodes: int
+    wall_s: float
+
+
+class Callback:
+    """Hooks around the curriculum loop. Override what you need."""
+
+    def on_train_start(self, trainer: "Trainer") -> None: ...
+
+    def on_phase_start(self, trainer: "Trainer", phase_index: int) -> None: ...
+
+    def on_step(self, trainer: "Trainer", event: StepEvent) -> bool:
+        return True
+
+    def on_phase_end(self, trainer: "Trainer", phase_index: int) -> None: ...
+
+    def on_train_end(self, trainer: "Trainer", result: TrainResult) -> None: ...
+
+
+# --------------------------------------------------------------------------------------------
+# The two seams
+# --------------------------------------------------------------------------------------------
+
+
+def _terms_vector(info: dict[str, Any], names: Sequence[str], reward: float) -> np.ndarray:
+    raw = info.get("reward_terms")
+    if raw is None:  # a plain gymnasium env: its reward is the one term
+        return np.array([reward], dtype=np.float32)
+    return np.array([float(raw.get(n, 0.0)) for n in names], dtype=np.float32)
+
+
+class Collector:
+    """Steps one env with the agent's policy plus exploration noise and fills the buffer.
+
+    Before ``learning_starts`` env steps it acts uniformly at random. Each episode starts with
+    ``reset(seed=derive(root, "episode", k))``, so episode ``k``'s scene and start pose depend
+    only on the root seed and ``k`` (which makes resume exact without the env's internals).
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        agent: DDPG,
+        buffer: ReplayBuffer,
+        noise: GaussianNoise | OUNoise,
+        *,
+        seed: int,
+        learning_starts: int = 0,
+        term_names: Sequence[str] | None = None,
+    ):
+        self.env, self.agent, self.buffer, self.noise = env, agent, buffer, noise
+        self.seed = int(seed)
+        self.learning_starts = int(learning_starts)
+        self.term_names = list(term_names) if term_names is not None else ["reward"]
+        self.rng = generator(seed, "collector")
+        self.env.action_space.seed(derive(seed, "action_space"))
+        self.episodes = 0  # episodes started
+        self.phase = 0
+        self.obs: np.ndarray | None = None
+        self._reset_episode_stats()
+
+    def _reset_episode_stats(self) -> None:
+        self.ep_len = 0
+        self.ep_reward = 0.0
+        self.ep_terms = np.zeros(len(self.term_names), dtype=np.float64)
+        self.ep_collisions = self.ep_queries = self.ep_detector = 0
+        self.ep_scene = ""
+
+    def begin_episode(self) -> None:
+        self.obs, info = self.env.reset(seed=derive(self.seed, "episode", self.episodes))
+        self.episodes += 1
+        self.noise.reset()
+        self._reset_episode_stats()
+        self.ep_scene = str(info.get("scene_id", "")) if isinstance(info, dict) else ""
+
+    def end_episode(self) -> None:
+        """Cut the running episode (phase change, stop): its last transition bootstraps."""
+        self.buffer.truncate_last()
+        self.obs = None
+
+    def random_action(self) -> np.ndarray:
+        space = self.env.action_space
+        return self.rng.uniform(space.low, space.high).astype(np.float32)
+
+    def step(self, global_step: int) -> StepResult:
+        if self.obs is None:
+            self.begin_episode()
+        if global_step < self.learning_starts:
+            action = self.random_action()
+        else:
+            action = self.agent.act(self.obs, self.noise(global_step))
+        next_obs, reward, terminated, truncated, info = self.env.step(action)
+        terms = _terms_vector(info, self.term_names, float(reward))
+        collided = bool(info.get("collided", False))
+        queried = bool(info.get("vlm_queried", False))
+        self.buffer.add(self.obs, action, float(reward), next_obs, terminated, truncated, terms, collided)
+        self.ep_len += 1
+        self.ep_reward += float(reward)
+        self.ep_terms += terms
+        self.ep_collisions += int(collided)
+        self.ep_queries += int(queried)
+        self.ep_detector += int(bool(info.get("detector_called", False)))
+        episode = None
+        if terminated or truncated:
+            episode = EpisodeStats(
+                index=self.episodes - 1, phase=self.phase, length=self.ep_len, reward=self.ep_reward,
+                terms={n: float(v) for n, v in zip(self.term_names, self.ep_terms)},
+                collisions=self.ep_collisions, vlm_queries=self.ep_queries,
+                detector_calls=self.ep_detector, terminated=bool(terminated), scene=self.ep_scene,
+            )
+            self.obs = None
+        else:
+            self.obs = next_obs
+        return StepResult(float(reward), collided, queried, episode)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"episodes": self.episodes, "rng": self.rng.bit_generator.state, "noise": self.noise.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.episodes = int(state["episodes"])
+        self.rng.bit_generator.state = state["rng"]
+        self.noise.load_state_dict(state["noise"])
+        self.obs = None  # an interrupted episode is not resumed: a new one starts
+
+
+class Learner:
+    """Samples the buffer and updates the agent, ``updates_per_step`` times per env step."""
+
+    def __init__(self, agent: DDPG, buffer: ReplayBuffer, *, batch_size: int, learning_starts: int,
+                 updates_per_step: float = 1.0):
+        self.agent, self.buffer = agent, buffer
+        self.batch_size, self.learning_starts = int(batch_size), int(learning_starts)
+        self.updates_per_step = float(updates_per_step)
+        self.credit = 0.0  # fractional updates owed (e.g. 0.5 per step = one update every 2 steps)
+
+    def after_env_step(self, global_step: int) -> dict[str, float] | None:
+        """Run the updates owed after ``global_step`` env steps; return the last losses."""
+        if global_step < self.learning_starts or self.buffer.sampleable < 1:
+            return None
+        self.credit += self.updates_per_step
+        losses = None
+        while self.credit >= 1.0 - 1e-9:
+            self.credit -= 1.0
+            losses = self.agent.update(self.buffer.sample(self.batch_size, self.agent.device))
+        return losses
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"credit": self.credit}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.credit = float(state["credit"])
+
+
+# --------------------------------------------------------------------------------------------
+# The curriculum
+# --------------------------------------------------------------------------------------------
+
+
+def seed_everything(seed: int) -> None:
+    """Seed Python's, NumPy's legacy and torch's global generators from the root seed."""
+    random.seed(derive(seed, "python"))
+    np.random.seed(derive(seed, "numpy"))
+    torch.manual_seed(derive(seed, "torch"))
+
+
+def rng_states() -> dict[str, Any]:
+    return {"python": random.getstate(), "numpy": np.random.get_state(legacy=False), "torch": torch.get_rng_state()}
+
+
+def set_rng_states(state: dict[str, Any]) -> None:
+    version, internal, gauss = state["python"]
+    random.setstate((version, tuple(internal), gauss))
+    np.random.set_state(state["numpy"])
+    torch.set_rng_state(state["torch"])
+
+
+def default_env_factory(spec: Any) -> Any:
+    from semx.env import ExploreEnv
+
+    return ExploreEnv(spec)
+
+
+class Trainer:
+    """Runs a spec's curriculum. Build it, optionally :meth:`load_state_dict`, then :meth:`run`."""
+
+    def __init__(self, spec: Any, callbacks: Iterable[Callback] = (), env_factory: Callable[[Any], Any] | None = None):
+        self.spec = spec
+        self.callbacks = list(callbacks)
+        a = spec.agent
+        if a.torch_threads:
+            torch.set_num_threads(a.torch_threads)
+        seed_everything(spec.seed)
+        self.env = (env_factory or default_env_factory)(spec)
+        base = getattr(self.env, "unwrapped", self.env)
+        names = getattr(base, "reward_names", None)
+        # a plain gymnasium env has one reward term, its reward, and no phase weights to apply
+        self.layered = names is not None
+        self.term_names = list(names) if names is not None else ["reward"]
+        obs_space, act_space = self.env.observation_space, self.env.action_space
+        self.agent = DDPG.from_spaces(obs_space, act_space, a)
+        self.buffer = ReplayBuffer(
+            a.buffer_size, obs_space.shape, act_space.shape[0], self.term_names,
+            final_capacity=self._final_capacity(), obs_dtype=getattr(a, "buffer_obs_dtype", "float32"),
+            rng=generator(spec.seed, "buffer"),
+        )
+        noise = make_noise(a.noise, act_space.shape[0], generator(spec.seed, "noise"))
+        self.collector = Collector(self.env, self.agent, self.buffer, noise, seed=spec.seed,
+                                   learning_starts=a.learning_starts, term_names=self.term_names)
+        self.learner = Learner(self.agent, self.buffer, batch_size=a.batch_size,
+                               learning_starts=a.learning_starts, updates_per_step=a.updates_per_step)
+        self.phase_index = 0  # the phase running now (= phases completed)
+        self.phase_step = 0  # env steps done in that phase
+        self.global_step = 0
+        self.stopped = False
+
+    def _final_capacity(self) -> int:
+        """Enough final-observation slots for every episode end alive in the ring."""
+        n = self.spec.agent.buffer_size
+        if self.spec.env.terminate_on_collision:
+            return max(16, n // 4)
+        shortest = min(self.spec.phase_max_steps(i) for i in range(len(self.spec.curriculum)))
+        return min(n, -(-n // shortest) + len(self.spec.curriculum) + 16)
+
+    @property
+    def phases(self) -> list[Any]:
+        return list(self.spec.curriculum)
+
+    @property
+    def completed(self) -> bool:
+        return self.phase_index >= len(self.spec.curriculum)
+
+    def phase_weights(self, index: int) -> np.ndarray:
+        w = self.spec.curriculum[index].weights
+        return np.array([float(w.get(n, 0.0)) for n in self.term_names], dtype=np.float64)
+
+    def _start_phase(self, index: int, fresh: bool) -> None:
+        spec, phase = self.spec, self.spec.curriculum[index]
+        base = getattr(self.env, "unwrapped", self.env)
+        if hasattr(base, "set_phase"):
+            base.set_phase(dict(phase.weights), scenes=spec.phase_scenes(index),
+                               max_steps=spec.phase_max_steps(index))
+        if fresh and index > 0 and self.layered:
+            self.buffer.apply_phase_change(spec.agent.relabel, self.phase_weights(index),
+                                           spec.reward.collision_penalty)
+        self.collector.phase = index
+        self.collector.end_episode()
+        for cb in self.callbacks:
+            cb.on_phase_start(self, index)
+
+    def run(self) -> TrainResult:
+        """Train from the current counters to the end of the curriculum, or until stopped."""
+        t0 = time.perf_counter()
+        for cb in self.callbacks:
+            cb.on_train_start(self)
+        interrupted = False
+        while not self.completed:
+            index = self.phase_index
+            budget = self.spec.curriculum[index].steps
+            self._start_phase(index, fresh=self.phase_step == 0)
+            while self.phase_step < budget:
+                result = self.collector.step(self.global_step)
+                self.global_step += 1
+                self.phase_step += 1
+                losses = self.learner.after_env_step(self.global_step)
+                event = StepEvent(self.global_step, index, self.phase_step, budget, result, losses,
+                                  self.collector.noise.sigma(self.global_step))
+                keep_going = True
+                for cb in self.callbacks:
+                    keep_going = (cb.on_step(self, event) is not False) and keep_going
+                if not keep_going:
+                    interrupted = True
+                    break
+            if interrupted:
+                break
+            self.collector.end_episode()
+            self.phase_index, self.phase_step = index + 1, 0
+            for cb in self.callbacks:
+                cb.on_phase_end(self, index)
+        self.stopped = interrupted
+        result = TrainResult(self.global_step, self.phase_index, self.completed, interrupted,
+                             self.collector.episodes, time.perf_counter() - t0)
+        for cb in self.callbacks:
+            cb.on_train_end(self, result)
+        return result
+
+    def close(self) -> None:
+        close = getattr(self.env, "close", None)
+        if close:
+            close()
+
+    # -- checkpointing --------------------------------------------------------------------
+
+    def state_dict(self, include_buffer: bool = True) -> dict[str, Any]:
+        """Everything a resume needs, as tensors and primitive containers."""
+        state: dict[str, Any] = {
+            "counters": {"phase_index": self.phase_index, "phase_step": self.phase_step,
+                         "global_step": self.global_step, "episodes": self.collector.episodes},
+            "agent": self.agent.state_dict(),
+            "collector": self.collector.state_dict(),
+            "learner": self.learner.state_dict(),
+            "rng": rng_states(),
+            "term_names": list(self.term_names),
+        }
+        if include_buffer:
+            state["buffer"] = self.buffer.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        c = state["counters"]
+        self.phase_index, self.phase_step = int(c["phase_index"]), int(c["phase_step"])
+        self.global_step = int(c["global_step"])
+        self.agent.load_state_dict(state["agent"])
+        self.collector.load_state_dict(state["collector"])
+        self.learner.load_state_dict(state["learner"])
+        if "buffer" in state:
+            self.buffer.load_state_dict(state["buffer"])
+            self.buffer.truncate_last()  # the interrupted episode ends where the checkpoint is
+        set_rng_states(state["rng"])
