@@ -1,56 +1,71 @@
-"""Which pybullet renderers this machine can use, and how to pick one.
+"""Choosing pybullet's renderer: TinyRenderer on the CPU, or the EGL plugin on a GPU.
 
-TinyRenderer (pybullet's software rasteriser) works everywhere. The EGL plugin renders on a
-GPU through a headless EGL context; it is only worth using when the EGL device is backed by a
-GPU (on a machine without one it would fall back to a slow software EGL, or fail).
+``auto`` picks EGL only when a GPU-backed EGL is present: a GPU device node exists
+(``/dev/nvidia*`` or ``/dev/dri/renderD*``) and pybullet's ``eglRendererPlugin`` loads. A
+software EGL (Mesa llvmpipe) is slower than TinyRenderer, so without a GPU node ``auto`` never
+tries it.
 """
 
 from __future__ import annotations
 
 import glob
-import os
+import pkgutil
+from typing import Literal
+
+from semx.errors import SemxError
+
+RendererName = Literal["auto", "tiny", "egl"]
 
 
-def gpu_egl_present() -> tuple[bool, str]:
-    """Whether a GPU-backed EGL is likely present (an NVIDIA or DRM render node plus libEGL)."""
-    nodes = glob.glob("/dev/nvidia[0-9]*") + glob.glob("/dev/dri/renderD*")
-    if not nodes:
-        return False, "no GPU device node (/dev/nvidia*, /dev/dri/renderD*)"
-    libs = [p for pat in ("/usr/lib/x86_64-linux-gnu/libEGL*.so*", "/usr/lib64/libEGL*.so*", "/usr/lib/libEGL*.so*")
-            for p in glob.glob(pat)]
-    if not libs:
-        return False, f"GPU node {nodes[0]} but no libEGL found"
-    return True, f"GPU node {nodes[0]}, {os.path.basename(libs[0])}"
+def gpu_device_present() -> bool:
+    return bool(glob.glob("/dev/nvidia[0-9]*") or glob.glob("/dev/dri/renderD*"))
+
+
+def _egl_plugin_file() -> str | None:
+    loader = pkgutil.get_loader("eglRenderer")
+    return loader.get_filename() if loader is not None else None  # type: ignore[union-attr]
+
+
+def load_egl(client: int) -> int:
+    """Load the EGL plugin into ``client``; returns the plugin id (< 0 on failure)."""
+    import pybullet as p
+
+    path = _egl_plugin_file()
+    if path is not None:
+        plugin = p.loadPlugin(path, "_eglRendererPlugin", physicsClientId=client)
+    else:
+        plugin = p.loadPlugin("eglRendererPlugin", physicsClientId=client)
+    return int(plugin)
+
+
+def choose(client: int, wanted: str) -> tuple[str, int]:
+    """``(renderer name, plugin id or -1)`` for ``wanted`` in ``auto | tiny | egl``.
+
+    ``egl`` that cannot load raises :class:`SemxError`; ``auto`` falls back to ``tiny``.
+    """
+    if wanted == "tiny":
+        return "tiny", -1
+    if wanted == "egl" or (wanted == "auto" and gpu_device_present()):
+        plugin = load_egl(client)
+        if plugin >= 0:
+            return "egl", plugin
+        if wanted == "egl":
+            raise SemxError("renderer: 'egl' requested but pybullet's eglRendererPlugin failed to load")
+    return "tiny", -1
 
 
 def probe_renderers() -> dict[str, tuple[bool, str]]:
-    """``{"tiny": (ok, detail), "egl": (ok, detail)}`` for `semx doctor`."""
-    import pybullet
+    """What this machine offers: ``{"tiny": (ok, detail), "egl": (ok, detail)}``."""
+    import pybullet as p
 
-    out: dict[str, tuple[bool, str]] = {"tiny": (True, f"pybullet {pybullet.getAPIVersion()} software rasteriser")}
-    present, detail = gpu_egl_present()
-    if not present:
-        out["egl"] = (False, detail)
+    out = {"tiny": (True, "pybullet TinyRenderer (CPU)")}
+    if not gpu_device_present():
+        out["egl"] = (False, "no GPU device node (/dev/nvidia*, /dev/dri/renderD*)")
         return out
-    client = pybullet.connect(pybullet.DIRECT)
+    client = p.connect(p.DIRECT)
     try:
-        import pkgutil
-
-        egl = pkgutil.get_loader("eglRenderer")
-        plugin = pybullet.loadPlugin(egl.get_filename(), "_eglRendererPlugin", physicsClientId=client) if egl else -1
-        out["egl"] = (plugin >= 0, detail if plugin >= 0 else f"{detail}; eglRenderer plugin failed to load")
+        plugin = load_egl(client)
+        out["egl"] = (plugin >= 0, "eglRendererPlugin loaded" if plugin >= 0 else "eglRendererPlugin failed to load")
     finally:
-        pybullet.disconnect(client)
+        p.disconnect(client)
     return out
-
-
-def choose_renderer(requested: str) -> str:
-    """Resolve ``auto | tiny | egl`` to the renderer to use: ``"tiny"`` or ``"egl"``."""
-    if requested == "tiny":
-        return "tiny"
-    present, detail = gpu_egl_present()
-    if requested == "egl" and not present:
-        from semx.errors import SemxError
-
-        raise SemxError(f"env.renderer: 'egl' requested but {detail}; use 'auto' or 'tiny'")
-    return "egl" if present else "tiny"

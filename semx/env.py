@@ -1,0 +1,316 @@
+"""``ExploreEnv``: the exploration task as a gymnasium environment (``semx/Explore-v0``).
+
+Built from a :class:`~semx.spec.RunSpec`, it composes through the registry:
+
+* the scene plugin (``spec.scene``), which renders a :class:`~semx.protocols.Frame` per step;
+* the reward layers (``spec.reward.layers``) in a :class:`~semx.rewards.stack.RewardStack`;
+* the detector (``spec.detector``) and the VLM backend (``spec.vlm``), each built only when
+  something needs it: a layer with a non-zero weight that ``requires`` it, or ``env.query_target``.
+
+The observation is the depth state vector of ``env.state_size`` values in ``[0, 1]``
+(``docs/state.md``). The action is ``Box(-1, 1, (4,))`` whose argmax picks RotateLeft,
+MoveForward, RotateRight or VLM-Query (``env.action_space: continuous``) or ``Discrete(4)``.
+A query never moves the agent and does not re-render: it reuses the last frame.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Mapping, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from semx.errors import SemxError
+from semx.protocols import Action, CameraIntrinsics, Detection, Frame, PluginContext, StepContext, VlmResult
+from semx.seeding import derive
+from semx.spec import RunSpec, apply_overrides, spec_from_mapping
+
+ENV_ID = "semx/Explore-v0"
+
+
+def depth_state(depth: np.ndarray, n: int, depth_max: float) -> np.ndarray:
+    """The depth state vector: N column bins of the frame's central horizontal band.
+
+    Rows ``[H/4, 3H/4)`` form the band; its columns are split into ``n`` contiguous bins of
+    (nearly) equal width; each value is the nearest depth in its bin, clipped to ``depth_max``
+    and divided by it. See ``docs/state.md``.
+    """
+    h, w = depth.shape
+    band = depth[h // 4 : max(h // 4 + 1, (3 * h) // 4)]
+    col_min = band.min(axis=0)
+    edges = np.linspace(0, w, n + 1).astype(np.intp)[:-1]
+    vec = np.minimum.reduceat(col_min, edges)
+    return (np.clip(vec, 0.0, depth_max) / depth_max).astype(np.float32)
+
+
+def _as_spec(spec: RunSpec | Mapping[str, Any] | None, overrides: Sequence[str]) -> RunSpec:
+    if spec is None:
+        spec = RunSpec()
+    if isinstance(spec, RunSpec):
+        if not overrides:
+            return spec
+        data = spec.model_dump(mode="json")
+    elif isinstance(spec, Mapping):
+        data = dict(spec)
+    else:
+        raise SemxError(f"spec: expected a RunSpec or a mapping, not {type(spec).__name__}")
+    return spec_from_mapping(apply_overrides(data, overrides, "<overrides>"))
+
+
+class ExploreEnv(gym.Env):
+    """Semantic exploration in a scene plugin, rewarded by a layered reward (see module doc)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
+
+    def __init__(
+        self,
+        spec: RunSpec | Mapping[str, Any] | None = None,
+        *,
+        registry: Any = None,
+        run_dir: str | None = None,
+        render_mode: str | None = "rgb_array",
+        env_index: int = 0,
+        overrides: Sequence[str] = (),
+    ):
+        from semx.registry import Registry
+
+        if render_mode not in (None, "rgb_array"):
+            raise SemxError(f"render_mode: only 'rgb_array' is supported, not {render_mode!r}")
+        self.spec_run = _as_spec(spec, overrides)
+        s = self.spec_run
+        self.render_mode = render_mode
+        self.registry = registry if registry is not None else Registry()
+        self.run_dir = run_dir
+        self.env_index = int(env_index)
+        e = s.env
+        self.camera = CameraIntrinsics(width=e.width, height=e.height, fov_deg=e.fov_deg, height_m=e.camera_height_m)
+        self.state_size = e.state_size
+        self.depth_max_m = e.depth_max_m
+        self.query_target = e.query_target
+        self.detector_runs = e.detector_runs
+        self.terminate_on_collision = e.terminate_on_collision
+
+        scene_ctx = PluginContext(
+            seed=derive(s.seed, "scene", self.env_index), camera=self.camera, run_dir=run_dir,
+            extras={"step_size_m": e.step_size_m, "rotation_deg": e.rotation_deg, "renderer": e.renderer,
+                    "domain_randomization": e.domain_randomization.model_dump()},
+        )
+        self.scene = self.registry.create("scene", s.scene.plugin, s.scene.params, scene_ctx, path="scene.params")
+        self.renderer: str = getattr(self.scene, "renderer", "unknown")
+        self.stack = self._build_stack()
+        self.detector: Any = None
+        self.vlm: Any = None
+        self._prompt: str | None = None
+
+        self.observation_space = spaces.Box(0.0, 1.0, (self.state_size,), dtype=np.float32)
+        if e.action_space == "continuous":
+            self.action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+        else:
+            self.action_space = spaces.Discrete(4)
+
+        self.max_steps = s.phase_max_steps(0)
+        self._scene_ids = self.scene.resolve(s.phase_scenes(0))
+        self.stack.set_weights(s.curriculum[0].weights)
+        self.last_frame: Frame | None = None
+        self.t = 0
+        self._previous: Action | None = None
+        self._seeded = False
+
+    # composition --------------------------------------------------------------------------
+
+    def _build_stack(self):
+        from semx.rewards.stack import RewardStack
+
+        s = self.spec_run
+        ctx_for = lambda i, name: PluginContext(  # noqa: E731
+            seed=derive(s.seed, "reward_layer", name, self.env_index), camera=self.camera, run_dir=self.run_dir)
+        layers = {
+            layer.name: self.registry.create("reward_layer", layer.plugin_name, layer.params, ctx_for(i, layer.name),
+                                             path=f"reward.layers[{i}].params")
+            for i, layer in enumerate(s.reward.layers)
+        }
+        return RewardStack(layers, collision_penalty=s.reward.collision_penalty)
+
+    @property
+    def reward_names(self) -> list[str]:
+        """Reward layer names in stack order (the columns of the stored raw terms)."""
+        return self.stack.names
+
+    @property
+    def needs_detector(self) -> bool:
+        return self.query_target == "detector" or "detections" in self.stack.requires
+
+    @property
+    def needs_vlm(self) -> bool:
+        return self.query_target == "vlm" and "vlm" in self.stack.requires
+
+    def _ensure_detector(self) -> Any:
+        if self.detector is None:
+            s = self.spec_run
+            ctx = PluginContext(seed=derive(s.seed, "detector", self.env_index), camera=self.camera, run_dir=self.run_dir)
+            self.detector = self.registry.create("detector", s.detector.plugin, s.detector.params, ctx, path="detector.params")
+            self.detector.set_vocabulary(self.scene.object_classes())
+            self.detector.reset(derive(self._episode_seed, "detector"))
+        return self.detector
+
+    def _ensure_vlm(self) -> Any:
+        if self.vlm is None:
+            from semx.vlm import build_backend
+
+            s = self.spec_run
+            ctx = PluginContext(seed=derive(s.seed, "vlm", self.env_index), camera=self.camera, run_dir=self.run_dir)
+            self.vlm = build_backend(s.vlm, self.registry, ctx, self.run_dir)
+            self.vlm.reset(derive(self._episode_seed, "vlm"))
+        return self.vlm
+
+    def _prompt_text(self) -> str:
+        if self._prompt is None:
+            if self.spec_run.vlm.prompt:
+                self._prompt = self.spec_run.vlm.prompt
+            else:
+                from semx.vlm.prompt import DEFAULT_PROMPT
+
+                self._prompt = DEFAULT_PROMPT
+        return self._prompt
+
+    def set_phase(self, weights: Mapping[str, float], scenes: str | Sequence[str] | None = None,
+                  max_steps: int | None = None) -> None:
+        """Switch curriculum phase: new layer weights, and optionally a scene set and episode length.
+
+        Takes effect at the next reset (weights at once). ``None`` keeps the current value.
+        """
+        try:
+            self.stack.set_weights(weights)
+        except KeyError as err:
+            raise SemxError(f"weights: {err.args[0]}; layers: {', '.join(self.reward_names) or 'none'}") from None
+        if scenes is not None:
+            self._scene_ids = self.scene.resolve(scenes)
+        if max_steps is not None:
+            if int(max_steps) < 1:
+                raise SemxError(f"max_steps: must be ≥ 1, not {max_steps}")
+            self.max_steps = int(max_steps)
+
+    @property
+    def scene_ids(self) -> list[str]:
+        return list(self._scene_ids)
+
+    # the gymnasium API --------------------------------------------------------------------
+
+    _episode_seed = 0
+
+    def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None):
+        if seed is None and not self._seeded:
+            seed = derive(self.spec_run.seed, "env", self.env_index)
+        super().reset(seed=seed)
+        self._seeded = True
+        options = dict(options or {})
+        unknown = sorted(set(options) - {"scene_id"})
+        if unknown:
+            raise SemxError(f"options: unknown key {unknown[0]!r}; known: scene_id")
+        if options.get("scene_id") is not None:
+            ids = self.scene.resolve(str(options["scene_id"]))
+            if len(ids) != 1:
+                raise SemxError(f"options.scene_id: {options['scene_id']!r} names {len(ids)} scenes, not one")
+            scene_id = ids[0]
+        else:
+            scene_id = self._scene_ids[int(self.np_random.integers(len(self._scene_ids)))]
+        episode_seed = int(self.np_random.integers(0, 2**31 - 1))
+        self._episode_seed = episode_seed
+        self.scene.load(scene_id)
+        frame = self.scene.reset(episode_seed)
+        self.stack.reset()
+        if self.detector is not None:
+            self.detector.reset(derive(episode_seed, "detector"))
+        if self.vlm is not None:
+            self.vlm.reset(derive(episode_seed, "vlm"))
+        self.last_frame = frame
+        self.t = 0
+        self._previous = None
+        info = {"scene_id": scene_id, "pose": (frame.pose.x, frame.pose.y, frame.pose.yaw),
+                "episode_seed": episode_seed, "renderer": self.renderer}
+        return self._obs(frame), info
+
+    def _to_action(self, action: Any) -> Action:
+        if isinstance(self.action_space, spaces.Discrete):
+            try:
+                a = int(np.asarray(action).item())
+            except (TypeError, ValueError):
+                raise SemxError(f"action: expected an integer in 0..3, got {action!r}") from None
+            if not 0 <= a < 4:
+                raise SemxError(f"action: expected an integer in 0..3, got {a}")
+            return Action(a)
+        arr = np.asarray(action, dtype=np.float32).reshape(-1)
+        if arr.shape != (4,) or not np.all(np.isfinite(arr)):
+            raise SemxError(f"action: expected 4 finite values, got shape {arr.shape}")
+        return Action(int(np.argmax(arr)))
+
+    def step(self, action: Any):
+        if self.last_frame is None:
+            raise SemxError("env: call reset() before step()")
+        a = self._to_action(action)
+        if a == Action.QUERY:
+            frame = dataclasses.replace(self.last_frame, collided=False)
+        else:
+            frame = self.scene.step(a)
+        self.t += 1
+        info: dict[str, Any] = {"action": int(a), "action_name": a.label, "collided": bool(frame.collided)}
+
+        detections: list[Detection] | None = None
+        detector_called = False
+        wants_dets = "detections" in self.stack.requires
+        run_for_layer = wants_dets and (self.detector_runs == "every_step" or a == Action.QUERY)
+        run_for_query = a == Action.QUERY and self.query_target == "detector"
+        if run_for_layer or run_for_query:
+            detections = list(self._ensure_detector().detect(frame))
+            detector_called = run_for_query
+            info["detections"] = detections
+        vlm: VlmResult | None = None
+        if a == Action.QUERY and self.needs_vlm:
+            from semx.protocols import VlmRequest
+
+            vlm = self._ensure_vlm().query(VlmRequest(image=frame.rgb, prompt=self._prompt_text(), frame=frame))
+            info["vlm"] = vlm
+        info["detector_called"] = detector_called
+        info["detector_ran"] = detections is not None
+        info["vlm_queried"] = vlm is not None
+
+        ctx = StepContext(frame=frame, action=a, t=self.t, detections=detections, vlm=vlm,
+                          previous_action=self._previous)
+        reward, terms, metrics = self.stack.score(ctx)
+        info["reward_terms"] = terms
+        info["reward_metrics"] = metrics
+        info["pose"] = (frame.pose.x, frame.pose.y, frame.pose.yaw)
+        info["scene_id"] = frame.scene_id
+        self.last_frame = frame
+        self._previous = a
+        terminated = bool(self.terminate_on_collision and frame.collided)
+        truncated = bool(self.t >= self.max_steps and not terminated)
+        return self._obs(frame), float(reward), terminated, truncated, info
+
+    def _obs(self, frame: Frame) -> np.ndarray:
+        return depth_state(frame.depth, self.state_size, self.depth_max_m)
+
+    def render(self):
+        if self.last_frame is None:
+            return None
+        return self.last_frame.rgb
+
+    def close(self) -> None:
+        for part in (self.vlm, self.detector, getattr(self, "scene", None)):
+            close = getattr(part, "close", None)
+            if callable(close):
+                close()
+        self.vlm = None
+        self.detector = None
+        super().close()
+
+
+def make(spec: RunSpec | Mapping[str, Any] | None = None, **kwargs: Any) -> ExploreEnv:
+    """Entry point of ``semx/Explore-v0``: ``gymnasium.make("semx/Explore-v0", spec=...)``."""
+    return ExploreEnv(spec, **kwargs)
+
+
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point="semx.env:make")

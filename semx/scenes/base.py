@@ -1,0 +1,222 @@
+"""What the built-in scene plugins share: catalogue lookup, the agent, motion, the top-down map.
+
+A subclass names its catalogue (:meth:`BulletScene.scene_sets`) and turns a scene id into a
+:class:`~semx.scenes.layout.RoomLayout` (:meth:`BulletScene.make_layout`); this class builds it
+once per :meth:`load` in a :class:`~semx.scenes.world.BulletWorld` and moves the agent inside it.
+
+Host facts arrive through :class:`~semx.protocols.PluginContext`: ``ctx.camera`` (resolution,
+field of view, camera height) and ``ctx.extras`` keys ``step_size_m``, ``rotation_deg``,
+``renderer`` and ``domain_randomization`` (a mapping with the fields of
+:class:`semx.spec.DomainRandomizationSpec`). ExploreEnv passes them from the run spec.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import math
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from semx.errors import SceneNotFoundError, SemxError, did_you_mean
+from semx.protocols import Action, CameraIntrinsics, Frame, PluginContext, Pose, TopDownMap
+from semx.scenes.layout import GRID_RES, RoomLayout, blocked, path_blocked
+
+DEFAULT_CAMERA = CameraIntrinsics(width=640, height=480, fov_deg=90.0, height_m=1.5)
+
+
+def resolve_selector(selector: str | Sequence[str], sets: Mapping[str, Sequence[str]]) -> list[str]:
+    """Scene ids for set names, ids, globs or comma-separated lists of those (order kept)."""
+    items: list[str] = []
+    for part in [selector] if isinstance(selector, str) else list(selector):
+        if not isinstance(part, str):
+            raise SceneNotFoundError(f"scene selector items must be strings, not {type(part).__name__}")
+        items += [s.strip() for s in part.split(",") if s.strip()]
+    if not items:
+        raise SceneNotFoundError("empty scene selector; give a set name, an id or a glob")
+    every = list(sets["all"])
+    known = set(every)
+    out: list[str] = []
+    for item in items:
+        if item in sets:
+            found = list(sets[item])
+        elif item in known:
+            found = [item]
+        elif any(ch in item for ch in "*?["):
+            found = [s for s in every if fnmatch.fnmatchcase(s, item)]
+            if not found:
+                raise SceneNotFoundError(f"scene glob {item!r} matches no scene; sets: {', '.join(sets)}")
+        else:
+            raise SceneNotFoundError(
+                f"unknown scene {item!r}{did_you_mean(item, [*sets, *every])}; "
+                f"sets: {', '.join(sets)}; ids look like {every[0]!r}"
+            )
+        out += [s for s in found if s not in out]
+    return out
+
+
+class BulletScene:
+    """Base of the built-in pybullet scenes (see the module docstring)."""
+
+    renderer: str
+
+    def __init__(self, params: Any, ctx: PluginContext):
+        from semx.scenes.world import BulletWorld
+
+        self.params = params
+        self.ctx = ctx
+        extras = dict(ctx.extras or {})
+        self.camera = ctx.camera or DEFAULT_CAMERA
+        self.step_size = float(extras.get("step_size_m", 0.25))
+        self.rotation = math.radians(float(extras.get("rotation_deg", 30.0)))
+        self.radius = float(params.agent_radius_m)
+        dr = extras.get("domain_randomization") or {}
+        if hasattr(dr, "model_dump"):
+            dr = dr.model_dump()
+        self.dr: dict[str, Any] = dict(dr)
+        wanted = params.renderer or extras.get("renderer", "auto")
+        if wanted not in ("auto", "tiny", "egl"):
+            raise SemxError(f"env.renderer: must be auto, tiny or egl, not {wanted!r}")
+        self.world = BulletWorld(self.camera, wanted)
+        self.renderer = self.world.renderer
+        self.scene_id: str | None = None
+        self.layout: RoomLayout | None = None
+        self.base_layout: RoomLayout | None = None
+        self.pose = Pose(0.0, 0.0, 0.0)
+        self._boxes = np.zeros((0, 4))
+        self._reach: np.ndarray | None = None  # fine grid of reachable body centres
+        self._reach_cells: np.ndarray | None = None
+
+    # subclasses ----------------------------------------------------------------------------
+
+    def scene_sets(self) -> Mapping[str, Sequence[str]]:
+        raise NotImplementedError
+
+    def make_layout(self, scene_id: str) -> RoomLayout:
+        raise NotImplementedError
+
+    def object_classes(self) -> list[str]:
+        raise NotImplementedError
+
+    def paintings(self) -> list[str] | None:
+        return None
+
+    def randomize(self, layout: RoomLayout, rng: np.random.Generator) -> RoomLayout:
+        """Domain randomisation of one episode; the base class randomises nothing."""
+        return layout
+
+    # the Scene protocol ----------------------------------------------------------------------
+
+    def resolve(self, selector: str | Sequence[str]) -> list[str]:
+        return resolve_selector(selector, self.scene_sets())
+
+    def load(self, scene_id: str) -> None:
+        if scene_id == self.scene_id:
+            return
+        if scene_id not in set(self.scene_sets()["all"]):
+            self.resolve(scene_id)  # raises with a did-you-mean hint
+        layout = self.make_layout(scene_id)
+        self.world.build(layout, self.paintings())
+        self.scene_id = scene_id
+        self.base_layout = layout
+        self._set_layout(layout)
+
+    def _set_layout(self, layout: RoomLayout) -> None:
+        self.layout = layout
+        self._boxes = layout.obstacle_boxes()
+        free = layout.free_mask(GRID_RES, self.radius + 0.01, self._boxes)
+        self._reach = largest_component(free)
+        self._reach_cells = np.argwhere(self._reach)
+        if len(self._reach_cells) == 0:
+            raise SemxError(f"scene {layout.scene_id!r} has no free floor for the agent")
+
+    def reset(self, seed: int) -> Frame:
+        if self.scene_id is None:
+            raise SemxError("scene: load(scene_id) must be called before reset()")
+        rng = np.random.default_rng(seed)
+        if any(bool(v) for v in self.dr.values()):
+            layout = self.randomize(self.base_layout, rng)
+            if layout is not self.layout:
+                self._set_layout(layout)
+        self.pose = self._sample_pose(rng)
+        return self.world.frame(self.pose, False, self.scene_id)
+
+    def _sample_pose(self, rng: np.random.Generator) -> Pose:
+        cells = self._reach_cells
+        for _ in range(200):
+            r, c = cells[rng.integers(len(cells))]
+            x = (c + rng.random()) * GRID_RES
+            y = (r + rng.random()) * GRID_RES
+            if not blocked(self._boxes, x, y, self.radius):
+                return Pose(float(x), float(y), float(rng.uniform(-math.pi, math.pi)))
+        r, c = cells[0]
+        return Pose((c + 0.5) * GRID_RES, (r + 0.5) * GRID_RES, 0.0)
+
+    def step(self, action: Action) -> Frame:
+        if self.scene_id is None:
+            raise SemxError("scene: load(scene_id) and reset() must come before step()")
+        action = Action(int(action))
+        pose = self.pose
+        collided = False
+        if action == Action.ROTATE_LEFT:
+            pose = Pose(pose.x, pose.y, _wrap(pose.yaw + self.rotation))
+        elif action == Action.ROTATE_RIGHT:
+            pose = Pose(pose.x, pose.y, _wrap(pose.yaw - self.rotation))
+        elif action == Action.MOVE_FORWARD:
+            fx, fy = pose.forward()
+            nx, ny = pose.x + fx * self.step_size, pose.y + fy * self.step_size
+            if path_blocked(self._boxes, pose.x, pose.y, nx, ny, self.radius):
+                collided = True
+            else:
+                pose = Pose(nx, ny, pose.yaw)
+        else:
+            raise SemxError("scene.step: the QUERY action does not move the agent; the env handles it")
+        self.pose = pose
+        return self.world.frame(pose, collided, self.scene_id)
+
+    def set_pose(self, pose: Pose) -> Frame:
+        """Put the agent at ``pose`` (for tests and tools); raises when the body would collide."""
+        if blocked(self._boxes, pose.x, pose.y, self.radius):
+            raise SemxError(f"scene.set_pose: ({pose.x:.2f}, {pose.y:.2f}) is not free for the agent")
+        self.pose = pose
+        return self.world.frame(pose, False, self.scene_id or "")
+
+    def render_pose(self, pose: Pose) -> Frame:
+        """The view from ``pose`` without moving the agent."""
+        return self.world.frame(pose, False, self.scene_id or "")
+
+    def top_down(self, cell_size: float | None = None) -> TopDownMap:
+        if self.layout is None:
+            raise SemxError("scene: load(scene_id) must be called before top_down()")
+        res = float(cell_size or self.params.top_down_cell_m)
+        layout = self.layout
+        free = layout.free_mask(res, self.radius, self._boxes)
+        rows, cols = free.shape
+        ys = ((np.arange(rows) + 0.5) * res / GRID_RES).astype(int)
+        xs = ((np.arange(cols) + 0.5) * res / GRID_RES).astype(int)
+        fine = self._reach
+        ys = np.clip(ys, 0, fine.shape[0] - 1)
+        xs = np.clip(xs, 0, fine.shape[1] - 1)
+        reachable = free & fine[np.ix_(ys, xs)]
+        objects = [(o.instance_id, o.label, float(o.x), float(o.y)) for o in layout.objects]
+        return TopDownMap(occupancy=~free, reachable=reachable, origin=(0.0, 0.0), cell_size=res,
+                          objects=objects, outline=list(layout.outline))
+
+    def close(self) -> None:
+        self.world.close()
+
+
+def largest_component(mask: np.ndarray) -> np.ndarray:
+    """The largest 4-connected component of a boolean grid."""
+    import cv2
+
+    if not mask.any():
+        return mask.copy()
+    n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=4)
+    sizes = np.bincount(labels.ravel(), minlength=n)
+    sizes[0] = 0
+    return labels == int(np.argmax(sizes))
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi

@@ -1,0 +1,248 @@
+"""A :class:`~semx.scenes.layout.RoomLayout` built in one pybullet client, and its camera.
+
+One :class:`BulletWorld` owns one ``DIRECT`` client for its whole life. Switching rooms calls
+``resetSimulation`` on that client and rebuilds; textures are cached by path per client and
+reloaded only after a reset, so thousands of episodes in one process neither add clients nor
+grow memory (see ``benchmarks/env_step.py``).
+
+Rendering is one ``getCameraImage`` call per frame; everything else is vectorised NumPy on the
+buffers it returns (no per-pixel Python).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from semx.protocols import CameraIntrinsics, Frame, Pose, VisibleObject
+from semx.scenes import assets, rendering
+from semx.scenes.layout import Placed, RoomLayout
+from semx.scenes.models import Part, parts
+
+WALL_TILE_M = 1.2  # one texture repeat per this many metres on walls
+FLOOR_TILE_M = 1.0
+CEILING_TILE_M = 1.2
+
+
+class BulletWorld:
+    """The pybullet side of a scene plugin: build a layout, render a pose."""
+
+    def __init__(self, camera: CameraIntrinsics, renderer: str = "auto"):
+        import pybullet as p
+
+        self.p = p
+        self.camera = camera
+        self.client = p.connect(p.DIRECT)
+        self.renderer, self._plugin = rendering.choose(self.client, renderer)
+        self._renderer_flag = p.ER_BULLET_HARDWARE_OPENGL if self.renderer == "egl" else p.ER_TINY_RENDERER
+        self._proj = p.computeProjectionMatrixFOV(
+            camera.fov_deg, camera.width / camera.height, camera.near, camera.far, physicsClientId=self.client
+        )
+        self._textures: dict[str, int] = {}
+        self.layout: RoomLayout | None = None
+        self.bodies: dict[int, int] = {}  # instance id → body uid
+        self.structure: dict[str, int] = {}  # floor / walls / ceiling → body uid
+        self._lut = np.full(1, -1, dtype=np.int32)
+        self.light_direction = (0.4, 0.3, 1.0)
+        h, w = camera.height, camera.width
+        self._rows = np.broadcast_to(np.arange(h, dtype=np.intp)[:, None], (h, w))
+        self._cols = np.broadcast_to(np.arange(w, dtype=np.intp)[None, :], (h, w))
+
+    # building --------------------------------------------------------------------------------
+
+    def texture(self, path_or_name: str) -> int:
+        path = path_or_name if "/" in path_or_name else assets.texture_path(path_or_name)
+        tex = self._textures.get(path)
+        if tex is None:
+            tex = self.p.loadTexture(path, physicsClientId=self.client)
+            self._textures[path] = tex
+        return tex
+
+    def build(self, layout: RoomLayout, paintings: list[str] | None = None) -> None:
+        """Clear the client and build ``layout`` (the one expensive call of a scene switch)."""
+        p, c = self.p, self.client
+        p.resetSimulation(physicsClientId=c)
+        self._textures.clear()
+        if self._plugin >= 0:  # resetSimulation keeps plugins; nothing to reload
+            pass
+        self.layout = layout
+        self.light_direction = layout.light_direction
+        self.structure = {
+            "floor": self._surface(layout, layout.floor_texture, 0.0, up=True, tile=FLOOR_TILE_M),
+            "ceiling": self._surface(layout, layout.ceiling_texture, layout.wall_height, up=False, tile=CEILING_TILE_M),
+            "walls": self._walls(layout),
+        }
+        self.bodies = {}
+        for o in layout.objects:
+            painting = None
+            if o.label == "painting" and paintings:
+                painting = paintings[o.variant % len(paintings)]
+            self.bodies[o.instance_id] = self._object(o, painting)
+        top = max([*self.bodies.values(), *self.structure.values()]) + 2
+        self._lut = np.full(top + 1, -1, dtype=np.int32)
+        for iid, uid in self.bodies.items():
+            self._lut[uid + 1] = iid
+
+    def _mesh_body(self, verts, idx, uvs, normals, texture: str) -> int:
+        p, c = self.p, self.client
+        vis = p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx, uvs=uvs, normals=normals,
+                                  rgbaColor=[1, 1, 1, 1], physicsClientId=c)
+        uid = p.createMultiBody(0, -1, vis, [0, 0, 0], physicsClientId=c)
+        p.changeVisualShape(uid, -1, textureUniqueId=self.texture(texture), physicsClientId=c)
+        return uid
+
+    def _surface(self, layout: RoomLayout, texture: str, z: float, up: bool, tile: float) -> int:
+        verts, idx, uvs, normals = [], [], [], []
+        for x0, y0, x1, y1 in layout.rects:
+            b = len(verts)
+            verts += [[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]]
+            uvs += [[x0 / tile, y0 / tile], [x1 / tile, y0 / tile], [x1 / tile, y1 / tile], [x0 / tile, y1 / tile]]
+            normals += [[0, 0, 1 if up else -1]] * 4
+            idx += [b, b + 1, b + 2, b, b + 2, b + 3] if up else [b, b + 2, b + 1, b, b + 3, b + 2]
+        return self._mesh_body(verts, idx, uvs, normals, texture)
+
+    def _walls(self, layout: RoomLayout) -> int:
+        verts, idx, uvs, normals = [], [], [], []
+        h = layout.wall_height
+        run = 0.0
+        for (x0, y0), (x1, y1), (nx, ny) in layout.walls():
+            length = math.hypot(x1 - x0, y1 - y0)
+            b = len(verts)
+            verts += [[x0, y0, 0], [x1, y1, 0], [x1, y1, h], [x0, y0, h]]
+            u0, u1 = run / WALL_TILE_M, (run + length) / WALL_TILE_M
+            uvs += [[u0, 0], [u1, 0], [u1, h / WALL_TILE_M], [u0, h / WALL_TILE_M]]
+            normals += [[nx, ny, 0]] * 4
+            idx += [b, b + 2, b + 1, b, b + 3, b + 2]
+            run += length
+        return self._mesh_body(verts, idx, uvs, normals, layout.wall_texture)
+
+    def _visual(self, part: Part) -> int:
+        p, c = self.p, self.client
+        rgba = [*part.color, 1.0]
+        if part.shape == "box":
+            return p.createVisualShape(p.GEOM_BOX, halfExtents=[d / 2 for d in part.dims], rgbaColor=rgba, physicsClientId=c)
+        if part.shape == "cyl":
+            return p.createVisualShape(p.GEOM_CYLINDER, radius=part.dims[0], length=part.dims[2], rgbaColor=rgba, physicsClientId=c)
+        if part.shape == "sphere":
+            return p.createVisualShape(p.GEOM_SPHERE, radius=part.dims[0], rgbaColor=rgba, physicsClientId=c)
+        return p.createVisualShape(p.GEOM_MESH, fileName=part.mesh, meshScale=list(part.mesh_scale),
+                                   visualFrameOrientation=list(part.mesh_orn), rgbaColor=rgba, physicsClientId=c)
+
+    def _object(self, o: Placed, painting: str | None) -> int:
+        p, c = self.p, self.client
+        plist = parts(o, painting)
+        vis = [self._visual(part) for part in plist]
+        n = len(plist)
+        orn = p.getQuaternionFromEuler([0, 0, o.yaw])
+        uid = p.createMultiBody(
+            baseMass=0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=-1,
+            basePosition=[o.x, o.y, o.z], baseOrientation=orn,
+            linkMasses=[0] * n, linkCollisionShapeIndices=[-1] * n, linkVisualShapeIndices=vis,
+            linkPositions=[list(part.pos) for part in plist], linkOrientations=[[0, 0, 0, 1]] * n,
+            linkInertialFramePositions=[[0, 0, 0]] * n, linkInertialFrameOrientations=[[0, 0, 0, 1]] * n,
+            linkParentIndices=[0] * n, linkJointTypes=[p.JOINT_FIXED] * n, linkJointAxis=[[0, 0, 1]] * n,
+            physicsClientId=c,
+        )
+        for i, part in enumerate(plist):
+            if part.texture:
+                p.changeVisualShape(uid, i, textureUniqueId=self.texture(part.texture), physicsClientId=c)
+        return uid
+
+    # changing what is built ----------------------------------------------------------------
+
+    def move_object(self, o: Placed) -> None:
+        uid = self.bodies[o.instance_id]
+        orn = self.p.getQuaternionFromEuler([0, 0, o.yaw])
+        self.p.resetBasePositionAndOrientation(uid, [o.x, o.y, o.z], orn, physicsClientId=self.client)
+
+    def set_texture(self, which: str, texture: str) -> None:
+        self.p.changeVisualShape(self.structure[which], -1, textureUniqueId=self.texture(texture),
+                                 physicsClientId=self.client)
+
+    def set_color(self, o: Placed, scale: tuple[float, float, float]) -> None:
+        """Tint every untextured part of ``o`` by ``scale`` (per channel) relative to its colour."""
+        uid = self.bodies[o.instance_id]
+        for i, part in enumerate(parts(o)):
+            if part.texture is None:
+                col = [min(1.0, v * s) for v, s in zip(part.color, scale)]
+                self.p.changeVisualShape(uid, i, rgbaColor=[*col, 1.0], physicsClientId=self.client)
+
+    # rendering -------------------------------------------------------------------------------
+
+    def view_matrix(self, pose: Pose, height: float | None = None):
+        h = self.camera.height_m if height is None else height
+        fx, fy = math.cos(pose.yaw), math.sin(pose.yaw)
+        return self.p.computeViewMatrix([pose.x, pose.y, h], [pose.x + fx, pose.y + fy, h], [0, 0, 1],
+                                        physicsClientId=self.client)
+
+    def render_raw(self, view, proj=None, width: int | None = None, height: int | None = None):
+        """One ``getCameraImage`` call: ``(rgba, depth buffer, seg)``."""
+        w = width or self.camera.width
+        h = height or self.camera.height
+        out = self.p.getCameraImage(
+            w, h, view, proj or self._proj, renderer=self._renderer_flag, shadow=0,
+            lightDirection=list(self.light_direction), lightAmbientCoeff=0.55, lightDiffuseCoeff=0.55,
+            lightSpecularCoeff=0.02, physicsClientId=self.client,
+        )
+        return out[2], out[3], out[4]
+
+    def frame(self, pose: Pose, collided: bool, scene_id: str) -> Frame:
+        rgba, zbuf, seg = self.render_raw(self.view_matrix(pose))
+        cam = self.camera
+        h, w = cam.height, cam.width
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
+        zbuf = np.asarray(zbuf, dtype=np.float32).reshape(h, w)
+        near, far = np.float32(cam.near), np.float32(cam.far)
+        depth = (far * near) / (far - (far - near) * zbuf)  # GL depth buffer → metres along the axis
+        seg_arr = np.asarray(seg, dtype=np.int32).reshape(h, w)
+        inst = self._lut[np.clip(seg_arr, -1, len(self._lut) - 2) + 1]
+        return Frame(rgb=rgb, depth=depth, seg=inst, pose=pose, collided=collided,
+                     objects=self.visible_objects(inst, depth), scene_id=scene_id, camera=cam)
+
+    def visible_objects(self, inst: np.ndarray, depth: np.ndarray) -> list[VisibleObject]:
+        """Ground truth of the instances in ``inst``, vectorised over the whole frame."""
+        layout = self.layout
+        if layout is None or not layout.objects:
+            return []
+        n = len(self._lut)  # instance ids < number of objects < len(lut)
+        flat = inst.ravel() + 1
+        counts = np.bincount(flat, minlength=n + 1)
+        ids = np.nonzero(counts[1:])[0]
+        if ids.size == 0:
+            return []
+        h, w = inst.shape
+        rows = np.zeros((n + 1, h), dtype=bool)
+        cols = np.zeros((n + 1, w), dtype=bool)
+        rows[flat, self._rows.ravel()] = True
+        cols[flat, self._cols.ravel()] = True
+        # median depth on a stride-2 subsample (a quarter of the work); exact for small objects
+        sub_i = inst[::2, ::2]
+        sub_d = depth[::2, ::2]
+        labels = {o.instance_id: o.label for o in layout.objects}
+        out = []
+        for iid in ids.tolist():
+            r = np.flatnonzero(rows[iid + 1])
+            cidx = np.flatnonzero(cols[iid + 1])
+            y0, y1, x0, x1 = int(r[0]), int(r[-1]) + 1, int(cidx[0]), int(cidx[-1]) + 1
+            d = sub_d[sub_i == iid]
+            if d.size < 8:
+                d = depth[inst == iid]
+            dist = float(np.median(d))
+            pixels = int(counts[iid + 1])
+            out.append(VisibleObject(
+                instance_id=iid, label=labels.get(iid, "unknown"), pixels=pixels, distance=dist,
+                bbox=(x0, y0, x1, y1), total_pixels=pixels,
+                truncated=x0 == 0 or y0 == 0 or x1 == w or y1 == h,
+            ))
+        return out
+
+    def close(self) -> None:
+        if self.client is not None and self.client >= 0:
+            try:
+                if self._plugin >= 0:
+                    self.p.unloadPlugin(self._plugin, physicsClientId=self.client)
+                self.p.disconnect(self.client)
+            except Exception:  # noqa: BLE001 - already disconnected
+                pass
+            self.client = -1

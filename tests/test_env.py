@@ -1,0 +1,168 @@
+"""ExploreEnv on the real test-boxes scene in pybullet: API checkers, determinism, collisions."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import semx.env  # noqa: F401  (registers semx/Explore-v0)
+from semx.env import ENV_ID, ExploreEnv, depth_state
+from semx.errors import SceneNotFoundError, SemxError
+from semx.protocols import Action, Pose
+
+
+def one_hot(a: int) -> np.ndarray:
+    v = np.full(4, -1.0, dtype=np.float32)
+    v[a] = 1.0
+    return v
+
+
+def test_gymnasium_check_env(tiny_spec_dict):
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(ENV_ID, spec=tiny_spec_dict)
+    check_env(env.unwrapped, skip_render_check=False)
+    env.close()
+
+
+def test_stable_baselines3_check_env(tiny_spec):
+    from stable_baselines3.common.env_checker import check_env
+
+    env = gym.make(ENV_ID, spec=tiny_spec)
+    check_env(env.unwrapped, warn=True)
+    env.close()
+
+
+def test_discrete_action_space_passes_checkers(tiny_spec_dict):
+    from gymnasium.utils.env_checker import check_env
+
+    tiny_spec_dict["env"]["action_space"] = "discrete"
+    env = ExploreEnv(tiny_spec_dict)
+    assert env.action_space == gym.spaces.Discrete(4)
+    check_env(env)
+    env.close()
+
+
+def _rollout(env: ExploreEnv, seed: int, n: int = 15):
+    rng = np.random.default_rng(123)
+    obs, info = env.reset(seed=seed)
+    out = [(obs.copy(), 0.0, info["pose"])]
+    for _ in range(n):
+        obs, r, term, trunc, info = env.step(one_hot(int(rng.integers(4))))
+        out.append((obs.copy(), r, info["pose"]))
+        if term or trunc:
+            break
+    return out
+
+
+def test_same_seed_same_episode_different_seed_different_start(tiny_spec):
+    a, b = ExploreEnv(tiny_spec), ExploreEnv(tiny_spec)
+    ra, rb = _rollout(a, 5), _rollout(b, 5)
+    assert len(ra) == len(rb)
+    for (oa, ra_, pa), (ob, rb_, pb) in zip(ra, rb):
+        np.testing.assert_array_equal(oa, ob)
+        assert ra_ == rb_ and pa == pb
+    rc = _rollout(a, 6)
+    assert rc[0][2] != ra[0][2]
+    a.close()
+    b.close()
+
+
+def test_observation_is_the_depth_state_vector(tiny_spec):
+    env = ExploreEnv(tiny_spec)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (16,) and obs.dtype == np.float32
+    np.testing.assert_array_equal(obs, depth_state(env.last_frame.depth, 16, env.depth_max_m))
+    assert 0.0 < obs.min() and obs.max() <= 1.0
+    env.close()
+
+
+def test_depth_state_takes_column_bin_minima_of_the_central_band():
+    depth = np.full((8, 8), 4.0, dtype=np.float32)
+    depth[0, :] = 0.1  # outside the band: ignored
+    depth[3, 5] = 1.0  # inside the band, column bin 2 of 4
+    vec = depth_state(depth, 4, depth_max=8.0)
+    np.testing.assert_allclose(vec, [0.5, 0.5, 0.125, 0.5])
+
+
+def test_walking_into_a_wall_collides_and_keeps_the_pose(tiny_spec):
+    env = ExploreEnv(tiny_spec)
+    env.reset(seed=0)
+    env.scene.load("boxes-01")
+    # stand in the free centre looking along +y, then walk until blocked
+    scene = env.scene
+    start = Pose(2.0, 2.0, math.pi / 2)
+    scene.set_pose(start)
+    poses, collided, rewards = [], [], []
+    for _ in range(12):
+        _, r, term, trunc, info = env.step(one_hot(Action.MOVE_FORWARD))
+        poses.append(info["pose"])
+        collided.append(info["collided"])
+        rewards.append(r)
+    first = collided.index(True)
+    assert first >= 1  # it moved before it hit something
+    assert poses[first] == poses[first - 1]
+    assert all(p == poses[first] for p in poses[first:])  # pressing on stays put
+    assert math.hypot(poses[first][0] - 2.0, poses[first][1] - 2.0) > 0.2
+    assert rewards[first] == tiny_spec.reward.collision_penalty
+    env.close()
+
+
+def test_query_neither_moves_nor_renders(tiny_spec):
+    env = ExploreEnv(tiny_spec)
+    env.reset(seed=3)
+    before = env.last_frame
+    calls = []
+    original = env.scene.world.render_raw
+    env.scene.world.render_raw = lambda *a, **k: calls.append(1) or original(*a, **k)
+    obs, r, term, trunc, info = env.step(one_hot(Action.QUERY))
+    assert calls == []
+    assert info["action"] == 3 and info["action_name"] == "VLM-Query"
+    assert info["collided"] is False and info["vlm_queried"] is False
+    assert info["pose"] == (before.pose.x, before.pose.y, before.pose.yaw)
+    assert env.last_frame.rgb is before.rgb
+    env.step(one_hot(Action.ROTATE_LEFT))
+    assert calls == [1]
+    env.close()
+
+
+def test_truncates_at_max_steps_and_set_phase_changes_it(tiny_spec):
+    env = ExploreEnv(tiny_spec)
+    env.reset(seed=0)
+    env.set_phase({}, scenes="boxes-03", max_steps=3)
+    _, info = env.reset(seed=0)
+    assert info["scene_id"] == "boxes-03"
+    flags = [env.step(one_hot(0))[3] for _ in range(3)]
+    assert flags == [False, False, True]
+    with pytest.raises(SemxError, match="weights"):
+        env.set_phase({"nope": 1.0})
+    env.close()
+
+
+def test_reset_chooses_scene_by_option_and_rejects_unknown_ids(tiny_spec):
+    env = ExploreEnv(tiny_spec)
+    _, info = env.reset(seed=0, options={"scene_id": "boxes-04"})
+    assert info["scene_id"] == "boxes-04" and env.scene.scene_id == "boxes-04"
+    with pytest.raises(SceneNotFoundError, match="did you mean 'boxes-04'"):
+        env.reset(seed=0, options={"scene_id": "boxes-4"})
+    env.close()
+
+
+def test_bad_action_is_a_one_line_error(tiny_spec):
+    env = ExploreEnv(tiny_spec)
+    env.reset(seed=0)
+    with pytest.raises(SemxError, match="^action: expected 4 finite values"):
+        env.step(np.zeros(3, dtype=np.float32))
+    env.close()
+
+
+def test_render_returns_the_rgb_frame(tiny_spec):
+    env = ExploreEnv(tiny_spec)
+    env.reset(seed=0)
+    img = env.render()
+    assert img.shape == (48, 64, 3) and img.dtype == np.uint8 and img.std() > 5
+    assert env.renderer == "tiny"
+    env.close()
