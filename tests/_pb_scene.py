@@ -15,9 +15,10 @@ class PbScene:
     def __init__(self, floor: bool = True):
         self.cid = p.connect(p.DIRECT)
         self.labels: dict[int, str] = {}
+        self.floor = -1
         if floor:
             p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self.cid)
-            p.loadURDF("plane.urdf", physicsClientId=self.cid)  # checkered: plenty of corners
+            self.floor = p.loadURDF("plane.urdf", physicsClientId=self.cid)  # checkered: plenty of corners
 
     def add_box(self, label, pos, half, rgba=(0.8, 0.2, 0.2, 1.0)):
         vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=self.cid)
@@ -62,7 +63,7 @@ class PbScene:
     def _alone_pixels(self, body, pose, cam) -> int:
         n_bodies = p.getNumBodies(physicsClientId=self.cid)
         others = [p.getBodyUniqueId(i, physicsClientId=self.cid) for i in range(n_bodies)]
-        others = [b for b in others if b != body and b in self.labels or (b != body and b not in self.labels and b != 0)]
+        others = [b for b in others if b not in (body, self.floor)]
         saved = {b: p.getBasePositionAndOrientation(b, physicsClientId=self.cid) for b in others}
         for i, b in enumerate(others):
             p.resetBasePositionAndOrientation(b, (1000.0 + 10 * i, 1000.0, 0), (0, 0, 0, 1), physicsClientId=self.cid)
