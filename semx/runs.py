@@ -110,14 +110,20 @@ class RunFolder:
         return spec.name or f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}"
 
     @classmethod
-    def create(cls, spec: RunSpec, name: str, output_dir: str | Path | None = None) -> "RunFolder":
-        """Make ``<output_dir>/<name>/`` and write the resolved spec; refuse an existing run."""
+    def new(cls, spec: RunSpec, name: str, output_dir: str | Path | None = None) -> "RunFolder":
+        """The folder a new run would get; refuses a bad name or an existing run. Writes nothing."""
         if not re.fullmatch(r"[A-Za-z0-9_.\-]+", name):
             raise RunError(f"--name {name!r}: use letters, digits, '.', '_' or '-' only")
         run = cls(Path(output_dir or spec.output_dir) / name)
         if run.path.exists() and any(run.path.iterdir()):
             raise RunError(f"{run.path}: a run folder already exists; continue it with "
                            f"`semx train --resume {run.path}` or pick another --name")
+        return run
+
+    @classmethod
+    def create(cls, spec: RunSpec, name: str, output_dir: str | Path | None = None) -> "RunFolder":
+        """Make ``<output_dir>/<name>/`` and write the resolved spec; refuse an existing run."""
+        run = cls.new(spec, name, output_dir)
         run.checkpoints.mkdir(parents=True, exist_ok=True)
         clean = RunSpec.model_validate(strip_secrets(spec.model_dump(mode="json")))
         dump_spec(clean, run.spec_path)

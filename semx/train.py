@@ -259,23 +259,24 @@ def set_rng_states(state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
 
 
-def default_env_factory(spec: Any) -> Any:
+def default_env_factory(spec: Any, run_dir: str | None = None) -> Any:
     from semx.env import ExploreEnv
 
-    return ExploreEnv(spec)
+    return ExploreEnv(spec, run_dir=run_dir)
 
 
 class Trainer:
     """Runs a spec's curriculum. Build it, optionally :meth:`load_state_dict`, then :meth:`run`."""
 
-    def __init__(self, spec: Any, callbacks: Iterable[Callback] = (), env_factory: Callable[[Any], Any] | None = None):
+    def __init__(self, spec: Any, callbacks: Iterable[Callback] = (), env_factory: Callable[..., Any] | None = None,
+                 run_dir: str | None = None):
         self.spec = spec
         self.callbacks = list(callbacks)
         a = spec.agent
         if a.torch_threads:
             torch.set_num_threads(a.torch_threads)
         seed_everything(spec.seed)
-        self.env = (env_factory or default_env_factory)(spec)
+        self.env = env_factory(spec) if env_factory is not None else default_env_factory(spec, run_dir)
         base = getattr(self.env, "unwrapped", self.env)
         names = getattr(base, "reward_names", None)
         # a plain gymnasium env has one reward term, its reward, and no phase weights to apply
