@@ -38,7 +38,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from semx.mapping import column_rays, seen_floor_points
-from semx.protocols import Action, CameraIntrinsics, Detection, Frame, TopDownMap, VlmResult
+from semx.protocols import Action, CameraIntrinsics, Detection, Frame, Pose, TopDownMap, VlmResult
 
 # ---------------------------------------------------------------------------------------------
 # One episode
@@ -60,6 +60,7 @@ class EpisodeRecord:
     tcs: float = 0.0
     mc: float = 0.0
     tdc: int = 0
+    detector_frames: int = 0  # steps whose detections were counted (0: TDO not measured)
     unique_instances: int = 0
     unique_classes: int = 0
     coverage: float = 0.0
@@ -138,7 +139,8 @@ class CoverageGrid:
 class EpisodeMeter:
     """Accumulates one episode's measures from the reset frame and each step's ``info``.
 
-    ``info`` keys read (all optional): ``collided``, ``pose``, ``detector_called``,
+    ``info`` keys read (all optional): ``collided``, ``pose`` (a Pose or ``(x, y, yaw)``),
+    ``detector_called``,
     ``detections`` (list of :class:`~semx.protocols.Detection`), ``vlm_queried``, ``vlm``
     (:class:`~semx.protocols.VlmResult`).
     """
@@ -173,12 +175,16 @@ class EpisodeMeter:
         r = self.record
         r.steps += 1
         pose = info.get("pose") or frame.pose
-        r.trace.append((float(pose.x), float(pose.y), float(pose.yaw)))
+        if isinstance(pose, Pose):
+            pose = (pose.x, pose.y, pose.yaw)
+        r.trace.append((float(pose[0]), float(pose[1]), float(pose[2])))
         if info.get("collided", frame.collided):
             r.collisions += 1
         dets: list[Detection] | None = info.get("detections")
         if info.get("detector_called", dets is not None):
             r.tdc += 1
+        if dets is not None:
+            r.detector_frames += 1
         if dets:
             r.tdo += len(dets)
             r.tcs += float(sum(d.confidence for d in dets))

@@ -94,6 +94,8 @@ TABLE1_COLUMNS = [
     Column("episodes", "Episodes"),
 ]
 
+NOT_MEASURED_1 = ("tdo_total", "tcs_total", "mc", "tdo", "tcs", "unique_instances", "unique_classes")
+
 TABLE2_MEASURES = (("pl", "PL", "m"), ("tdo", "TDO", ""), ("tcs", "TCS", ""), ("mc", "MC", ""))
 
 
@@ -122,6 +124,9 @@ def table1(records: Sequence[EpisodeRecord]) -> Table:
         s = overall_summary(by_label[(label,)])
         row = {k: v for k, v in s.items()}
         row["label"] = label
+        if not any(r.detector_frames for r in by_label[(label,)]):
+            for key in NOT_MEASURED_1:  # no detector ran: the paper's '/'
+                row[key] = "/"
         row["coverage"] = _scale(s["coverage"], 100.0)
         rows.append(row)
     return Table(
@@ -152,8 +157,9 @@ def table2(records: Sequence[EpisodeRecord]) -> Table:
             if not recs:
                 continue
             s = scene_summary(recs)
+            measured = any(r.detector_frames for r in recs)
             for key, _, _ in TABLE2_MEASURES:
-                row[f"{label}|{key}"] = s[key]
+                row[f"{label}|{key}"] = s[key] if measured or key == "pl" else "/"
         rows.append(row)
     return Table(
         "table2",
@@ -232,16 +238,43 @@ def to_markdown(table: Table, with_title: bool = True) -> str:
     return "\n".join(lines) + "\n"
 
 
-def to_rich(table: Table):
-    """A rich renderable of the table (the caller prints it)."""
+def to_rich(table: Table, transpose: bool = False):
+    """A rich renderable of the table (the caller prints it).
+
+    ``transpose`` puts the columns down the side (one column per row), which reads better in a
+    narrow terminal when there are many measures and few rows.
+    """
     from rich.table import Table as RichTable
 
     t = RichTable(title=table.title, caption=table.note or None, caption_justify="left")
+    if transpose:
+        first, rest = table.columns[0], table.columns[1:]
+        t.add_column("")
+        for r in table.rows:
+            t.add_column(format_value(r.get(first.key)), justify="right")
+        for c in rest:
+            t.add_row(c.header, *(table.cell(r, c) for r in table.rows))
+        return t
     for i, c in enumerate(table.columns):
         t.add_column(c.header, justify="left" if i == 0 else "right", overflow="fold")
     for r in table.rows:
         t.add_row(*(table.cell(r, c) for c in table.columns))
     return t
+
+
+def table2_long(table: Table) -> Table:
+    """Table 2 with one row per (scene, policy) instead of one column group per policy."""
+    labels = list(dict.fromkeys(c.key.split("|")[0] for c in table.columns[1:]))
+    cols = [Column("scene", "Scene"), Column("label", "Policy")] + [
+        Column(key, title, unit, digits=3 if key == "mc" else 2) for key, title, unit in TABLE2_MEASURES
+    ]
+    rows = []
+    for r in table.rows:
+        for label in labels:
+            if f"{label}|pl" in r:
+                rows.append({"scene": r["scene"], "label": label,
+                             **{key: r.get(f"{label}|{key}") for key, _, _ in TABLE2_MEASURES}})
+    return Table(table.name, table.title, cols, rows, table.note)
 
 
 def write_records(path: str | Path, records: Iterable[EpisodeRecord]) -> None:

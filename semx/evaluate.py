@@ -1,0 +1,411 @@
+"""Evaluation: phase checkpoints and baselines on one scene set, with the same start poses.
+
+Every row of the tables comes from the same protocol (:class:`EvalPlan`): the same scene ids,
+the same number of episodes per scene, the same episode length and the same start pose for a
+given (scene, episode), drawn from ``derive(eval.seed, "eval", scene_id, episode)``. So a phase
+and a baseline are compared on identical episodes.
+
+* The agent acts deterministically: the actor's output without noise, whose argmax the env
+  executes (:func:`load_phase_agent` loads ``checkpoints/phase-<k>.pt``).
+* While phase ``k`` is evaluated the env carries phase ``k``'s reward weights (so the VLM is only
+  asked where the semantic layer is on); baselines run with the last phase's weights.
+* With ``eval.detections = every_step`` (the default) the evaluator runs the spec's detector on
+  every frame the env did not already detect on, so TDO/TCS measure what came into view for
+  every row, phase 1 and baselines included.
+
+:func:`evaluate` returns an :class:`EvalResult`; :func:`write_outputs` writes the tables, the
+per-episode records and the trajectory figure into ``<run>/eval/``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from semx.baselines import BASELINES, make_baseline
+from semx.errors import CheckpointError, RunError, SemxError, did_you_mean
+from semx.metrics import EpisodeMeter, EpisodeRecord
+from semx.protocols import Action, PluginContext, TopDownMap
+from semx.seeding import derive
+from semx.spec import RunSpec
+from semx.tables import Table, labels_in_order, read_records, table1, table2, write_records, write_tables
+
+EVAL_DIR = "eval"
+RECORDS_FILE = "episodes.jsonl"
+PROTOCOL_FILE = "protocol.json"
+FIGURE_FILE = "trajectories.png"
+
+
+@dataclass(frozen=True)
+class EvalPlan:
+    """The protocol every row shares."""
+
+    scenes: list[str]
+    episodes: int
+    max_steps: int
+    seed: int
+    visibility_m: float
+    detections: str = "every_step"
+
+    def episode_seed(self, scene_id: str, episode: int) -> int:
+        return derive(self.seed, "eval", scene_id, episode)
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class EvalProgress:
+    """What the progress callback is told, once per step and at each episode's start."""
+
+    label: str
+    scene_id: str
+    scene_index: int
+    scenes: int
+    episode: int
+    episodes: int
+    step: int
+    max_steps: int
+    done: int  # episodes finished so far, over every label
+    total: int  # episodes to run, over every label
+
+
+ProgressFn = Callable[[EvalProgress], None]
+PolicyFn = Callable[[Any, Any], Any]
+
+
+@dataclass
+class EvalResult:
+    plan: EvalPlan
+    records: list[EpisodeRecord]
+    maps: dict[str, TopDownMap] = field(default_factory=dict)
+
+    def tables(self) -> list[Table]:
+        return [table1(self.records), table2(self.records)]
+
+
+# ---------------------------------------------------------------------------------------------
+# Policies
+# ---------------------------------------------------------------------------------------------
+
+
+def parse_phases(text: str, n_phases: int) -> list[int]:
+    """``all`` or ``1,3`` → 1-based phase numbers, checked against the curriculum."""
+    text = (text or "all").strip().lower()
+    if text == "all":
+        return list(range(1, n_phases + 1))
+    out = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part.isdigit() or not 1 <= int(part) <= n_phases:
+            raise SemxError(f"--phases: {part!r} is not a phase number 1..{n_phases} (or 'all')")
+        out.append(int(part))
+    return sorted(set(out))
+
+
+def load_phase_agent(run_dir: str | Path, phase: int, env: Any, spec: RunSpec) -> Any:
+    """The DDPG agent of ``<run>/checkpoints/phase-<phase>.pt``, checked against the env."""
+    from semx import checkpoint as ckpt
+    from semx.agent.ddpg import DDPG
+
+    found = ckpt.phase_checkpoints(Path(run_dir) / "checkpoints")
+    if phase not in found:
+        have = ", ".join(str(k) for k in sorted(found)) or "none"
+        raise CheckpointError(
+            f"{run_dir}: no checkpoint for phase {phase} (phase checkpoints present: {have}); "
+            "train the run to that phase's end first"
+        )
+    path = found[phase]
+    data = ckpt.load(path)
+    ckpt.check_fits(data, env.observation_space.shape, env.action_space.shape, source=str(path))
+    agent = DDPG.from_spaces(env.observation_space, env.action_space, spec.agent, device="cpu")
+    try:
+        agent.load_state_dict(data["agent"], networks_only=True)
+    except (KeyError, RuntimeError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise CheckpointError(
+            f"{path}: network shapes do not fit the spec's agent (agent.actor_hidden / "
+            f"critic_hidden changed?): {first}"
+        ) from None
+    agent.actor.eval()
+    return agent
+
+
+class AgentPolicy:
+    """The actor without noise. The env takes the continuous vector's argmax."""
+
+    def __init__(self, agent: Any, name: str):
+        self.agent = agent
+        self.name = name
+
+    def reset(self, seed: int) -> None:
+        pass
+
+    def __call__(self, obs: Any, env: Any) -> Any:
+        return self.agent.act(obs, noise=None)
+
+
+def to_env_action(env: Any, action: Any) -> Any:
+    """An :class:`Action` (or int) in the env's own action format; vectors pass unchanged."""
+    if isinstance(action, (Action, int, np.integer)):
+        a = int(action)
+        if type(env.action_space).__name__ == "Box":
+            vec = np.full(env.action_space.shape, -1.0, dtype=np.float32)
+            vec[a] = 1.0
+            return vec
+        return a
+    return action
+
+
+# ---------------------------------------------------------------------------------------------
+# The loop
+# ---------------------------------------------------------------------------------------------
+
+
+class _MeasureDetector:
+    """The spec's detector, run on frames where the env ran none (``eval.detections``)."""
+
+    def __init__(self, env: Any, spec: RunSpec):
+        ctx = PluginContext(seed=derive(spec.seed, "eval-detector"), camera=getattr(env, "camera", None))
+        self.detector = env.registry.create("detector", spec.detector.plugin, spec.detector.params, ctx,
+                                            path="detector.params")
+        self.detector.set_vocabulary(env.scene.object_classes())
+
+    def reset(self, seed: int) -> None:
+        self.detector.reset(seed)
+
+    def detect(self, frame: Any) -> list[Any]:
+        return list(self.detector.detect(frame))
+
+
+#: cell size of the top-down map used for coverage and the figure, when the scene offers a choice
+MAP_CELL_M = 0.1
+
+
+def scene_map(scene: Any) -> TopDownMap:
+    """The loaded scene's top-down map at :data:`MAP_CELL_M` where the plugin takes a cell size
+    (the built-in scenes do), else at the plugin's own resolution."""
+    try:
+        return scene.top_down(cell_size=MAP_CELL_M)
+    except TypeError:
+        return scene.top_down()
+
+
+def run_episode(
+    env: Any,
+    policy: PolicyFn,
+    plan: EvalPlan,
+    scene_id: str,
+    episode: int,
+    label: str,
+    *,
+    phase: int | None = None,
+    measure: _MeasureDetector | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[EpisodeRecord, TopDownMap]:
+    """One episode of ``policy`` from the plan's start pose for (scene, episode)."""
+    seed = plan.episode_seed(scene_id, episode)
+    obs, _ = env.reset(seed=seed, options={"scene_id": scene_id})
+    top = scene_map(env.scene)
+    reset = getattr(policy, "reset", None)
+    if callable(reset):
+        reset(seed)
+    if measure is not None:
+        measure.reset(derive(seed, "eval-detector"))
+    meter = EpisodeMeter(label, scene_id, episode, seed, top, plan.visibility_m, phase=phase)
+    first = env.last_frame
+    meter.start(first)
+    for t in range(plan.max_steps):
+        action = policy(obs, env)
+        obs, _, terminated, truncated, info = env.step(to_env_action(env, action))
+        if measure is not None and "detections" not in info:
+            info = dict(info)
+            info["detections"] = measure.detect(env.last_frame)
+        meter.step(env.last_frame, info)
+        if progress is not None:
+            progress(t + 1)
+        if terminated or truncated:
+            break
+    return meter.finish(), top
+
+
+def make_env(spec: RunSpec, run_dir: str | Path | None = None) -> Any:
+    from semx.env import ExploreEnv
+
+    return ExploreEnv(spec, run_dir=str(run_dir) if run_dir is not None else None)
+
+
+def plan_from(spec: RunSpec, env: Any, scenes: str | Sequence[str] | None = None, episodes: int | None = None,
+              steps: int | None = None, seed: int | None = None) -> EvalPlan:
+    """The protocol from the spec's ``eval`` section and any command-line overrides."""
+    e = spec.eval
+    ids = env.scene.resolve(scenes if scenes is not None else e.scenes)
+    if not ids:
+        raise SemxError(f"--scenes {scenes!r}: names no scene")
+    n = episodes if episodes is not None else e.episodes
+    if n < 1:
+        raise SemxError(f"--episodes: must be ≥ 1, not {n}")
+    max_steps = steps if steps is not None else (e.max_steps or spec.env.max_steps)
+    if max_steps < 1:
+        raise SemxError(f"--steps: must be ≥ 1, not {max_steps}")
+    return EvalPlan(list(ids), int(n), int(max_steps), int(seed if seed is not None else e.seed),
+                    float(e.visibility_m), e.detections)
+
+
+def evaluate(
+    spec: RunSpec,
+    *,
+    run_dir: str | Path | None = None,
+    phases: Sequence[int] = (),
+    baselines: Sequence[str] = (),
+    scenes: str | Sequence[str] | None = None,
+    episodes: int | None = None,
+    steps: int | None = None,
+    seed: int | None = None,
+    progress: ProgressFn | None = None,
+    env: Any = None,
+) -> EvalResult:
+    """Evaluate phase checkpoints (1-based numbers, needs ``run_dir``) and baselines by name."""
+    for name in baselines:
+        if name not in BASELINES:
+            raise SemxError(f"--policy: unknown baseline {name!r}{did_you_mean(name, BASELINES)}; "
+                            f"choose agent, {', '.join(BASELINES)}")
+    if phases and run_dir is None:
+        raise RunError("evaluating the agent needs a run folder with phase checkpoints")
+    own_env = env is None
+    env = env if env is not None else make_env(spec, run_dir)
+    try:
+        plan = plan_from(spec, env, scenes, episodes, steps, seed)
+        # load every checkpoint first: a bad one fails before any episode runs
+        agents = {k: load_phase_agent(run_dir, k, env, spec) for k in phases} if phases else {}
+        measure = _MeasureDetector(env, spec) if plan.detections == "every_step" else None
+        jobs: list[tuple[str, int | None, Any, Mapping[str, float]]] = []
+        for k in phases:
+            ph = spec.curriculum[k - 1]
+            jobs.append((f"Phase {k} ({ph.name})", k, AgentPolicy(agents[k], f"phase-{k}"), ph.weights))
+        for name in baselines:
+            policy = make_baseline(name, step_size_m=spec.env.step_size_m, rotation_deg=spec.env.rotation_deg,
+                                   camera=getattr(env, "camera", None))
+            jobs.append((name, None, policy, spec.curriculum[-1].weights))
+        total = len(jobs) * len(plan.scenes) * plan.episodes
+        records: list[EpisodeRecord] = []
+        maps: dict[str, TopDownMap] = {}
+        done = 0
+        for label, phase, policy, weights in jobs:
+            env.set_phase(dict(weights), scenes=plan.scenes, max_steps=plan.max_steps)
+            for si, scene_id in enumerate(plan.scenes):
+                for ep in range(plan.episodes):
+                    tick = None
+                    if progress is not None:
+                        def tick(step: int, _l=label, _s=scene_id, _si=si, _e=ep, _d=done) -> None:
+                            progress(EvalProgress(_l, _s, _si, len(plan.scenes), _e, plan.episodes, step,
+                                                  plan.max_steps, _d, total))
+                        tick(0)
+                    rec, top = run_episode(env, policy, plan, scene_id, ep, label, phase=phase,
+                                           measure=measure, progress=tick)
+                    records.append(rec)
+                    maps.setdefault(scene_id, top)
+                    done += 1
+        if progress is not None and jobs:
+            last = jobs[-1][0]
+            progress(EvalProgress(last, plan.scenes[-1], len(plan.scenes) - 1, len(plan.scenes),
+                                  plan.episodes - 1, plan.episodes, plan.max_steps, plan.max_steps, total, total))
+        return EvalResult(plan, records, maps)
+    finally:
+        if own_env:
+            env.close()
+
+
+# ---------------------------------------------------------------------------------------------
+# Outputs
+# ---------------------------------------------------------------------------------------------
+
+
+def merge_previous(folder: str | Path, result: EvalResult) -> list[EpisodeRecord]:
+    """This result's records plus earlier ones in ``folder`` made under the same protocol.
+
+    Rows of labels evaluated now replace their earlier rows; a different protocol (scenes,
+    episodes, steps, seed, visibility, detections) discards the earlier records entirely, since
+    they would not be comparable.
+    """
+    folder = Path(folder)
+    proto = folder / PROTOCOL_FILE
+    if not proto.is_file():
+        return list(result.records)
+    try:
+        previous_plan = json.loads(proto.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return list(result.records)
+    if previous_plan != result.plan.to_json():
+        return list(result.records)
+    now = {r.label for r in result.records}
+    kept = [r for r in read_records(folder / RECORDS_FILE) if r.label not in now]
+    return kept + list(result.records)
+
+
+def write_outputs(
+    folder: str | Path,
+    result: EvalResult,
+    *,
+    figure_scenes: Sequence[str] | None = None,
+    merge: bool = True,
+) -> dict[str, Any]:
+    """Write tables (CSV, JSON, Markdown), ``episodes.jsonl``, ``protocol.json`` and the figure.
+
+    Returns ``{"records": [...], "tables": [...], "files": [...]}`` with the merged records.
+    """
+    from semx.plots import trajectory_figure
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    records = merge_previous(folder, result) if merge else list(result.records)
+    tables = [table1(records), table2(records)]
+    files = write_tables(folder, tables)
+    write_records(folder / RECORDS_FILE, records)
+    (folder / PROTOCOL_FILE).write_text(json.dumps(result.plan.to_json(), indent=2) + "\n", encoding="utf-8")
+    files += [folder / RECORDS_FILE, folder / PROTOCOL_FILE]
+    chosen = list(figure_scenes) if figure_scenes else result.plan.scenes[:4]
+    missing = [s for s in chosen if s not in result.maps]
+    if missing:
+        raise SemxError(f"--figure-scenes: {missing[0]!r} is not among the evaluated scenes "
+                        f"({', '.join(result.plan.scenes[:6])}{', …' if len(result.plan.scenes) > 6 else ''})")
+    if records:
+        files.append(trajectory_figure(folder / FIGURE_FILE, result.maps, records, chosen, labels_in_order(records)))
+    return {"records": records, "tables": tables, "files": files}
+
+
+def run_phases_present(run_dir: str | Path) -> list[int]:
+    from semx import checkpoint as ckpt
+
+    return sorted(ckpt.phase_checkpoints(Path(run_dir) / "checkpoints"))
+
+
+def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, episodes: int | None = None,
+                  steps: int | None = None) -> Table:
+    """Evaluate every phase checkpoint of a run with its spec's ``eval`` protocol, write the
+    outputs into ``<run>/eval/``, and return the Table-1 layout's paper columns and a few more."""
+    from semx.spec import load_spec
+
+    run_dir = Path(run_dir)
+    spec_path = run_dir / "spec.yaml"
+    if not spec_path.is_file():
+        raise RunError(f"{run_dir}: not a run folder (no spec.yaml)")
+    spec = load_spec(spec_path)
+    phases = run_phases_present(run_dir)
+    if not phases:
+        raise CheckpointError(f"{run_dir}: no phase checkpoints to evaluate (checkpoints/phase-<k>.pt)")
+    t0 = time.perf_counter()
+    result = evaluate(spec, run_dir=run_dir, phases=phases, progress=progress, episodes=episodes, steps=steps)
+    out = write_outputs(run_dir / EVAL_DIR, result, merge=False)
+    t1 = out["tables"][0]
+    t1.note = (t1.note + f" Evaluated in {time.perf_counter() - t0:.1f} s; full tables in "
+               f"{run_dir / EVAL_DIR}.")
+    return t1.subset(SUMMARY_COLUMNS, title="Evaluation summary (Table 1 layout)")
+
+
+SUMMARY_COLUMNS = ("label", "max_pl", "tdo_total", "tcs_total", "mc", "coverage", "collisions", "vlm_queries")
