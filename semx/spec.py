@@ -202,6 +202,9 @@ class AgentSpec(StrictModel):
     tau: float = Field(0.005, gt=0.0, le=1.0, description="Polyak factor τ for target networks.")
     batch_size: int = Field(128, ge=1, le=65536, description="Minibatch size.")
     buffer_size: int = Field(100_000, ge=1, description="Replay buffer capacity, transitions.")
+    buffer_obs_dtype: Literal["float32", "float16"] = Field(
+        "float32", description="How the replay buffer stores observations (float16 halves their memory)."
+    )
     learning_starts: int = Field(1000, ge=0, description="Env steps before the first update.")
     updates_per_step: float = Field(
         1.0, gt=0.0, le=64.0, description="Gradient updates per env step (fractions allowed)."
