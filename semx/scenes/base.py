@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import fnmatch
 import math
+import re
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -47,8 +48,11 @@ def resolve_selector(selector: str | Sequence[str], sets: Mapping[str, Sequence[
             if not found:
                 raise SceneNotFoundError(f"scene glob {item!r} matches no scene; sets: {', '.join(sets)}")
         else:
+            m = re.fullmatch(r"(.+)-0*(\d+)", item)
+            padded = f"{m.group(1)}-{int(m.group(2)):02d}" if m else ""
+            hint = f" (did you mean {padded!r}?)" if padded in known else did_you_mean(item, [*sets, *every])
             raise SceneNotFoundError(
-                f"unknown scene {item!r}{did_you_mean(item, [*sets, *every])}; "
+                f"unknown scene {item!r}{hint}; "
                 f"sets: {', '.join(sets)}; ids look like {every[0]!r}"
             )
         out += [s for s in found if s not in out]
