@@ -114,62 +114,70 @@ def trajectory_figure(
     return out
 
 
-def _x_of(rows: Sequence[Mapping[str, Any]]) -> tuple[str, np.ndarray]:
-    for key in ("global_step", "step", "env_step", "steps"):
-        if all(key in r for r in rows):
-            return key, np.array([float(r[key]) for r in rows])
-    return "record", np.arange(len(rows), dtype=float)
+def _series(rows: Sequence[Mapping[str, Any]]) -> tuple[dict[str, list[tuple[float, float]]], list[float]]:
+    """Numeric series keyed by name, and the steps where a phase ended.
+
+    Records of ``type: episode`` give ``episode/<field>`` (dict fields one level deep, e.g.
+    ``episode/terms/geometric``); other records give their own scalar keys.
+    """
+    out: dict[str, list[tuple[float, float]]] = {}
+    ends: list[float] = []
+    skip = {"step", "phase", "episode", "type", "name", "scene", "time", "wall_s"}
+    for i, r in enumerate(rows):
+        if not isinstance(r, Mapping):
+            continue
+        x = float(r.get("step", r.get("global_step", i)))
+        kind = r.get("type")
+        if kind == "phase_end":
+            ends.append(x)
+            continue
+        prefix = "episode/" if kind == "episode" else ""
+        for k, v in r.items():
+            if k in skip:
+                continue
+            if isinstance(v, Mapping):
+                for k2, v2 in v.items():
+                    if isinstance(v2, (int, float)) and not isinstance(v2, bool):
+                        out.setdefault(f"{prefix}{k}/{k2}", []).append((x, float(v2)))
+            elif isinstance(v, (int, float)) and not isinstance(v, bool):
+                out.setdefault(f"{prefix}{k}", []).append((x, float(v)))
+    return out, ends
+
+
+_ORDER = ("episode/return", "episode/length", "episode/collisions", "episode/vlm_queries",
+          "losses/critic", "losses/actor", "losses/q", "charts/steps_per_second")
 
 
 def training_curves(path: str | Path, rows: Sequence[Mapping[str, Any]], max_panels: int = 8) -> Path | None:
-    """Every numeric scalar of ``metrics.jsonl`` against env steps, one panel each.
-
-    Phase boundaries (a change of the ``phase`` field) are drawn as dashed lines. Returns None
-    when there is nothing numeric to plot.
-    """
-    rows = [r for r in rows if isinstance(r, Mapping)]
-    if not rows:
+    """Scalars of a run's ``metrics.jsonl`` against env steps, one panel each, with a moving
+    average and the phase ends as dashed lines. None when there is nothing to plot."""
+    series, ends = _series(rows)
+    series = {k: v for k, v in series.items() if len(v) >= 2}
+    if not series:
         return None
-    xkey, _ = _x_of(rows)
-    skip = {xkey, "phase", "phase_index", "time", "wall_s", "timestamp", "t"}
-    keys: list[str] = []
-    for r in rows:
-        for k, v in r.items():
-            if k not in skip and k not in keys and isinstance(v, (int, float)) and not isinstance(v, bool):
-                keys.append(k)
-    # the reward and episode measures first, then losses, then the rest
+
     def rank(k: str) -> tuple[int, str]:
-        for i, word in enumerate(("return", "reward", "episode", "coverage", "loss", "q")):
-            if word in k:
+        for i, prefix in enumerate(_ORDER):
+            if k.startswith(prefix):
                 return (i, k)
-        return (9, k)
+        return (len(_ORDER) + (0 if k.startswith("episode/terms") else 1), k)
 
-    keys = sorted(keys, key=rank)[:max_panels]
-    if not keys:
-        return None
+    keys = sorted(series, key=rank)[:max_panels]
     ncols = min(4, len(keys))
     nrows = int(math.ceil(len(keys) / ncols))
     fig, axes = plt.subplots(nrows, ncols, figsize=(3.2 * ncols, 2.4 * nrows), squeeze=False)
-    phase_key = next((k for k in ("phase", "phase_index") if any(k in r for r in rows)), None)
     for ax, key in zip(axes.flat, keys):
-        pts = [(r.get(xkey, i), r[key]) for i, r in enumerate(rows) if isinstance(r.get(key), (int, float))]
-        xs = np.array([p[0] for p in pts], dtype=float)
-        ys = np.array([p[1] for p in pts], dtype=float)
-        ax.plot(xs, ys, lw=1.0, color="#1f77b4")
+        xs = np.array([p[0] for p in series[key]])
+        ys = np.array([p[1] for p in series[key]])
+        ax.plot(xs, ys, lw=0.8, color="#1f77b4", alpha=0.6)
         if len(ys) >= 8:
             k = max(2, len(ys) // 10)
-            smooth = np.convolve(ys, np.ones(k) / k, mode="valid")
-            ax.plot(xs[k - 1:], smooth, lw=1.6, color="#d62728")
-        if phase_key:
-            prev = None
-            for r in rows:
-                ph = r.get(phase_key)
-                if prev is not None and ph != prev and xkey in r:
-                    ax.axvline(float(r[xkey]), color="gray", ls="--", lw=0.8)
-                prev = ph
+            ax.plot(xs[k - 1:], np.convolve(ys, np.ones(k) / k, mode="valid"), lw=1.6, color="#d62728")
+        for x in ends[:-1]:
+            ax.axvline(x, color="gray", ls="--", lw=0.8)
         ax.set_title(key, fontsize=8)
         ax.tick_params(labelsize=7)
-        ax.set_xlabel(xkey, fontsize=7)
+        ax.set_xlabel("env step", fontsize=7)
     for ax in list(axes.flat)[len(keys):]:
         ax.axis("off")
     fig.tight_layout()

@@ -8,6 +8,7 @@ from semx.cli import (  # noqa: F401  (each module registers its commands on `ap
     ablate_cmd,
     doctor_cmd,
     eval_cmd,
+    report_cmd,
     plugins_cmd,
     spec_cmd,
     train_cmd,

@@ -61,7 +61,7 @@ def evaluate(
     figure_scenes: Optional[str] = typer.Option(
         None, "--figure-scenes", help="Comma-separated scenes for the trajectory figure (default: first 4)."),
     spec_path: Optional[Path] = typer.Option(
-        None, "--spec", help="Spec for a baseline-only evaluation without RUN (default: built-in defaults)."),
+        None, "--spec", help="Spec for a baseline-only evaluation without RUN (default: the built-in quickstart)."),
     set_: Optional[List[str]] = typer.Option(
         None, "--set", help="Override a spec field, e.g. --set env.width=160 (repeatable)."),
     out: Optional[Path] = typer.Option(
@@ -75,7 +75,7 @@ def evaluate(
     later under the same protocol join the earlier rows.
     """
     from semx.evaluate import EVAL_DIR, evaluate as run_eval, parse_phases, run_phases_present, write_outputs
-    from semx.spec import apply_overrides, dump_spec, load_spec, spec_from_mapping
+    from semx.spec import dump_spec, load_spec
 
     names = [p.strip() for p in (policy or ("agent" if run else "random,frontier")).split(",") if p.strip()]
     wants_agent = "agent" in names
@@ -93,8 +93,9 @@ def evaluate(
         if wants_agent:
             raise SemxError("--policy agent needs a RUN folder with phase checkpoints; "
                             "without one, use --policy random,frontier")
-        spec = load_spec(spec_path, set_ or ()) if spec_path else spec_from_mapping(
-            apply_overrides({}, set_ or (), "--set"))
+        from semx.cli.train_cmd import quickstart_path
+
+        spec = load_spec(spec_path or quickstart_path(), set_ or ())
     phase_numbers: list[int] = []
     if wants_agent:
         present = run_phases_present(run_dir)

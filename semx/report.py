@@ -1,0 +1,247 @@
+"""``semx report RUN``: one self-contained Markdown or HTML page about a run.
+
+The page opens with what was trained and how well it explores (the Table-1 summary), then the
+spec in brief, the run's metadata, training curves from ``metrics.jsonl``, the evaluation
+tables and the trajectory figure. HTML embeds every image as base64, so the one file is the
+whole report; Markdown links the PNGs, written next to it in ``report_files/``.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+from semx.errors import RunError, SemxError
+from semx.metrics import EpisodeRecord
+from semx.tables import TABLE1_PAPER, Table, read_records, table1, table2, to_markdown
+
+EVAL_DIR = "eval"
+FORMATS = ("md", "html")
+
+
+@dataclass
+class Block:
+    kind: str  # "h1", "h2", "p", "table", "kv", "img", "code"
+    text: str = ""
+    table: Table | None = None
+    pairs: Sequence[tuple[str, str]] = ()
+    image: Path | None = None
+
+
+def _load_json(path: Path) -> dict[str, Any]:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return {}
+
+
+def _metrics_rows(path: Path) -> list[dict[str, Any]]:
+    rows = []
+    if not path.is_file():
+        return rows
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue  # a line cut short by an interrupted run
+    return rows
+
+
+def _spec_pairs(spec: Any) -> list[tuple[str, str]]:
+    e, a = spec.env, spec.agent
+    layers = ", ".join(layer.name + (f" ({layer.plugin})" if layer.plugin else "") for layer in spec.reward.layers)
+    scenes = spec.scene.scenes if isinstance(spec.scene.scenes, str) else ", ".join(spec.scene.scenes)
+    ev = spec.eval
+    ev_scenes = ev.scenes if isinstance(ev.scenes, str) else ", ".join(ev.scenes)
+    return [
+        ("scenes", f"{spec.scene.plugin}: {scenes}"),
+        ("camera", f"{e.width}×{e.height}, {e.fov_deg:g}° vertical FOV, {e.camera_height_m:g} m high"),
+        ("motion", f"{e.step_size_m:g} m forward, {e.rotation_deg:g}° turns, {e.max_steps} steps per episode"),
+        ("state / actions", f"{e.state_size}-value depth vector; {e.action_space} actions; query → {e.query_target}"),
+        ("reward", f"collision {spec.reward.collision_penalty:g}; layers {layers}"),
+        ("detector / VLM", f"{spec.detector.plugin} / {spec.vlm.plugin} (cache {spec.vlm.cache.mode})"),
+        ("agent", f"DDPG, actor {a.actor_hidden}, critic {a.critic_hidden}, lr {a.actor_lr:g}/{a.critic_lr:g}, "
+                  f"batch {a.batch_size}, buffer {a.buffer_size}, γ {a.gamma:g}, τ {a.tau:g}, "
+                  f"noise {a.noise.kind} σ {a.noise.sigma:g}→{a.noise.sigma_final:g}"),
+        ("eval protocol", f"{ev_scenes}, {ev.episodes} episodes, seed {ev.seed}, visibility {ev.visibility_m:g} m, "
+                          f"detections {ev.detections}"),
+        ("seed / spec hash", f"{spec.seed} / {spec.spec_hash()}"),
+    ]
+
+
+def _curriculum_table(spec: Any) -> Table:
+    from semx.tables import Column
+
+    names = [layer.name for layer in spec.reward.layers]
+    cols = [Column("phase", "Phase"), Column("name", "Name"), Column("steps", "Steps")]
+    cols += [Column(n, f"w {n}") for n in names]
+    rows = []
+    for i, p in enumerate(spec.curriculum):
+        row: dict[str, Any] = {"phase": i + 1, "name": p.name, "steps": p.steps}
+        row.update({n: float(p.weights.get(n, 0.0)) for n in names})
+        rows.append(row)
+    return Table("curriculum", "Curriculum", cols, rows)
+
+
+def _meta_pairs(meta: dict[str, Any]) -> list[tuple[str, str]]:
+    keys = ("name", "status", "created", "global_step", "phases_completed", "episodes", "renderer",
+            "seed", "spec_hash", "git_revision", "python")
+    pairs = [(k, str(meta[k])) for k in keys if k in meta]
+    versions = meta.get("versions")
+    if isinstance(versions, dict):
+        pairs.append(("versions", ", ".join(f"{k} {v}" for k, v in versions.items() if v)))
+    plugins = meta.get("plugins")
+    if isinstance(plugins, dict):
+        pairs.append(("plugins", ", ".join(f"{k}: {v}" for k, v in plugins.items())))
+    return pairs
+
+
+def build_blocks(run_dir: Path, assets: Path) -> list[Block]:
+    """The report's content, independent of the output format."""
+    from semx.plots import training_curves
+    from semx.spec import load_spec
+
+    spec_path = run_dir / "spec.yaml"
+    if not spec_path.is_file():
+        raise RunError(f"{run_dir}: not a run folder (no spec.yaml)")
+    spec = load_spec(spec_path)
+    meta = _load_json(run_dir / "metadata.json")
+    records: list[EpisodeRecord] = read_records(run_dir / EVAL_DIR / "episodes.jsonl")
+    protocol = _load_json(run_dir / EVAL_DIR / "protocol.json")
+
+    blocks = [Block("h1", f"semx report: {run_dir.name}")]
+    phases = " → ".join(p.name for p in spec.curriculum)
+    status = meta.get("status", "no metadata")
+    trained = any((run_dir / "checkpoints").glob("phase-*.pt"))
+    if trained or meta:
+        blocks.append(Block("p", f"A DDPG agent trained through {len(spec.curriculum)} curriculum phases "
+                                 f"({phases}) on {spec.scene.plugin} scenes, {spec.total_steps()} env steps "
+                                 f"planned; status: {status}."))
+    else:
+        blocks.append(Block("p", f"No agent was trained in this folder: it holds baseline evaluations on "
+                                 f"{spec.scene.plugin} scenes."))
+    blocks.append(Block("h2", "At a glance"))
+    if records:
+        t1 = table1(records)
+        glance = t1.subset(TABLE1_PAPER + ("mc", "coverage", "collisions", "vlm_queries"), title=t1.title)
+        blocks.append(Block("table", table=glance))
+        p = protocol
+        if p:
+            blocks.append(Block("p", f"Evaluated on {len(p.get('scenes', []))} scenes × {p.get('episodes')} "
+                                     f"episodes × {p.get('max_steps')} steps, seed {p.get('seed')}; the same "
+                                     "start poses for every row."))
+    else:
+        blocks.append(Block("p", f"Not evaluated yet: run `semx eval {run_dir}` to add the tables and figure."))
+
+    blocks.append(Block("h2", "Spec"))
+    blocks.append(Block("kv", pairs=_spec_pairs(spec)))
+    blocks.append(Block("table", table=_curriculum_table(spec)))
+    blocks.append(Block("h2", "Run metadata"))
+    pairs = _meta_pairs(meta)
+    blocks.append(Block("kv", pairs=pairs) if pairs else Block("p", "No metadata.json in the run folder."))
+
+    blocks.append(Block("h2", "Training curves"))
+    rows = _metrics_rows(run_dir / "metrics.jsonl")
+    curves = training_curves(assets / "training_curves.png", rows) if rows else None
+    if curves is not None:
+        blocks.append(Block("img", "Training curves from metrics.jsonl (dashed: phase ends).", image=curves))
+    else:
+        blocks.append(Block("p", "No training scalars (metrics.jsonl is missing or empty)."))
+
+    if records:
+        blocks.append(Block("h2", "Evaluation"))
+        blocks.append(Block("table", table=table1(records)))
+        blocks.append(Block("table", table=table2(records)))
+        fig = run_dir / EVAL_DIR / "trajectories.png"
+        if fig.is_file():
+            shutil.copyfile(fig, assets / "trajectories.png")
+            blocks.append(Block("img", "Trajectories (Fig. 4 layout): one row per scene, one column per phase "
+                                       "or baseline; orange rings: detections, purple stars: VLM queries.",
+                                image=assets / "trajectories.png"))
+    return blocks
+
+
+# ---------------------------------------------------------------------------------------------
+# Renderers
+# ---------------------------------------------------------------------------------------------
+
+
+def render_markdown(blocks: Sequence[Block], base: Path) -> str:
+    out: list[str] = []
+    for b in blocks:
+        if b.kind == "h1":
+            out += [f"# {b.text}", ""]
+        elif b.kind == "h2":
+            out += [f"## {b.text}", ""]
+        elif b.kind == "p":
+            out += [b.text, ""]
+        elif b.kind == "kv":
+            out += [f"- **{k}**: {v}" for k, v in b.pairs] + [""]
+        elif b.kind == "table" and b.table is not None:
+            out += [to_markdown(b.table), ""]
+        elif b.kind == "img" and b.image is not None:
+            rel = b.image.relative_to(base).as_posix()
+            out += [f"![{b.text}]({rel})", "", f"*{b.text}*", ""]
+    return "\n".join(out)
+
+
+def _html_table(t: Table) -> str:
+    head = "".join(f"<th>{html.escape(c.header)}</th>" for c in t.columns)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(t.cell(r, c))}</td>" for c in t.columns) + "</tr>" for r in t.rows
+    )
+    note = f"<p class='note'>{html.escape(t.note)}</p>" if t.note else ""
+    return f"<h3>{html.escape(t.title)}</h3><table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>{note}"
+
+
+_CSS = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:.5em 0;font-size:.9em}th,td{border:1px solid #ccc;padding:.25em .5em;
+text-align:right}th:first-child,td:first-child{text-align:left}th{background:#f3f3f3}.note{color:#666;
+font-size:.85em}img{max-width:100%}dt{font-weight:600}dd{margin:0 0 .4em 1em}"""
+
+
+def render_html(blocks: Sequence[Block]) -> str:
+    parts = ["<!doctype html><html><head><meta charset='utf-8'>"]
+    title = next((b.text for b in blocks if b.kind == "h1"), "semx report")
+    parts.append(f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>")
+    for b in blocks:
+        if b.kind in ("h1", "h2"):
+            parts.append(f"<{b.kind}>{html.escape(b.text)}</{b.kind}>")
+        elif b.kind == "p":
+            parts.append(f"<p>{html.escape(b.text)}</p>")
+        elif b.kind == "kv":
+            parts.append("<dl>" + "".join(f"<dt>{html.escape(k)}</dt><dd>{html.escape(v)}</dd>" for k, v in b.pairs)
+                         + "</dl>")
+        elif b.kind == "table" and b.table is not None:
+            parts.append(_html_table(b.table))
+        elif b.kind == "img" and b.image is not None:
+            data = base64.b64encode(b.image.read_bytes()).decode("ascii")
+            parts.append(f"<figure><img alt='{html.escape(b.text)}' src='data:image/png;base64,{data}'>"
+                         f"<figcaption>{html.escape(b.text)}</figcaption></figure>")
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def write_report(run_dir: str | Path, fmt: str = "md", out: str | Path | None = None) -> Path:
+    """Write the report of a run and return its path (default ``<run>/report.<fmt>``)."""
+    if fmt not in FORMATS:
+        raise SemxError(f"--format: {fmt!r} is not one of {', '.join(FORMATS)}")
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise RunError(f"{run_dir}: no such run folder")
+    target = Path(out) if out is not None else run_dir / f"report.{fmt}"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    assets = target.parent / "report_files"
+    assets.mkdir(parents=True, exist_ok=True)
+    blocks = build_blocks(run_dir, assets)
+    if fmt == "md":
+        target.write_text(render_markdown(blocks, target.parent), encoding="utf-8")
+    else:
+        target.write_text(render_html(blocks), encoding="utf-8")
+        shutil.rmtree(assets, ignore_errors=True)  # everything is inside the page
+    return target
