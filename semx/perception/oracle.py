@@ -26,7 +26,7 @@ what it is asked for).
 from __future__ import annotations
 
 import math
-from typing import ClassVar, Sequence
+from typing import Sequence
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field

@@ -23,7 +23,7 @@ cleared by ``reset``. No randomness: the same frames in the same order give the 
 from __future__ import annotations
 
 import math
-from typing import ClassVar, Mapping
+from typing import Mapping
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
