@@ -15,7 +15,9 @@ def readme_commands():
 def test_readme_opens_with_two_commands():
     install_and_train, install_and_test = readme_commands()
     assert install_and_train.endswith("semx train")
-    assert "pip install torch==2.13.0" in install_and_train.split("&&")[1]
+    steps = [s.strip() for s in install_and_train.split("&&")]
+    # the CPU build of torch goes in before anything that could pull a CUDA build
+    assert steps.index("pip install torch==2.13.0") < steps.index("pip install -e .")
     assert "pytest" in install_and_test and ".[test]" in install_and_test
 
 
