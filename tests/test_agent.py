@@ -1,0 +1,131 @@
+"""DDPG and its noise on plain gymnasium Box envs: shapes, targets, learning, determinism."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+
+from semx.agent import DDPG, GaussianNoise, LinearSchedule, OUNoise, ReplayBuffer, make_noise
+from semx.spec import AgentSpec, NoiseSpec
+
+torch.set_num_threads(1)
+
+
+class Reach(gym.Env):
+    """One-step episodes: observe a point in [-1, 1]², earn -‖a − point‖². The best actor is μ(s) = s."""
+
+    observation_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+    action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.point = self.np_random.uniform(-0.8, 0.8, 2).astype(np.float32)
+        return self.point, {}
+
+    def step(self, action):
+        reward = -float(np.sum((np.asarray(action) - self.point) ** 2))
+        return self.point, reward, True, False, {}
+
+
+def tiny_agent(obs_space, act_space, **kw):
+    torch.manual_seed(0)
+    spec = AgentSpec(actor_hidden=[32], critic_hidden=[32], actor_lr=3e-3, critic_lr=3e-3, **kw)
+    return DDPG.from_spaces(obs_space, act_space, spec)
+
+
+def test_actions_stay_in_the_box_and_follow_its_scale():
+    env = gym.make("Pendulum-v1")  # action box [-2, 2]
+    agent = tiny_agent(env.observation_space, env.action_space)
+    obs, _ = env.reset(seed=0)
+    for scale in (0.0, 10.0):
+        a = agent.act(obs, np.full(1, scale))
+        assert a.shape == (1,) and -2.0 <= a[0] <= 2.0
+    assert agent.act(obs, np.full(1, 10.0))[0] == pytest.approx(2.0)
+
+
+def test_non_box_spaces_are_refused():
+    with pytest.raises(TypeError, match="Box action"):
+        tiny_agent(spaces.Box(0, 1, (3,)), spaces.Discrete(4))
+
+
+def test_update_returns_losses_and_moves_targets_by_tau():
+    env = Reach()
+    agent = tiny_agent(env.observation_space, env.action_space, tau=0.1)
+    buf = ReplayBuffer(64, (2,), 2, rng=np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    for _ in range(32):
+        obs, _ = env.reset(seed=int(rng.integers(1 << 30)))
+        a = rng.uniform(-1, 1, 2)
+        nxt, r, term, trunc, _ = env.step(a)
+        buf.add(obs, a, r, nxt, term, trunc)
+    before = [p.clone() for p in agent.actor_target.parameters()]
+    online_before = [p.clone() for p in agent.actor.parameters()]
+    losses = agent.update(buf.sample(16))
+    assert set(losses) == {"critic", "actor", "q_mean"} and all(np.isfinite(list(losses.values())))
+    for t0, t1, s0, s1 in zip(before, agent.actor_target.parameters(), online_before, agent.actor.parameters()):
+        # θ' ← 0.1 θ_new + 0.9 θ'_old, and the online actor did move
+        assert torch.allclose(t1, 0.1 * s1.detach() + 0.9 * t0, atol=1e-6)
+        assert not torch.equal(s0, s1)
+
+
+def test_learns_the_reach_task():
+    from semx.train import Collector, Learner
+
+    env = Reach()
+    agent = tiny_agent(env.observation_space, env.action_space)
+    buf = ReplayBuffer(5000, (2,), 2, rng=np.random.default_rng(0))
+    noise = GaussianNoise(2, LinearSchedule(0.3, 0.05, 1500), np.random.default_rng(2))
+    collector = Collector(env, agent, buf, noise, seed=0, learning_starts=200)
+    learner = Learner(agent, buf, batch_size=64, learning_starts=200)
+    for step in range(1500):
+        collector.step(step)
+        learner.after_env_step(step + 1)
+    pts = np.random.default_rng(3).uniform(-0.8, 0.8, (50, 2)).astype(np.float32)
+    err = np.mean([np.sum((agent.act(p) - p) ** 2) for p in pts])
+    assert err < 0.05, err  # a random actor scores about 0.8
+
+
+def test_same_seed_same_updates():
+    def run():
+        env = Reach()
+        agent = tiny_agent(env.observation_space, env.action_space)
+        buf = ReplayBuffer(500, (2,), 2, rng=np.random.default_rng(0))
+        for i in range(100):
+            obs, _ = env.reset(seed=i)
+            a = np.random.default_rng(i).uniform(-1, 1, 2)
+            nxt, r, term, trunc, _ = env.step(a)
+            buf.add(obs, a, r, nxt, term, trunc)
+        return [agent.update(buf.sample(32))["critic"] for _ in range(20)]
+
+    assert run() == run()
+
+
+def test_state_dict_round_trip():
+    env = Reach()
+    a = tiny_agent(env.observation_space, env.action_space)
+    torch.manual_seed(5)
+    b = DDPG.from_spaces(env.observation_space, env.action_space, AgentSpec(actor_hidden=[32], critic_hidden=[32]))
+    b.load_state_dict(a.state_dict())
+    obs = np.array([0.3, -0.2], dtype=np.float32)
+    assert np.array_equal(a.act(obs), b.act(obs))
+
+
+def test_noise_schedules_and_processes():
+    sched = LinearSchedule(0.3, 0.1, 100)
+    assert sched(0) == pytest.approx(0.3) and sched(50) == pytest.approx(0.2) and sched(1000) == pytest.approx(0.1)
+    assert LinearSchedule(0.3, 0.1, 0)(500) == pytest.approx(0.3)
+    g = make_noise(NoiseSpec(kind="gaussian", sigma=0.5, sigma_final=0.5), 4, np.random.default_rng(0))
+    samples = np.array([g(0) for _ in range(4000)])
+    assert samples.std() == pytest.approx(0.5, rel=0.05)
+    ou = make_noise(NoiseSpec(kind="ou", sigma=0.2, sigma_final=0.2, theta=0.15), 4, np.random.default_rng(0))
+    assert isinstance(ou, OUNoise)
+    xs = np.array([ou(0) for _ in range(4000)])
+    lag1 = np.corrcoef(xs[:-1, 0], xs[1:, 0])[0, 1]
+    assert lag1 > 0.7  # OU is temporally correlated, unlike Gaussian noise
+    state = ou.state_dict()
+    after = ou(0)
+    ou.load_state_dict(state)
+    assert np.array_equal(ou(0), after)
+    ou.reset()
+    assert np.all(ou.x == 0)

@@ -1,0 +1,138 @@
+"""The curriculum runner on the fast test scene: three phases, relabelling, determinism."""
+
+import numpy as np
+import pytest
+import torch
+
+from semx.rewards.stack import combine
+from semx.spec import spec_from_mapping
+from semx.train import Callback, Trainer
+
+torch.set_num_threads(1)
+
+PHASES = [
+    {"name": "geometric", "weights": {"geometric": 1.0}, "steps": 80},
+    {"name": "object-aware", "weights": {"geometric": 0.25, "objects": 0.75}, "steps": 80},
+    {"name": "semantic", "weights": {"geometric": 0.25, "objects": 0.75, "semantic": 2.0}, "steps": 80, "max_steps": 20},
+]
+
+
+def tiny_spec(**agent):
+    return spec_from_mapping({
+        "seed": 7,
+        "scene": {"plugin": "test-boxes"},
+        "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 25},
+        # FAST finds keypoints at 64×48 (ORB's border leaves almost none), so geometry earns
+        "reward": {"collision_penalty": -2.0, "layers": [
+            {"name": "geometric", "params": {"detector": "fast"}}, {"name": "objects"}, {"name": "semantic"}]},
+        "agent": {"actor_hidden": [16], "critic_hidden": [16], "batch_size": 16, "learning_starts": 30,
+                  "buffer_size": 1000, "torch_threads": 1, **agent},
+        "curriculum": PHASES,
+    })
+
+
+class Recorder(Callback):
+    def __init__(self):
+        self.events, self.phases, self.buffers = [], [], []
+
+    def on_phase_start(self, trainer, phase_index):
+        b = trainer.buffer
+        self.phases.append(("start", phase_index, trainer.global_step, trainer.env.max_steps))
+        self.buffers.append((len(b), b.rewards[: len(b)].copy(), b.terms[: len(b)].copy(), b.collided[: len(b)].copy()))
+
+    def on_step(self, trainer, event):
+        self.events.append(event)
+        return True
+
+    def on_phase_end(self, trainer, phase_index):
+        self.phases.append(("end", phase_index, trainer.global_step))
+        b = trainer.buffer
+        self.buffers.append((len(b), b.rewards[: len(b)].copy(), b.terms[: len(b)].copy(), b.collided[: len(b)].copy()))
+
+
+def train(spec):
+    rec = Recorder()
+    trainer = Trainer(spec, callbacks=[rec])
+    try:
+        result = trainer.run()
+    finally:
+        trainer.close()
+    return trainer, result, rec
+
+
+@pytest.fixture(scope="module")
+def relabel_run():
+    return train(tiny_spec(relabel="relabel"))
+
+
+def test_three_phases_in_order_with_their_episode_length(relabel_run):
+    trainer, result, rec = relabel_run
+    assert result.completed and not result.interrupted
+    assert result.global_step == 240 and result.phase_index == 3
+    assert [p[:3] for p in rec.phases] == [("start", 0, 0), ("end", 0, 80), ("start", 1, 80), ("end", 1, 160),
+                                           ("start", 2, 160), ("end", 2, 240)]
+    assert rec.phases[4][3] == 20 and rec.phases[0][3] == 25
+    lengths = [e.result.episode.length for e in rec.events if e.result.episode and e.phase_index == 2]
+    assert lengths and max(lengths) <= 20
+    assert any(e.losses for e in rec.events) and not any(e.losses for e in rec.events[:29])
+    assert len(trainer.buffer) == 240
+
+
+def test_relabel_recomputes_stored_rewards_with_the_new_weights(relabel_run):
+    trainer, _, rec = relabel_run
+    for k in (1, 2):  # buffers[2k] is the start of phase k, after its relabelling
+        n, rewards, terms, collided = rec.buffers[2 * k]
+        assert n == 80 * k
+        w = trainer.phase_weights(k)
+        assert np.allclose(rewards, combine(terms, w, collided, -2.0), atol=1e-5)
+    # the rewards really changed: geometry weighs 0.25 where it weighed 1, semantics 2 where 0
+    for k, layer in ((1, 0), (2, 2)):
+        _, before, terms, collided = rec.buffers[2 * k - 1]
+        _, after, _, _ = rec.buffers[2 * k]
+        moved = (terms[:, layer] != 0) & ~collided
+        assert moved.any() and not np.allclose(before[moved], after[moved])
+    # and the env summed its own rewards with the same formula
+    n, rewards, terms, collided = rec.buffers[-1]
+    assert np.allclose(rewards[160:], combine(terms[160:], trainer.phase_weights(2), collided[160:], -2.0), atol=1e-5)
+
+
+def test_keep_leaves_the_old_sums():
+    trainer, _, rec = train(tiny_spec(relabel="keep"))
+    for k in (1, 2):
+        _, end_prev, _, _ = rec.buffers[2 * k - 1]
+        _, start, _, _ = rec.buffers[2 * k]
+        assert np.array_equal(end_prev, start)
+
+
+def test_clear_empties_the_buffer_at_each_phase():
+    trainer, result, rec = train(tiny_spec(relabel="clear"))
+    assert [b[0] for b in rec.buffers] == [0, 80, 0, 80, 0, 80]
+    assert result.global_step == 240
+
+
+def test_same_spec_and_seed_give_the_same_losses_and_returns(relabel_run):
+    def trace(rec):
+        losses = [e.losses for e in rec.events if e.losses][:60]
+        returns = [e.result.episode.reward for e in rec.events if e.result.episode][:5]
+        return losses, returns
+
+    _, _, again = train(tiny_spec(relabel="relabel"))
+    first, second = trace(relabel_run[2]), trace(again)
+    assert len(first[0]) == 60 and len(first[1]) == 5
+    assert first == second
+    _, _, other = train(tiny_spec(relabel="relabel").model_copy(update={"seed": 8}))
+    assert trace(other) != first
+
+
+def test_on_step_false_stops_after_that_step():
+    class StopAt(Callback):
+        def on_step(self, trainer, event):
+            return event.global_step < 100
+
+    trainer = Trainer(tiny_spec(), callbacks=[StopAt()])
+    try:
+        result = trainer.run()
+    finally:
+        trainer.close()
+    assert result.interrupted and not result.completed
+    assert (trainer.global_step, trainer.phase_index, trainer.phase_step) == (100, 1, 20)
