@@ -1,0 +1,181 @@
+"""End to end: train a tiny quickstart, evaluate its phases and the baselines, check the outputs."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from semx.cli import app
+from semx.metrics import path_length
+
+ROOT = Path(__file__).resolve().parents[1]
+runner = CliRunner()
+
+SCENES = "boxes-01,boxes-02"
+STEP = 0.25
+
+
+def tiny_spec(tmp: Path) -> Path:
+    """The quickstart, shrunk: test-boxes at 64×48, three phases of 40 steps, tiny networks."""
+    data = yaml.safe_load((ROOT / "semx" / "examples" / "quickstart.yaml").read_text())
+    data["scene"] = {"plugin": "test-boxes", "scenes": "train", "params": {"renderer": "tiny"}}
+    data["env"].update(width=64, height=48, state_size=16, max_steps=20)
+    data["agent"].update(actor_hidden=[16], critic_hidden=[16], batch_size=8, buffer_size=500,
+                         learning_starts=10)
+    for phase in data["curriculum"]:
+        phase["steps"] = 40
+    data["train"].update(checkpoint_every=1000, log_every=20, tensorboard=False)
+    data["eval"] = {"scenes": "test", "episodes": 1, "max_steps": 15}
+    path = tmp / "tiny.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("eval")
+    spec = tiny_spec(tmp)
+    res = runner.invoke(app, ["train", str(spec), "--name", "tiny", "--output-dir", str(tmp / "runs"), "-q"])
+    assert res.exit_code == 0, res.output
+    run = tmp / "runs" / "tiny"
+    assert sorted(p.name for p in (run / "checkpoints").glob("phase-*.pt")) == ["phase-1.pt", "phase-2.pt", "phase-3.pt"]
+    return run
+
+
+@pytest.fixture(scope="module")
+def evaluated(run_dir: Path) -> Path:
+    res = runner.invoke(app, ["eval", str(run_dir), "--scenes", SCENES, "--episodes", "2", "--steps", "15",
+                              "--policy", "agent,random,frontier", "--quiet"])
+    assert res.exit_code == 0, res.output
+    return run_dir / "eval"
+
+
+def _csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_table1_has_the_paper_columns_and_one_row_per_phase_and_baseline(evaluated: Path):
+    rows = _csv(evaluated / "table1.csv")
+    assert [r["label"] for r in rows] == [
+        "Phase 1 (geometric)", "Phase 2 (object-aware)", "Phase 3 (semantic)", "random", "frontier"]
+    for col in ("max_pl", "max_pl_ci95", "tdo_total", "tcs_total", "mc", "tdc", "coverage", "explored_m2",
+                "collisions", "vlm_queries", "vlm_query_rate", "vlm_failed", "vlm_cost_usd", "steps_per_s",
+                "unique_instances", "unique_classes"):
+        assert col in rows[0], col
+    assert all(r["scenes"] == "2" and r["episodes"] == "4" for r in rows)
+    md = (evaluated / "table1.md").read_text()
+    assert "| Policy | Max PL (m) | TDO | TCS |" in md
+
+
+def test_mc_is_tcs_over_tdo_in_both_tables(evaluated: Path):
+    for r in _csv(evaluated / "table1.csv"):
+        tdo, tcs, mc = float(r["tdo_total"]), float(r["tcs_total"]), float(r["mc"])
+        assert tdo > 0  # every row measured detections (eval.detections = every_step)
+        assert mc == pytest.approx(tcs / tdo, rel=1e-9)
+    t2 = json.loads((evaluated / "table2.json").read_text())
+    assert [row["scene"] for row in t2["rows"]] == ["boxes-01", "boxes-02"]
+    labels = {c["key"].split("|")[0] for c in t2["columns"][1:]}
+    assert len(labels) == 5
+    for row in t2["rows"]:
+        for label in labels:
+            tdo, tcs, mc = row[f"{label}|tdo"]["mean"], row[f"{label}|tcs"]["mean"], row[f"{label}|mc"]
+            assert mc == pytest.approx(tcs / tdo, rel=1e-9)
+
+
+def test_path_length_matches_the_pose_trace(evaluated: Path, run_dir: Path):
+    records = [json.loads(line) for line in (evaluated / "episodes.jsonl").read_text().splitlines()]
+    assert len(records) == 5 * 2 * 2
+    for r in records:
+        trace = r["trace"]
+        assert len(trace) == r["steps"] + 1 == 16
+        moves = [math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(trace, trace[1:])]
+        # the motion model: a step either stays put (turn, query, blocked) or moves one step
+        assert all(m == pytest.approx(0.0, abs=1e-6) or m == pytest.approx(STEP, abs=1e-6) for m in moves)
+        assert r["path_length_m"] == pytest.approx(sum(moves), abs=1e-9)
+        assert r["path_length_m"] == pytest.approx(path_length(trace))
+        assert r["mc"] == (pytest.approx(r["tcs"] / r["tdo"]) if r["tdo"] else 0.0)
+    # every row started each (scene, episode) from the same pose
+    starts: dict[tuple[str, int], set[tuple[float, ...]]] = {}
+    for r in records:
+        starts.setdefault((r["scene_id"], r["episode"]), set()).add(tuple(round(v, 9) for v in r["trace"][0]))
+    assert all(len(s) == 1 for s in starts.values())
+    # and that pose is the env's own reset pose for the protocol's seed
+    from semx.env import ExploreEnv
+    from semx.spec import load_spec
+
+    env = ExploreEnv(load_spec(run_dir / "spec.yaml"))
+    try:
+        env.reset(seed=records[0]["seed"], options={"scene_id": records[0]["scene_id"]})
+        p = env.last_frame.pose
+        assert (p.x, p.y, p.yaw) == pytest.approx(tuple(records[0]["trace"][0]))
+    finally:
+        env.close()
+
+
+def test_the_trajectory_figure_is_written(evaluated: Path):
+    png = evaluated / "trajectories.png"
+    assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert png.stat().st_size > 10_000
+
+
+def test_a_later_baseline_joins_the_earlier_rows(evaluated: Path, run_dir: Path):
+    res = runner.invoke(app, ["eval", str(run_dir), "--scenes", SCENES, "--episodes", "2", "--steps", "15",
+                              "--policy", "random", "--quiet"])
+    assert res.exit_code == 0, res.output
+    assert len(_csv(evaluated / "table1.csv")) == 5
+    # a different protocol starts the tables afresh
+    res = runner.invoke(app, ["eval", str(run_dir), "--scenes", "boxes-03", "--episodes", "1", "--steps", "5",
+                              "--policy", "random", "--quiet", "--out", str(run_dir / "eval-other")])
+    assert res.exit_code == 0, res.output
+    assert [r["label"] for r in _csv(run_dir / "eval-other" / "table1.csv")] == ["random"]
+
+
+def test_unknown_scene_is_one_line_with_close_matches(run_dir: Path):
+    res = runner.invoke(app, ["eval", str(run_dir), "--scenes", "boxes-1", "--quiet"])
+    assert res.exit_code == 2
+    assert "boxes-1" in res.output and "boxes-01" in res.output
+    assert "Traceback" not in res.output
+
+
+def test_run_without_checkpoints_is_refused(run_dir: Path, tmp_path: Path):
+    empty = tmp_path / "empty"
+    (empty / "checkpoints").mkdir(parents=True)
+    (empty / "spec.yaml").write_text((run_dir / "spec.yaml").read_text())
+    res = runner.invoke(app, ["eval", str(empty), "--scenes", SCENES])
+    assert res.exit_code == 2
+    assert "no phase checkpoints" in res.output
+
+
+def test_checkpoint_that_does_not_fit_is_refused(run_dir: Path):
+    res = runner.invoke(app, ["eval", str(run_dir), "--scenes", SCENES, "--set", "env.state_size=8", "--quiet"])
+    assert res.exit_code == 2
+    assert "observation shape" in res.output
+    res = runner.invoke(app, ["eval", str(run_dir), "--scenes", SCENES, "--set", "agent.actor_hidden=[8]", "--quiet"])
+    assert res.exit_code == 2
+    assert "network shapes do not fit" in res.output
+
+
+def test_baselines_need_no_run(tmp_path: Path):
+    spec = tiny_spec(tmp_path)
+    out = tmp_path / "base"
+    res = runner.invoke(app, ["eval", "--spec", str(spec), "--scenes", "boxes-04", "--episodes", "1",
+                              "--steps", "10", "--out", str(out), "--quiet"])
+    assert res.exit_code == 0, res.output
+    assert [r["label"] for r in _csv(out / "table1.csv")] == ["random", "frontier"]
+    res = runner.invoke(app, ["eval", "--spec", str(spec), "--policy", "agent"])
+    assert res.exit_code == 2 and "needs a RUN" in res.output
+
+
+def test_quick_summary_evaluates_every_phase(run_dir: Path):
+    from semx.evaluate import quick_summary
+
+    table = quick_summary(run_dir)
+    assert [r["label"] for r in table.rows] == ["Phase 1 (geometric)", "Phase 2 (object-aware)", "Phase 3 (semantic)"]
+    assert table.keys()[:4] == ["label", "max_pl", "tdo_total", "tcs_total"]
