@@ -206,7 +206,8 @@ class CheckpointCallback(Callback):
         return path
 
     def on_step(self, trainer: Trainer, event: StepEvent) -> bool:
-        if event.global_step % self.every == 0:
+        # the last step of a phase is saved by on_phase_end, with the phase counted as done
+        if event.global_step % self.every == 0 and event.phase_step < event.phase_steps:
             self.save(trainer)
         return True
 

@@ -249,13 +249,20 @@ def seed_everything(seed: int) -> None:
 
 
 def rng_states() -> dict[str, Any]:
-    return {"python": random.getstate(), "numpy": np.random.get_state(legacy=False), "torch": torch.get_rng_state()}
+    """The global generators' states as primitives and tensors (``weights_only``-loadable)."""
+    legacy = np.random.get_state(legacy=False)
+    numpy_state = {"bit_generator": legacy["bit_generator"], "key": [int(k) for k in legacy["state"]["key"]],
+                   "pos": int(legacy["state"]["pos"]), "has_gauss": int(legacy["has_gauss"]),
+                   "gauss": float(legacy["gauss"])}
+    return {"python": random.getstate(), "numpy": numpy_state, "torch": torch.get_rng_state()}
 
 
 def set_rng_states(state: dict[str, Any]) -> None:
     version, internal, gauss = state["python"]
     random.setstate((version, tuple(internal), gauss))
-    np.random.set_state(state["numpy"])
+    n = state["numpy"]
+    np.random.set_state({"bit_generator": n["bit_generator"], "has_gauss": n["has_gauss"], "gauss": n["gauss"],
+                         "state": {"key": np.asarray(n["key"], dtype=np.uint32), "pos": n["pos"]}})
     torch.set_rng_state(state["torch"])
 
 

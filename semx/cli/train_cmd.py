@@ -151,7 +151,7 @@ def train(
         else:
             resumed_from = prepare_resume(run, trainer)
             if trainer.completed:
-                console.print(f"{run.path}: all {len(run_spec.curriculum)} phases are already trained.")
+                console.print(f"{run.path}: all {len(run_spec.curriculum)} phases are already trained.", soft_wrap=True)
                 _print_next(run.path)
                 return
         stopper = StopOnSignal()
@@ -164,7 +164,7 @@ def train(
         if resumed_from is not None:
             err_console.print(f"resuming {run.path} from {resumed_from.name}: phase "
                               f"{trainer.phase_index + 1}, step {trainer.phase_step} of the phase, "
-                              f"{trainer.global_step} in all")
+                              f"{trainer.global_step} in all", soft_wrap=True)
         stopper.install()
         try:
             result = trainer.run()
@@ -177,15 +177,15 @@ def train(
         trainer.close()
 
     if result.interrupted:
-        console.print(f"stopped at step {result.global_step}; checkpoint written in {run.checkpoints}")
-        console.print(f"continue with: semx train --resume {run.path}")
+        console.print(f"stopped at step {result.global_step}; checkpoint written in {run.checkpoints}", soft_wrap=True)
+        console.print(f"continue with: semx train --resume {run.path}", soft_wrap=True)
         raise typer.Exit(130 if stopper.signum in (None, signal.SIGINT) else 143)
     console.print(f"trained {result.global_step} steps in {result.wall_s:.0f} s "
                   f"({result.global_step / max(result.wall_s, 1e-9):.1f} steps/s), "
-                  f"{result.episodes} episodes")
+                  f"{result.episodes} episodes", soft_wrap=True)
     _print_next(run.path)
 
 
 def _print_next(path: Path) -> None:
-    console.print(f"run folder: {path}")
-    console.print(f"evaluate it: semx eval {path} --scenes test")
+    console.print(f"run folder: {path}", soft_wrap=True)
+    console.print(f"evaluate it: semx eval {path} --scenes test", soft_wrap=True)
