@@ -70,12 +70,15 @@ def texture_path(name: str) -> str:
     return _procedural_texture(name)
 
 
+PORTRAITS = 24  # paintings in use: bounds the texture memory a process holds
+
+
 def portrait_paths() -> list[str]:
-    """Framed-painting images (sorted, so scene generation is machine independent)."""
+    """Framed-painting images: the first ``PORTRAITS`` by name (machine independent)."""
     root = miniworld_dir()
     if root is None:
         return [_procedural_texture(f"portrait_{i}") for i in range(8)]
-    return sorted(str(p) for p in (root / "textures" / "portraits").glob("*.png"))
+    return sorted(str(p) for p in (root / "textures" / "portraits").glob("*.png"))[:PORTRAITS]
 
 
 def miniworld_mesh(name: str) -> tuple[str, str | None] | None:

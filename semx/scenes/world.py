@@ -44,6 +44,7 @@ class BulletWorld:
         self.bodies: dict[int, int] = {}  # instance id → body uid
         self.structure: dict[str, int] = {}  # floor / walls / ceiling → body uid
         self._lut = np.full(1, -1, dtype=np.int32)
+        self._keys: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.intp), np.zeros(0, np.intp))
         self.light_direction = (0.4, 0.3, 1.0)
         h, w = camera.height, camera.width
         self._rows = np.broadcast_to(np.arange(h, dtype=np.intp)[:, None], (h, w))
@@ -83,6 +84,8 @@ class BulletWorld:
         self._lut = np.full(top + 1, -1, dtype=np.int32)
         for iid, uid in self.bodies.items():
             self._lut[uid + 1] = iid
+        stride = len(self._lut) + 1
+        self._keys = (self._rows.ravel() * stride, self._cols.ravel() * stride)
 
     def _mesh_body(self, verts, idx, uvs, normals, texture: str) -> int:
         p, c = self.p, self.client
@@ -196,7 +199,7 @@ class BulletWorld:
         near, far = np.float32(cam.near), np.float32(cam.far)
         depth = (far * near) / (far - (far - near) * zbuf)  # GL depth buffer → metres along the axis
         seg_arr = np.asarray(seg, dtype=np.int32).reshape(h, w)
-        inst = self._lut[np.clip(seg_arr, -1, len(self._lut) - 2) + 1]
+        inst = self._lut[seg_arr + 1]  # seg holds body uids (< len(lut) - 1) or -1
         return Frame(rgb=rgb, depth=depth, seg=inst, pose=pose, collided=collided,
                      objects=self.visible_objects(inst, depth), scene_id=scene_id, camera=cam)
 
@@ -212,10 +215,10 @@ class BulletWorld:
         if ids.size == 0:
             return []
         h, w = inst.shape
-        rows = np.zeros((n + 1, h), dtype=bool)
-        cols = np.zeros((n + 1, w), dtype=bool)
-        rows[flat, self._rows.ravel()] = True
-        cols[flat, self._cols.ravel()] = True
+        # which rows / columns each instance occupies, via one bincount each (no per-id scans)
+        row_keys, col_keys = self._keys
+        rows = np.bincount(row_keys + flat, minlength=h * (n + 1)).reshape(h, n + 1).T > 0
+        cols = np.bincount(col_keys + flat, minlength=w * (n + 1)).reshape(w, n + 1).T > 0
         # median depth on a stride-2 subsample (a quarter of the work); exact for small objects
         sub_i = inst[::2, ::2]
         sub_d = depth[::2, ::2]
