@@ -35,10 +35,16 @@ METRICS_FILE = "metrics.jsonl"
 _SECRET = re.compile(r"(api[_-]?key|secret|token|password|credential)", re.IGNORECASE)
 
 
+def _is_secret_key(key: Any) -> bool:
+    k = str(key)
+    # `api_key_env` names an environment variable; it holds no secret itself
+    return bool(_SECRET.search(k)) and not k.lower().endswith("_env")
+
+
 def strip_secrets(data: Any) -> Any:
     """A copy of ``data`` without mapping keys that look like credentials."""
     if isinstance(data, dict):
-        return {k: strip_secrets(v) for k, v in data.items() if not _SECRET.search(str(k))}
+        return {k: strip_secrets(v) for k, v in data.items() if not _is_secret_key(k)}
     if isinstance(data, list):
         return [strip_secrets(v) for v in data]
     return data
