@@ -28,7 +28,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from semx.errors import SemxError, did_you_mean
-from semx.mapping import column_rays, free_and_hit_points
+from semx.mapping import column_rays, free_and_hit_points, seen_floor_points
 from semx.protocols import Action, CameraIntrinsics, Frame
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
@@ -70,6 +70,8 @@ class FrontierParams:
     lookahead_m: float = 0.5
     min_frontier_cells: int = 3
     arrive_m: float = 0.3
+    ignore_m: float = 0.4  # frontier around a target looked at (or given up) is not chosen again
+    give_up_steps: int = 40
 
 
 def _dilate(mask: np.ndarray, eight: bool = True) -> np.ndarray:
@@ -98,7 +100,9 @@ class OccupancyMap:
         n = int(math.ceil(params.extent_m / params.cell_m))
         self.n = n
         self.origin = (centre[0] - n * params.cell_m / 2, centre[1] - n * params.cell_m / 2)
-        self.state = np.zeros((n, n), dtype=np.uint8)
+        self.state = np.zeros((n, n), dtype=np.uint8)  # UNKNOWN / FREE (passable) / OCCUPIED
+        self.seen = np.zeros((n, n), dtype=bool)  # floor actually seen (what coverage counts)
+        self.ignored = np.zeros((n, n), dtype=bool)  # frontier cells given up on
 
     def cell(self, x: float, y: float) -> tuple[int, int]:
         return (
@@ -123,6 +127,8 @@ class OccupancyMap:
     def integrate(self, frame: Frame, camera: CameraIntrinsics) -> None:
         rays = column_rays(frame.depth, frame.pose, camera)
         free, hits = free_and_hit_points(rays, self.p.max_range_m, step=self.p.cell_m * 0.5)
+        r, c = self._cells(seen_floor_points(rays, self.p.max_range_m, step=self.p.cell_m * 0.5))
+        self.seen[r, c] = True
         r, c = self._cells(free)
         # free space never erases an obstacle seen before: occupied cells are sticky
         known_occ = self.state[r, c] == OCCUPIED
@@ -139,10 +145,14 @@ class OccupancyMap:
             self.state[r, c] = OCCUPIED
 
     def frontiers(self, min_cells: int) -> np.ndarray:
-        """Free cells with an unknown 4-neighbour, in regions of at least ``min_cells`` cells."""
-        free = self.state == FREE
-        unknown = self.state == UNKNOWN
-        front = free & _dilate(unknown, eight=False)
+        """Seen floor cells with an unseen 4-neighbour, in regions of at least ``min_cells`` cells.
+
+        "Unseen" includes the blind zone at the agent's feet that the rays pass over: floor
+        only counts as explored once it was in view, as the coverage metric counts it.
+        """
+        free = self.seen & (self.state == FREE)
+        unknown = ~self.seen & (self.state != OCCUPIED)
+        front = free & _dilate(unknown, eight=False) & ~self.ignored
         if min_cells <= 1 or not front.any():
             return front
         keep = np.zeros_like(front)
@@ -194,6 +204,8 @@ class FrontierPolicy:
         self.last_pose: tuple[float, float, float] | None = None
         self.path: list[tuple[int, int]] = []
         self.target: tuple[int, int] | None = None
+        self.looked_at: tuple[int, int] | None = None
+        self.pursuit = 0  # steps spent on the current target
 
     # -- planning -------------------------------------------------------------------------
 
@@ -302,21 +314,45 @@ class FrontierPolicy:
             if turn is not None:
                 return turn
             self.look_heading = None
+            if self.looked_at is not None:  # looked from there: do not come back for it
+                self._ignore_around(self.looked_at)
+                self.looked_at = None
         start = m.cell(x, y)
         path, target = self._plan(start)
+        if target is not None and self.target is not None and math.dist(target, self.target) <= 3:
+            self.pursuit += 1
+        else:
+            self.pursuit = 0
+        if self.pursuit > self.p.give_up_steps and target is not None:
+            self._ignore_around(target)  # unreachable in practice (blocked, or unseeable floor)
+            self.pursuit = 0
+            path, target = self._plan(start)
+        if target is None and m.ignored.any():
+            m.ignored[:] = False  # everything left was given up on once: try those again
+            path, target = self._plan(start)
         self.path, self.target = path, target
         if target is None:
             return Action.ROTATE_LEFT  # nothing left to explore: keep looking around
         tx, ty = m.centre(target)
-        if math.hypot(tx - x, ty - y) <= self.p.arrive_m:
+        if math.hypot(tx - x, ty - y) <= self.p.arrive_m + self.p.cell_m:
             self.look_heading = self._unknown_heading(target, x, y)
+            self.looked_at = target
             turn = self._turn_towards(yaw, self.look_heading)
             if turn is not None:
                 return turn
+            self._ignore_around(target)
+            self.looked_at = None
         k = max(1, int(round(self.p.lookahead_m / self.p.cell_m)))
         wx, wy = m.centre(path[min(k, len(path) - 1)])
         turn = self._turn_towards(yaw, math.atan2(wy - y, wx - x))
         return turn if turn is not None else Action.MOVE_FORWARD
+
+    def _ignore_around(self, rc: tuple[int, int]) -> None:
+        m = self.map
+        assert m is not None
+        k = max(1, int(round(self.p.ignore_m / self.p.cell_m)))
+        r, c = rc
+        m.ignored[max(0, r - k): r + k + 1, max(0, c - k): c + k + 1] = True
 
     def _unknown_heading(self, target: tuple[int, int], x: float, y: float) -> float:
         """Heading from the agent to the centroid of the unknown cells around ``target``."""
@@ -324,7 +360,7 @@ class FrontierPolicy:
         assert m is not None
         r, c = target
         k = max(2, int(round(1.0 / self.p.cell_m)))
-        win = m.state[max(0, r - k) : r + k + 1, max(0, c - k) : c + k + 1] == UNKNOWN
+        win = ~m.seen[max(0, r - k) : r + k + 1, max(0, c - k) : c + k + 1]
         if not win.any():
             tx, ty = m.centre(target)
             return math.atan2(ty - y, tx - x)
