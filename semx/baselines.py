@@ -7,16 +7,20 @@ the env's ``last_frame`` (depth, pose, camera) and never its ground truth.
 ``frontier`` is the classic frontier-based explorer of Yamauchi (1997), adapted to the four
 discrete actions:
 
-1. It keeps its *own* occupancy grid (unknown / free / occupied), centred on the start pose,
-   built from each depth frame by ray casting along image columns (:mod:`semx.mapping`), plus
-   the cell in front of it whenever a move is blocked.
-2. A *frontier* is a known-free cell with an unknown 4-neighbour; frontier cells are grouped into
-   8-connected regions and regions smaller than ``min_frontier_cells`` are ignored.
-3. It plans a breadth-first wavefront over free cells that are at least ``robot_radius_m`` from
-   any occupied cell, to the nearest cell next to a frontier region, and follows that path by
-   turning towards a waypoint ``lookahead_m`` ahead and moving forward when facing it.
-4. It starts with a full turn in place, and on reaching a frontier turns to look at the unknown
-   cells beyond it. With no frontier left it keeps turning (the room is explored).
+1. It keeps its *own* grids, centred on the start pose and built only from its depth frames by
+   ray casting along image columns (:mod:`semx.mapping`): *passable* cells (swept by a ray
+   before its first obstacle), *occupied* cells (the first obstacle, and the cell in front
+   whenever a move is blocked) and *seen* floor (floor pixels in view, as coverage counts it).
+2. A *frontier* is a seen floor cell with an unseen 4-neighbour (the blind zone at the agent's
+   feet counts as unseen); frontier cells are grouped into 8-connected regions and regions
+   smaller than ``min_frontier_cells`` are ignored.
+3. It plans a breadth-first wavefront over passable cells at least ``robot_radius_m`` from any
+   occupied cell, to the nearest cell near a frontier region, and follows that path by turning
+   towards a waypoint ``lookahead_m`` ahead and moving forward when facing it.
+4. It starts with a full turn in place; on reaching a frontier it turns to look at the unseen
+   cells beyond it, and that frontier is not chosen again (nor one pursued for
+   ``give_up_steps`` steps: floor under furniture can never be seen). With no frontier left
+   it retries the given-up ones once, then keeps turning.
 """
 
 from __future__ import annotations
