@@ -182,3 +182,12 @@ def test_invalid_input_exits_2_and_writes_no_run_folder(tmp_path):
     missing = subprocess.run([*SEMX, "train", "--resume", "nowhere"], cwd=tmp_path, capture_output=True, text=True)
     assert missing.returncode == 2 and "not a run folder" in missing.stderr
     assert not (tmp_path / "out").exists() and not (tmp_path / "runs").exists()
+
+
+def test_run_folder_never_holds_an_api_key(tmp_path):
+    spec = spec_from_mapping({**SPEC, "vlm": {"plugin": "openai", "params": {
+        "api_key": "sk-not-a-real-key-123", "api_key_env": "MY_KEY", "model": "gpt-4o"}}})
+    run = RunFolder.create(spec, "s", tmp_path)
+    text = run.spec_path.read_text()
+    assert "sk-not-a-real-key-123" not in text and "api_key:" not in text
+    assert "api_key_env: MY_KEY" in text

@@ -136,3 +136,23 @@ def test_on_step_false_stops_after_that_step():
         trainer.close()
     assert result.interrupted and not result.completed
     assert (trainer.global_step, trainer.phase_index, trainer.phase_step) == (100, 1, 20)
+
+
+def test_packaged_quickstart_is_the_example_and_runs_three_phases():
+    from pathlib import Path
+
+    from semx.cli.train_cmd import quickstart_path
+    from semx.spec import load_spec
+
+    root = Path(__file__).resolve().parents[1]
+    shipped = quickstart_path()
+    assert shipped.read_bytes() == (root / "examples" / "quickstart.yaml").read_bytes()
+    spec = load_spec(shipped)
+    assert [p.name for p in spec.curriculum] == ["geometric", "object-aware", "semantic"]
+    assert spec.scene.plugin == "rooms" and spec.vlm.plugin == "scene-oracle" and spec.detector.plugin == "oracle-seg"
+    assert 1000 <= spec.total_steps() <= 10_000
+    paper = load_spec(root / "examples" / "paper.yaml")
+    assert [dict(p.weights) for p in paper.curriculum] == [
+        {"geometric": 1.0}, {"geometric": 0.25, "objects": 0.75},
+        {"geometric": 0.25, "objects": 0.75, "semantic": 2.0}]
+    assert (paper.env.width, paper.env.height, paper.env.state_size) == (640, 480, 128)
