@@ -320,6 +320,7 @@ def prepare_resume(run: RunFolder, trainer: Trainer) -> Path | None:
     if found is None:
         if ckpt.step_checkpoints(run.checkpoints):
             raise ckpt.CheckpointError(f"{run.checkpoints}: no readable checkpoint to resume from")
+        run.truncate_metrics(0)  # stopped before its first checkpoint: start over
         return None
     data, path = found
     env = trainer.env

@@ -155,7 +155,7 @@ def train(
                 _print_next(run.path)
                 return
         stopper = StopOnSignal()
-        callbacks: list[Any] = run_callbacks(run, run_spec, purge_step=trainer.global_step if resumed_from else None)
+        callbacks: list[Any] = run_callbacks(run, run_spec, purge_step=trainer.global_step if resume is not None else None)
         if not quiet:
             callbacks.append(ProgressDisplay(trainer))
         callbacks.append(stopper)
