@@ -21,7 +21,7 @@ SCENES = "boxes-01,boxes-02"
 STEP = 0.25
 
 
-def tiny_spec(tmp: Path) -> Path:
+def tiny_quickstart(tmp: Path) -> Path:
     """The quickstart, shrunk: test-boxes at 64×48, three phases of 40 steps, tiny networks."""
     data = yaml.safe_load((ROOT / "semx" / "examples" / "quickstart.yaml").read_text())
     data["scene"] = {"plugin": "test-boxes", "scenes": "train", "params": {"renderer": "tiny"}}
@@ -40,7 +40,7 @@ def tiny_spec(tmp: Path) -> Path:
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("eval")
-    spec = tiny_spec(tmp)
+    spec = tiny_quickstart(tmp)
     res = runner.invoke(app, ["train", str(spec), "--name", "tiny", "--output-dir", str(tmp / "runs"), "-q"])
     assert res.exit_code == 0, res.output
     run = tmp / "runs" / "tiny"
@@ -163,7 +163,7 @@ def test_checkpoint_that_does_not_fit_is_refused(run_dir: Path):
 
 
 def test_baselines_need_no_run(tmp_path: Path):
-    spec = tiny_spec(tmp_path)
+    spec = tiny_quickstart(tmp_path)
     out = tmp_path / "base"
     res = runner.invoke(app, ["eval", "--spec", str(spec), "--scenes", "boxes-04", "--episodes", "1",
                               "--steps", "10", "--out", str(out), "--quiet"])

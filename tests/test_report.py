@@ -1,0 +1,60 @@
+"""``semx report``: a tiny trained and evaluated run becomes one Markdown or HTML page."""
+
+from __future__ import annotations
+
+import base64
+import re
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from semx.cli import app
+from test_evaluate import tiny_quickstart
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("report")
+    spec = tiny_quickstart(tmp)
+    res = runner.invoke(app, ["train", str(spec), "--name", "r", "--output-dir", str(tmp / "runs"), "-q"])
+    assert res.exit_code == 0, res.output
+    run = tmp / "runs" / "r"
+    res = runner.invoke(app, ["eval", str(run), "--scenes", "boxes-04", "--episodes", "1", "--steps", "10",
+                              "--policy", "agent,frontier", "--quiet"])
+    assert res.exit_code == 0, res.output
+    return run
+
+
+def test_markdown_report_has_every_part(run: Path):
+    res = runner.invoke(app, ["report", str(run)])
+    assert res.exit_code == 0, res.output
+    text = (run / "report.md").read_text()
+    for heading in ("## At a glance", "## Spec", "## Run metadata", "## Training curves", "## Evaluation"):
+        assert heading in text
+    assert "| Policy | Max PL (m) | TDO | TCS |" in text
+    assert "Phase 3 (semantic)" in text and "frontier" in text
+    assert "w geometric" in text  # the curriculum's weights
+    for img in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text):
+        assert (run / img).is_file() and (run / img).read_bytes()[:4] == b"\x89PNG"
+    assert (run / "report_files" / "training_curves.png").is_file()
+
+
+def test_html_report_is_one_file_with_embedded_images(run: Path, tmp_path: Path):
+    out = tmp_path / "r.html"
+    res = runner.invoke(app, ["report", str(run), "--format", "html", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    page = out.read_text()
+    images = re.findall(r"src='data:image/png;base64,([A-Za-z0-9+/=]+)'", page)
+    assert len(images) == 2  # training curves and trajectories
+    assert all(base64.b64decode(i)[:4] == b"\x89PNG" for i in images)
+    assert "<table>" in page and "src='http" not in page and not (tmp_path / "report_files").exists()
+
+
+def test_report_errors(tmp_path: Path):
+    res = runner.invoke(app, ["report", str(tmp_path / "nope")])
+    assert res.exit_code == 2 and "no such run folder" in res.output
+    res = runner.invoke(app, ["report", str(tmp_path), "--format", "pdf"])
+    assert res.exit_code == 2 and "--format" in res.output
