@@ -89,6 +89,7 @@ class BulletScene:
         self.pose = Pose(0.0, 0.0, 0.0)
         self._boxes = np.zeros((0, 4))
         self._reach: np.ndarray | None = None  # fine grid of reachable body centres
+        self._free: np.ndarray | None = None
         self._reach_cells: np.ndarray | None = None
 
     # subclasses ----------------------------------------------------------------------------
@@ -129,6 +130,7 @@ class BulletScene:
         self.layout = layout
         self._boxes = layout.obstacle_boxes()
         free = layout.free_mask(GRID_RES, self.radius + 0.01, self._boxes)
+        self._free = free
         self._reach = largest_component(free)
         self._reach_cells = np.argwhere(self._reach)
         if len(self._reach_cells) == 0:
@@ -194,16 +196,23 @@ class BulletScene:
             raise SemxError("scene: load(scene_id) must be called before top_down()")
         res = float(cell_size or self.params.top_down_cell_m)
         layout = self.layout
-        free = layout.free_mask(res, self.radius, self._boxes)
-        rows, cols = free.shape
-        ys = ((np.arange(rows) + 0.5) * res / GRID_RES).astype(int)
-        xs = ((np.arange(cols) + 0.5) * res / GRID_RES).astype(int)
-        fine = self._reach
-        ys = np.clip(ys, 0, fine.shape[0] - 1)
-        xs = np.clip(xs, 0, fine.shape[1] - 1)
-        reachable = free & fine[np.ix_(ys, xs)]
+        rows, cols = layout.grid_shape(res)
+        k = res / GRID_RES
+        if abs(k - round(k)) < 1e-9:
+            # a cell is reachable when the agent's centre can be somewhere inside it (pooled from
+            # the fine grid), and occupied when it cannot stand anywhere inside it
+            k = int(round(k))
+            reach = _pool_any(self._reach, k, rows, cols)
+            occupancy = ~_pool_any(self._free, k, rows, cols)
+        else:  # cell sizes off the fine grid: test cell centres
+            free = layout.free_mask(res, self.radius, self._boxes)
+            ys = np.clip(((np.arange(rows) + 0.5) * res / GRID_RES).astype(int), 0, self._reach.shape[0] - 1)
+            xs = np.clip(((np.arange(cols) + 0.5) * res / GRID_RES).astype(int), 0, self._reach.shape[1] - 1)
+            reach = free & self._reach[np.ix_(ys, xs)]
+            occupancy = ~free
+        reachable = reach & ~occupancy
         objects = [(o.instance_id, o.label, float(o.x), float(o.y)) for o in layout.objects]
-        return TopDownMap(occupancy=~free, reachable=reachable, origin=(0.0, 0.0), cell_size=res,
+        return TopDownMap(occupancy=occupancy, reachable=reachable, origin=(0.0, 0.0), cell_size=res,
                           objects=objects, outline=list(layout.outline))
 
     def close(self) -> None:
@@ -220,6 +229,14 @@ def largest_component(mask: np.ndarray) -> np.ndarray:
     sizes = np.bincount(labels.ravel(), minlength=n)
     sizes[0] = 0
     return labels == int(np.argmax(sizes))
+
+
+def _pool_any(mask: np.ndarray, k: int, rows: int, cols: int) -> np.ndarray:
+    """``(rows, cols)`` grid: True where any of the k×k fine cells under a coarse cell is True."""
+    padded = np.zeros((rows * k, cols * k), dtype=bool)
+    r, c = min(mask.shape[0], rows * k), min(mask.shape[1], cols * k)
+    padded[:r, :c] = mask[:r, :c]
+    return padded.reshape(rows, k, cols, k).any(axis=(1, 3))
 
 
 def _wrap(a: float) -> float:
