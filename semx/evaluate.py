@@ -269,8 +269,13 @@ def evaluate(
     seed: int | None = None,
     progress: ProgressFn | None = None,
     env: Any = None,
+    figure_scenes: Sequence[str] | None = None,
 ) -> EvalResult:
-    """Evaluate phase checkpoints (1-based numbers, needs ``run_dir``) and baselines by name."""
+    """Evaluate phase checkpoints (1-based numbers, needs ``run_dir``) and baselines by name.
+
+    ``figure_scenes`` is only checked here (each must be among the evaluated scenes), so that a
+    typo fails before any episode runs.
+    """
     for name in baselines:
         if name not in BASELINES:
             raise SemxError(f"--policy: unknown baseline {name!r}{did_you_mean(name, BASELINES)}; "
@@ -281,6 +286,7 @@ def evaluate(
     env = env if env is not None else make_env(spec, run_dir)
     try:
         plan = plan_from(spec, env, scenes, episodes, steps, seed)
+        check_figure_scenes(figure_scenes, plan)
         # load every checkpoint first: a bad one fails before any episode runs
         agents = {k: load_phase_agent(run_dir, k, env, spec) for k in phases} if phases else {}
         measure = _MeasureDetector(env, spec) if plan.detections == "every_step" else None
@@ -324,6 +330,14 @@ def evaluate(
 # ---------------------------------------------------------------------------------------------
 # Outputs
 # ---------------------------------------------------------------------------------------------
+
+
+def check_figure_scenes(figure_scenes: Sequence[str] | None, plan: EvalPlan) -> None:
+    for s in figure_scenes or ():
+        if s not in plan.scenes:
+            shown = ", ".join(plan.scenes[:6]) + (", …" if len(plan.scenes) > 6 else "")
+            raise SemxError(f"--figure-scenes: {s!r} is not among the evaluated scenes "
+                            f"({shown}){did_you_mean(s, plan.scenes)}")
 
 
 def merge_previous(folder: str | Path, result: EvalResult) -> list[EpisodeRecord]:
@@ -370,10 +384,7 @@ def write_outputs(
     (folder / PROTOCOL_FILE).write_text(json.dumps(result.plan.to_json(), indent=2) + "\n", encoding="utf-8")
     files += [folder / RECORDS_FILE, folder / PROTOCOL_FILE]
     chosen = list(figure_scenes) if figure_scenes else result.plan.scenes[:4]
-    missing = [s for s in chosen if s not in result.maps]
-    if missing:
-        raise SemxError(f"--figure-scenes: {missing[0]!r} is not among the evaluated scenes "
-                        f"({', '.join(result.plan.scenes[:6])}{', …' if len(result.plan.scenes) > 6 else ''})")
+    check_figure_scenes(chosen, result.plan)
     if records:
         files.append(trajectory_figure(folder / FIGURE_FILE, result.maps, records, chosen, labels_in_order(records)))
     return {"records": records, "tables": tables, "files": files}

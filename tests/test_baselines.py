@@ -3,12 +3,10 @@ what it sees (its own grid, not the ground truth) and covers more floor than ran
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
-from semx.baselines import OCCUPIED, FREE, FrontierPolicy, RandomPolicy, make_baseline
+from semx.baselines import FREE, OCCUPIED, FrontierPolicy, RandomPolicy, make_baseline
 from semx.errors import SemxError
 from semx.evaluate import EvalPlan, make_env, run_episode
 from semx.protocols import Action

@@ -112,7 +112,7 @@ def evaluate(
         bar.start()
     try:
         result = run_eval(spec, run_dir=run_dir, phases=phase_numbers, baselines=baselines, scenes=scenes,
-                          episodes=episodes, steps=steps, seed=seed, progress=update)
+                          episodes=episodes, steps=steps, seed=seed, progress=update, figure_scenes=figs)
     finally:
         if bar is not None:
             bar.stop()
@@ -125,3 +125,20 @@ def evaluate(
     console.print(f"{len(plan.scenes)} scenes × {plan.episodes} episodes × {plan.max_steps} steps, "
                   f"seed {plan.seed}; outputs in [bold]{out}[/bold] "
                   f"(table1/table2 .csv .json .md, episodes.jsonl, trajectories.png)")
+
+
+def print_summary(run_dir: Path, quiet: bool = False) -> None:
+    """Evaluate a freshly trained run with its spec's eval protocol and print the Table-1 summary
+    (``semx train`` ends with this)."""
+    from semx.evaluate import quick_summary
+    from semx.tables import to_rich
+
+    bar, update = _progress_display(quiet)
+    if bar is not None:
+        bar.start()
+    try:
+        table = quick_summary(run_dir, progress=update)
+    finally:
+        if bar is not None:
+            bar.stop()
+    console.print(to_rich(table))
