@@ -284,6 +284,7 @@ def evaluate(
         raise RunError("evaluating the agent needs a run folder with phase checkpoints")
     own_env = env is None
     env = env if env is not None else make_env(spec, run_dir)
+    threads = _torch_threads(spec.agent.torch_threads or 1) if phases else None
     try:
         plan = plan_from(spec, env, scenes, episodes, steps, seed)
         check_figure_scenes(figure_scenes, plan)
@@ -323,8 +324,20 @@ def evaluate(
                                   plan.episodes - 1, plan.episodes, plan.max_steps, plan.max_steps, total, total))
         return EvalResult(plan, records, maps)
     finally:
+        if threads is not None:
+            _torch_threads(threads)
         if own_env:
             env.close()
+
+
+def _torch_threads(n: int) -> int:
+    """Set torch's intra-op threads, returning the previous count. Acting on one observation at a
+    time is fastest on one thread; more only contend (``agent.torch_threads`` overrides)."""
+    import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(int(n))
+    return previous
 
 
 # ---------------------------------------------------------------------------------------------
@@ -396,10 +409,14 @@ def run_phases_present(run_dir: str | Path) -> list[int]:
     return sorted(ckpt.phase_checkpoints(Path(run_dir) / "checkpoints"))
 
 
-def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, episodes: int | None = None,
+def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, episodes: int | None = 1,
                   steps: int | None = None) -> Table:
-    """Evaluate every phase checkpoint of a run with its spec's ``eval`` protocol, write the
-    outputs into ``<run>/eval/``, and return the Table-1 layout's paper columns and a few more."""
+    """Evaluate every phase checkpoint of a run on its spec's ``eval`` scenes, write the outputs
+    into ``<run>/eval/``, and return the Table-1 layout's paper columns and a few more.
+
+    One episode per scene by default, so the summary that ends ``semx train`` costs about as
+    much as the quickstart's training; ``episodes=None`` takes ``eval.episodes``, and
+    ``semx eval RUN`` runs the full protocol."""
     from semx.spec import load_spec
 
     run_dir = Path(run_dir)
@@ -414,8 +431,9 @@ def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, ep
     result = evaluate(spec, run_dir=run_dir, phases=phases, progress=progress, episodes=episodes, steps=steps)
     out = write_outputs(run_dir / EVAL_DIR, result, merge=False)
     t1 = out["tables"][0]
-    t1.note = (t1.note + f" Evaluated in {time.perf_counter() - t0:.1f} s; full tables in "
-               f"{run_dir / EVAL_DIR}.")
+    p = result.plan
+    t1.note = (t1.note + f" {len(p.scenes)} scenes × {p.episodes} episode(s) × {p.max_steps} steps, evaluated "
+               f"in {time.perf_counter() - t0:.0f} s; all tables in {run_dir / EVAL_DIR}.")
     return t1.subset(SUMMARY_COLUMNS, title="Evaluation summary (Table 1 layout)")
 
 

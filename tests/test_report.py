@@ -9,10 +9,26 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from semx.cli import app
-from test_evaluate import tiny_quickstart
+import yaml
 
+from semx.cli import app
+
+ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
+
+
+def tiny_quickstart(tmp: Path) -> Path:
+    """The quickstart on test-boxes at 64×48, three phases of 30 steps, tiny networks."""
+    data = yaml.safe_load((ROOT / "semx" / "examples" / "quickstart.yaml").read_text())
+    data["scene"] = {"plugin": "test-boxes", "scenes": "train", "params": {"renderer": "tiny"}}
+    data["env"].update(width=64, height=48, state_size=16, max_steps=15)
+    data["agent"].update(actor_hidden=[16], critic_hidden=[16], batch_size=8, buffer_size=300, learning_starts=10)
+    for phase in data["curriculum"]:
+        phase["steps"] = 30
+    data["train"].update(checkpoint_every=1000, log_every=10, tensorboard=False)
+    path = tmp / "tiny.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
 
 
 @pytest.fixture(scope="module")

@@ -184,6 +184,8 @@ def train(
                   f"({result.global_step / max(result.wall_s, 1e-9):.1f} steps/s), "
                   f"{result.episodes} episodes", soft_wrap=True)
     _print_next(run.path)
+    if spec is None and resume is None:  # the built-in quickstart ends with its Table-1 summary
+        __import__("semx.cli.eval_cmd", fromlist=["print_summary"]).print_summary(run.path, quiet)
 
 
 def _print_next(path: Path) -> None:
