@@ -132,8 +132,10 @@ def build_blocks(run_dir: Path, assets: Path) -> list[Block]:
         blocks.append(Block("table", table=glance))
         p = protocol
         if p:
-            blocks.append(Block("p", f"Evaluated on {len(p.get('scenes', []))} scenes × {p.get('episodes')} "
-                                     f"episodes × {p.get('max_steps')} steps, seed {p.get('seed')}; the same "
+            n = p.get("episodes")
+            blocks.append(Block("p", f"Evaluated on {len(p.get('scenes', []))} scenes × {n} "
+                                     f"episode{'' if n == 1 else 's'} × {p.get('max_steps')} steps, seed "
+                                     f"{p.get('seed')}; the same "
                                      "start poses for every row."))
     else:
         blocks.append(Block("p", f"Not evaluated yet: run `semx eval {run_dir}` to add the tables and figure."))

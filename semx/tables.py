@@ -256,7 +256,7 @@ def to_rich(table: Table, transpose: bool = False):
             t.add_row(c.header, *(table.cell(r, c) for r in table.rows))
         return t
     for i, c in enumerate(table.columns):
-        t.add_column(c.header, justify="left" if i == 0 else "right", overflow="fold")
+        t.add_column(c.header, justify="left" if i == 0 else "right", overflow="fold", no_wrap=i == 0)
     for r in table.rows:
         t.add_row(*(table.cell(r, c) for c in table.columns))
     return t
