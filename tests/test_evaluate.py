@@ -179,3 +179,18 @@ def test_quick_summary_evaluates_every_phase(run_dir: Path):
     table = quick_summary(run_dir)
     assert [r["label"] for r in table.rows] == ["Phase 1 (geometric)", "Phase 2 (object-aware)", "Phase 3 (semantic)"]
     assert table.keys()[:4] == ["label", "max_pl", "tdo_total", "tcs_total"]
+
+
+def test_progress_display_and_figure_scene_checks(run_dir: Path, tmp_path: Path):
+    out = tmp_path / "fig"
+    res = runner.invoke(app, ["eval", str(run_dir), "--scenes", SCENES, "--episodes", "1", "--steps", "5",
+                              "--phases", "3", "--policy", "agent,frontier", "--figure-scenes", "boxes-02",
+                              "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "Further measures" in res.output and "Per-scene results" in res.output
+    assert (out / "trajectories.png").is_file()
+    assert [r["label"] for r in _csv(out / "table1.csv")] == ["Phase 3 (semantic)", "frontier"]
+    res = runner.invoke(app, ["eval", str(run_dir), "--scenes", SCENES, "--figure-scenes", "boxes-03", "-q"])
+    assert res.exit_code == 2 and "not among the evaluated scenes" in res.output
+    res = runner.invoke(app, ["eval", str(run_dir), "--scenes", SCENES, "--phases", "4", "-q"])
+    assert res.exit_code == 2 and "phase number 1..3" in res.output
