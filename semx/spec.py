@@ -285,6 +285,53 @@ class EvalSpec(StrictModel):
     )
 
 
+def _cross_field_problems(
+    layer_names: Sequence[str], phases: Sequence[tuple[Any, Sequence[str]]]
+) -> list[tuple[str, str]]:
+    """``(path, message)`` for weights of unconfigured layers and repeated phase names."""
+    problems: list[tuple[str, str]] = []
+    known = set(layer_names)
+    listed = ", ".join(sorted(known)) or "none"
+    for i, (_, weights) in enumerate(phases):
+        for key in weights:
+            if key not in known:
+                problems.append((
+                    f"curriculum[{i}].weights.{key}",
+                    f"no reward layer named {key!r}{did_you_mean(str(key), known)}; configured layers: {listed}",
+                ))
+    names = [name for name, _ in phases]
+    dupes = sorted({str(n) for n in names if names.count(n) > 1})
+    if dupes:
+        problems.append(("curriculum", f"phase names must be unique; repeated: {', '.join(dupes)}"))
+    return problems
+
+
+def _raw_cross_field_problems(data: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """The cross-field checks on a raw mapping that failed field validation, best effort, so that
+    a weight for a missing layer is reported together with the field errors."""
+    reward = data.get("reward", {})
+    layers = reward.get("layers") if isinstance(reward, Mapping) else None
+    if layers is None:
+        names = [layer.name for layer in _default_layers()]
+    elif isinstance(layers, list):
+        names = [l.get("name") for l in layers if isinstance(l, Mapping) and isinstance(l.get("name"), str)]
+    else:
+        return []
+    curriculum = data.get("curriculum")
+    if curriculum is None:
+        phases = [(p.name, list(p.weights)) for p in _paper_curriculum()]
+    elif isinstance(curriculum, list):
+        phases = [
+            (p.get("name"), list(p["weights"]) if isinstance(p.get("weights"), Mapping) else [])
+            for p in curriculum if isinstance(p, Mapping)
+        ]
+        if len(phases) != len(curriculum):
+            return []
+    else:
+        return []
+    return _cross_field_problems(names, phases)
+
+
 class RunSpec(StrictModel):
     """The whole description of a run."""
 
@@ -310,22 +357,12 @@ class RunSpec(StrictModel):
 
     @model_validator(mode="after")
     def _cross_checks(self) -> "RunSpec":
-        problems: list[str] = []
-        layer_names = {layer.name for layer in self.reward.layers}
-        phase_names = [p.name for p in self.curriculum]
-        for i, phase in enumerate(self.curriculum):
-            for key in phase.weights:
-                if key not in layer_names:
-                    known = ", ".join(sorted(layer_names)) or "none"
-                    problems.append(
-                        f"@curriculum[{i}].weights.{key}: no reward layer named {key!r}"
-                        f"{did_you_mean(key, layer_names)}; configured layers: {known}"
-                    )
-        dupes = sorted({n for n in phase_names if phase_names.count(n) > 1})
-        if dupes:
-            problems.append(f"@curriculum: phase names must be unique; repeated: {', '.join(dupes)}")
+        problems = _cross_field_problems(
+            [layer.name for layer in self.reward.layers],
+            [(p.name, list(p.weights)) for p in self.curriculum],
+        )
         if problems:
-            raise ValueError("\n".join(problems))
+            raise ValueError("\n".join(f"{_AT}{path}: {msg}" for path, msg in problems))
         return self
 
     # convenience -------------------------------------------------------------------------
@@ -397,7 +434,12 @@ def spec_from_mapping(data: Any, source: str = "<spec>") -> RunSpec:
     try:
         return RunSpec.model_validate(dict(data))
     except ValidationError as err:
-        raise SpecError(problems_from_validation(err, source)) from None
+        problems = problems_from_validation(err, source)
+        seen = {(p.path, p.message) for p in problems}
+        for path, message in _raw_cross_field_problems(data):
+            if (path, message) not in seen:
+                problems.append(Problem(source, path, message))
+        raise SpecError(problems) from None
 
 
 def read_yaml(path: str | Path) -> Any:

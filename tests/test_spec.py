@@ -157,3 +157,14 @@ def test_docs_spec_md_matches_the_models():
 
     on_disk = (ROOT / "docs" / "spec.md").read_text(encoding="utf-8")
     assert on_disk.strip() == spec_markdown().strip(), "regenerate with: semx spec docs -o docs/spec.md"
+
+
+def test_cross_field_problems_are_reported_with_field_errors(tmp_path):
+    path = write(tmp_path, {
+        "agent": {"batch_size": 0},
+        "curriculum": [{"name": "p1", "steps": 10, "weights": {"geometric": 1.0, "semantc": 1.0}}],
+    })
+    with pytest.raises(SpecError) as info:
+        load_spec(path)
+    assert paths_of(info.value) == ["agent.batch_size", "curriculum[0].weights.semantc"]
+    assert "did you mean 'semantic'" in info.value.lines()[1]
