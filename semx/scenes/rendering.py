@@ -8,13 +8,47 @@ tries it.
 
 from __future__ import annotations
 
+import ctypes
 import glob
+import os
 import pkgutil
-from typing import Literal
+import sys
+from typing import Any, Literal
 
 from semx.errors import SemxError
 
 RendererName = Literal["auto", "tiny", "egl"]
+
+
+def import_pybullet() -> Any:
+    """Import pybullet without the build-time banner its C module prints on stderr.
+
+    The banner would otherwise open every command's error output, where semx's own one-line
+    errors belong. The C stdio buffers are flushed while the descriptor still points at
+    /dev/null, so nothing leaks later.
+    """
+    if "pybullet" in sys.modules:
+        return sys.modules["pybullet"]
+    sys.stderr.flush()
+    try:
+        saved, devnull = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+    except OSError:  # no usable stdout file descriptor: import plainly
+        import pybullet
+
+        return pybullet
+    try:
+        os.dup2(devnull, 2)
+        import pybullet
+
+        try:
+            ctypes.CDLL(None).fflush(None)
+        except (OSError, AttributeError):
+            pass
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+    return pybullet
 
 
 def gpu_device_present() -> bool:
@@ -28,7 +62,7 @@ def _egl_plugin_file() -> str | None:
 
 def load_egl(client: int) -> int:
     """Load the EGL plugin into ``client``; returns the plugin id (< 0 on failure)."""
-    import pybullet as p
+    p = import_pybullet()
 
     path = _egl_plugin_file()
     if path is not None:
@@ -56,7 +90,7 @@ def choose(client: int, wanted: str) -> tuple[str, int]:
 
 def probe_renderers() -> dict[str, tuple[bool, str]]:
     """What this machine offers: ``{"tiny": (ok, detail), "egl": (ok, detail)}``."""
-    import pybullet as p
+    p = import_pybullet()
 
     out = {"tiny": (True, "pybullet TinyRenderer (CPU)")}
     if not gpu_device_present():

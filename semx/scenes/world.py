@@ -29,7 +29,7 @@ class BulletWorld:
     """The pybullet side of a scene plugin: build a layout, render a pose."""
 
     def __init__(self, camera: CameraIntrinsics, renderer: str = "auto"):
-        import pybullet as p
+        p = rendering.import_pybullet()
 
         self.p = p
         self.camera = camera
