@@ -5,7 +5,8 @@ Built from a :class:`~semx.spec.RunSpec`, it composes through the registry:
 * the scene plugin (``spec.scene``), which renders a :class:`~semx.protocols.Frame` per step;
 * the reward layers (``spec.reward.layers``) in a :class:`~semx.rewards.stack.RewardStack`;
 * the detector (``spec.detector``) and the VLM backend (``spec.vlm``), each built only when
-  something needs it: a layer with a non-zero weight that ``requires`` it, or ``env.query_target``.
+  something needs it in some curriculum phase (a layer with a non-zero weight that ``requires``
+  it, or ``env.query_target``), and built at construction, so that a bad config fails there.
 
 The observation is the depth state vector of ``env.state_size`` values in ``[0, 1]``
 (``docs/state.md``). The action is ``Box(-1, 1, (4,))`` whose argmax picks RotateLeft,
@@ -113,6 +114,10 @@ class ExploreEnv(gym.Env):
         self.max_steps = s.phase_max_steps(0)
         self._scene_ids = self.scene.resolve(s.phase_scenes(0))
         self.stack.set_weights(s.curriculum[0].weights)
+        # Build the detector and the VLM now if any phase will need them, so that a bad config
+        # (a missing API key, an unreadable replay cache) fails here, not in step() hours later.
+        planned = frozenset().union(*(self._requires_under(p.weights) for p in s.curriculum))
+        self._build_needed(planned)
         self.last_frame: Frame | None = None
         self.t = 0
         self._previous: Action | None = None
@@ -145,6 +150,20 @@ class ExploreEnv(gym.Env):
     @property
     def needs_vlm(self) -> bool:
         return self.query_target == "vlm" and "vlm" in self.stack.requires
+
+    def _requires_under(self, weights: Mapping[str, float]) -> frozenset[str]:
+        """What the layers weighted non-zero by ``weights`` need ("detections", "vlm")."""
+        need: set[str] = set()
+        for name, layer in self.stack.layers.items():
+            if float(weights.get(name, 0.0)) != 0.0:
+                need |= set(getattr(layer, "requires", frozenset()))
+        return frozenset(need)
+
+    def _build_needed(self, requires: frozenset[str]) -> None:
+        if self.query_target == "detector" or "detections" in requires:
+            self._ensure_detector()
+        if self.query_target == "vlm" and "vlm" in requires:
+            self._ensure_vlm()
 
     def _ensure_detector(self) -> Any:
         if self.detector is None:
@@ -185,6 +204,7 @@ class ExploreEnv(gym.Env):
             self.stack.set_weights(weights)
         except KeyError as err:
             raise SemxError(f"weights: {err.args[0]}; layers: {', '.join(self.reward_names) or 'none'}") from None
+        self._build_needed(self.stack.requires)
         if scenes is not None:
             self._scene_ids = self.scene.resolve(scenes)
         if max_steps is not None:

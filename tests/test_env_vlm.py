@@ -263,3 +263,41 @@ def test_consecutive_queries_pay_the_penalty_through_the_env(tmp_path):
         terms = [query(env)["reward_terms"]["semantic"] for _ in range(3)]
         assert terms == [0.0, -0.5, -0.5]
         env.close()
+
+
+def test_a_missing_api_key_fails_at_construction_not_in_step(monkeypatch):
+    from semx.errors import PluginError
+
+    monkeypatch.delenv(KEY_ENV)
+    with ChatServer() as srv:
+        with pytest.raises(PluginError, match=KEY_ENV):
+            ExploreEnv(spec(srv.base_url))
+        # a later phase that weights the semantic layer is enough to need the key up front
+        later = spec(srv.base_url)
+        later["curriculum"] = [{"name": "a", "weights": {}, "steps": 10},
+                               {"name": "b", "weights": {"semantic": 1.0}, "steps": 10}]
+        with pytest.raises(PluginError, match=KEY_ENV):
+            ExploreEnv(later)
+        # never weighted: the backend is not built and no key is needed
+        unused = spec(srv.base_url)
+        unused["curriculum"] = [{"name": "a", "weights": {}, "steps": 10}]
+        env = ExploreEnv(unused)
+        env.reset(seed=0)
+        _, _, _, _, info = env.step(act(Action.QUERY))
+        assert env.vlm is None and not info["vlm_queried"] and srv.count == 0
+        with pytest.raises(PluginError, match=KEY_ENV):  # switching it on builds it there
+            env.set_phase({"semantic": 1.0})
+        monkeypatch.setenv(KEY_ENV, KEY)
+        env.set_phase({"semantic": WEIGHT})
+        assert env.vlm is not None
+        assert query(env)["vlm"].ok and srv.count == 1
+        env.close()
+
+
+def test_a_replay_cache_that_is_missing_fails_at_construction(tmp_path):
+    from semx.errors import SemxError
+
+    with ChatServer() as srv:
+        with pytest.raises(SemxError, match="replay mode needs an existing cache file"):
+            ExploreEnv(spec(srv.base_url, cache={"mode": "replay", "path": str(tmp_path / "none.sqlite")}))
+        assert srv.count == 0
