@@ -37,11 +37,11 @@ def chair_view(scene, x=3.0, occluder_y=None):
     return frame, chair
 
 
-def confidences(detector, frame, n=200):
-    """Mean confidence and detection rate of the chair over n independent noise draws."""
+def confidences(detector, frame, n=200, label="chair"):
+    """Mean confidence and detection rate of ``label`` over n independent noise draws."""
     confs = []
     for _ in range(n):
-        found = [d.confidence for d in detector.detect(frame) if d.label == "chair"]
+        found = [d.confidence for d in detector.detect(frame) if d.label == label]
         confs.append(found[0] if found else 0.0)
     confs = np.array(confs)
     return confs.mean(), (confs > 0).mean()
@@ -140,3 +140,34 @@ def test_oracle_through_the_registry():
     assert protocol_problems("detector", det) == []
     with pytest.raises(SpecError, match="noise_std"):
         reg.create("detector", "oracle-seg", {"noise_std": -1})
+
+
+def test_oracle_confidence_falls_with_distance_in_a_rooms_scene():
+    """The agent backs away from kitchen-01's fridge in the built-in ``rooms`` scene, facing it."""
+    import math
+
+    cam = CameraIntrinsics(128, 96, 90.0, height_m=1.5)
+    scene = Registry().create("scene", "rooms", {"renderer": "tiny"}, PluginContext(camera=cam))
+    try:
+        scene.load("kitchen-01")
+        (fridge,) = [o for o in scene.layout.objects if o.label == "fridge"]
+        reach = scene.top_down()
+        det = OracleSegDetector(OracleSegDetector.Params(), PluginContext(seed=4))
+        heading = math.radians(22.5)  # a clear line of sight out into the room
+        seen = []
+        for d in (2.0, 2.5, 3.0, 3.5, 4.0, 4.5):
+            x, y = fridge.x + d * math.cos(heading), fridge.y + d * math.sin(heading)
+            assert reach.reachable[reach.cell_of(x, y)]
+            frame = scene.set_pose(Pose(x, y, math.atan2(fridge.y - y, fridge.x - x)))
+            (obj,) = [o for o in frame.objects if o.instance_id == fridge.instance_id]
+            assert not obj.truncated and obj.label == "fridge"
+            seen.append((obj.distance, obj.pixels, det.clean_confidence(obj, frame.rgb.shape[:2]),
+                         confidences(det, frame, n=300, label="fridge")[0]))
+        dist, pixels, clean, mean = (list(col) for col in zip(*seen))
+        assert all(a < b for a, b in zip(dist, dist[1:])), dist  # median depth grows as it backs away
+        assert all(a > b for a, b in zip(pixels, pixels[1:])), pixels
+        assert all(a > b for a, b in zip(clean, clean[1:])), clean
+        assert all(a > b for a, b in zip(mean, mean[1:])), mean  # over noise samples too
+        assert mean[0] > 0.75 and mean[-1] < 0.5
+    finally:
+        scene.close()
