@@ -225,7 +225,10 @@ def run_episode(
         obs, _, terminated, truncated, info = env.step(to_env_action(env, action))
         if measure is not None and "detections" not in info:
             info = dict(info)
-            info["detections"] = measure.detect(env.last_frame)
+            # a query or a blocked move shows the very frame of the step before: measuring it
+            # again would credit a policy for standing still and asking
+            unchanged = info.get("collided") or info.get("action") == int(Action.QUERY)
+            info["detections"] = [] if unchanged else measure.detect(env.last_frame)
         meter.step(env.last_frame, info)
         if progress is not None:
             progress(t + 1)

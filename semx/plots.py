@@ -26,6 +26,16 @@ from semx.protocols import TopDownMap  # noqa: E402
 _MAP_COLOURS = ListedColormap(["#ffffff", "#e6e6e6", "#9a9a9a"])
 
 
+def _save(fig: Any, path: str | Path, dpi: int) -> Path:
+    """Lay out, write the PNG (creating its folder) and free the figure."""
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return out
+
+
 def _map_image(top: TopDownMap) -> np.ndarray:
     img = np.ones(top.occupancy.shape, dtype=np.int8)
     img[np.asarray(top.reachable, dtype=bool)] = 0
@@ -54,6 +64,15 @@ def draw_map(ax: Any, top: TopDownMap, objects: bool = True) -> None:
     ax.set_aspect("equal")
     ax.set_xticks([])
     ax.set_yticks([])
+    _scale_bar(ax, top)
+
+
+def _scale_bar(ax: Any, top: TopDownMap, length_m: float = 1.0) -> None:
+    """A 1 m bar in the lower-left corner, so a reader can judge distances without ticks."""
+    x0, x1, y0, y1 = _extent(top)
+    pad = 0.04 * max(x1 - x0, y1 - y0)
+    ax.plot([x0 + pad, x0 + pad + length_m], [y0 + pad, y0 + pad], color="black", lw=2.0, solid_capstyle="butt")
+    ax.text(x0 + pad + length_m / 2, y0 + 1.6 * pad, f"{length_m:g} m", ha="center", va="bottom", fontsize=6)
 
 
 def draw_path(ax: Any, rec: EpisodeRecord, show_legend: bool = False) -> None:
@@ -106,12 +125,7 @@ def trajectory_figure(
                 ax.set_title(label, fontsize=9)
             if j == 0:
                 ax.set_ylabel(scene, fontsize=9)
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return _save(fig, path, dpi=120)
 
 
 def _series(rows: Sequence[Mapping[str, Any]]) -> tuple[dict[str, list[tuple[float, float]]], list[float]]:
@@ -180,9 +194,4 @@ def training_curves(path: str | Path, rows: Sequence[Mapping[str, Any]], max_pan
         ax.set_xlabel("env step", fontsize=7)
     for ax in list(axes.flat)[len(keys):]:
         ax.axis("off")
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return _save(fig, path, dpi=110)

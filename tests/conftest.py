@@ -2,7 +2,33 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _tiny_quickstart(tmp: Path, steps: int = 40, max_steps: int = 20, buffer_size: int = 500) -> Path:
+    """The built-in quickstart, shrunk: test-boxes at 64×48, three short phases, tiny networks."""
+    data = yaml.safe_load((ROOT / "semx" / "examples" / "quickstart.yaml").read_text())
+    data["scene"] = {"plugin": "test-boxes", "scenes": "train", "params": {"renderer": "tiny"}}
+    data["env"].update(width=64, height=48, state_size=16, max_steps=max_steps)
+    data["agent"].update(actor_hidden=[16], critic_hidden=[16], batch_size=8, buffer_size=buffer_size,
+                         learning_starts=10)
+    for phase in data["curriculum"]:
+        phase["steps"] = steps
+    data["train"].update(checkpoint_every=1000, log_every=max(steps // 2, 1), tensorboard=False)
+    path = tmp / "tiny.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.fixture(scope="session")
+def tiny_quickstart():
+    """A factory ``tiny_quickstart(tmp, steps=40, max_steps=20, buffer_size=500) -> spec path``."""
+    return _tiny_quickstart
 
 
 @pytest.fixture

@@ -113,3 +113,27 @@ def test_ablate_says_not_available_yet(tmp_path):
 def test_console_script_runs_as_a_module():
     done = subprocess.run([sys.executable, "-m", "semx", "--help"], capture_output=True, text=True)
     assert done.returncode == 0 and "validate" in done.stdout
+
+
+def test_an_unexpected_error_is_one_line_and_exit_1(monkeypatch):
+    from semx.cli._common import handles_errors
+
+    demo = typer.Typer()
+
+    @demo.command()
+    @handles_errors
+    def boom() -> None:
+        """Fail like a bug would."""
+        raise ZeroDivisionError("division by zero\nsecond line")
+
+    monkeypatch.delenv("SEMX_DEBUG", raising=False)
+    result = runner.invoke(demo, [])
+    assert result.exit_code == 1
+    assert result.stderr.splitlines() == [
+        "error: ZeroDivisionError: division by zero",
+        "(unexpected; run again with SEMX_DEBUG=1 for the traceback)",
+    ]
+    assert "Traceback" not in result.output
+    monkeypatch.setenv("SEMX_DEBUG", "1")
+    result = runner.invoke(demo, [])
+    assert isinstance(result.exception, ZeroDivisionError)

@@ -21,26 +21,13 @@ SCENES = "boxes-01,boxes-02"
 STEP = 0.25
 
 
-def tiny_quickstart(tmp: Path) -> Path:
-    """The quickstart, shrunk: test-boxes at 64×48, three phases of 40 steps, tiny networks."""
-    data = yaml.safe_load((ROOT / "semx" / "examples" / "quickstart.yaml").read_text())
-    data["scene"] = {"plugin": "test-boxes", "scenes": "train", "params": {"renderer": "tiny"}}
-    data["env"].update(width=64, height=48, state_size=16, max_steps=20)
-    data["agent"].update(actor_hidden=[16], critic_hidden=[16], batch_size=8, buffer_size=500,
-                         learning_starts=10)
-    for phase in data["curriculum"]:
-        phase["steps"] = 40
-    data["train"].update(checkpoint_every=1000, log_every=20, tensorboard=False)
-    data["eval"] = {"scenes": "test", "episodes": 1, "max_steps": 15}
-    path = tmp / "tiny.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
-
-
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory) -> Path:
+def run_dir(tmp_path_factory, tiny_quickstart) -> Path:
     tmp = tmp_path_factory.mktemp("eval")
     spec = tiny_quickstart(tmp)
+    data = yaml.safe_load(spec.read_text())
+    data["eval"] = {"scenes": "test", "episodes": 1, "max_steps": 15}
+    spec.write_text(yaml.safe_dump(data))
     res = runner.invoke(app, ["train", str(spec), "--name", "tiny", "--output-dir", str(tmp / "runs"), "-q"])
     assert res.exit_code == 0, res.output
     run = tmp / "runs" / "tiny"
@@ -125,6 +112,26 @@ def test_the_trajectory_figure_is_written(evaluated: Path):
     assert png.stat().st_size > 10_000
 
 
+def test_every_drawn_path_point_lies_on_reachable_floor(evaluated: Path, run_dir: Path):
+    """The figure draws the pose traces on the top-down map: they must lie inside the room."""
+    from semx.env import ExploreEnv
+    from semx.spec import load_spec
+
+    records = [json.loads(line) for line in (evaluated / "episodes.jsonl").read_text().splitlines()]
+    env = ExploreEnv(load_spec(run_dir / "spec.yaml"))
+    try:
+        for scene_id in sorted({r["scene_id"] for r in records}):
+            env.reset(seed=0, options={"scene_id": scene_id})
+            top = env.scene.top_down()
+            for r in (r for r in records if r["scene_id"] == scene_id):
+                for x, y, _ in r["trace"]:
+                    row, col = top.cell_of(x, y)
+                    assert 0 <= row < top.reachable.shape[0] and 0 <= col < top.reachable.shape[1]
+                    assert top.reachable[row, col], (scene_id, r["label"], x, y)
+    finally:
+        env.close()
+
+
 def test_a_later_baseline_joins_the_earlier_rows(evaluated: Path, run_dir: Path):
     res = runner.invoke(app, ["eval", str(run_dir), "--scenes", SCENES, "--episodes", "2", "--steps", "15",
                               "--policy", "random", "--quiet"])
@@ -162,13 +169,15 @@ def test_checkpoint_that_does_not_fit_is_refused(run_dir: Path):
     assert "network shapes do not fit" in res.output
 
 
-def test_baselines_need_no_run(tmp_path: Path):
+def test_baselines_need_no_run(tmp_path: Path, tiny_quickstart):
     spec = tiny_quickstart(tmp_path)
     out = tmp_path / "base"
     res = runner.invoke(app, ["eval", "--spec", str(spec), "--scenes", "boxes-04", "--episodes", "1",
                               "--steps", "10", "--out", str(out), "--quiet"])
     assert res.exit_code == 0, res.output
     assert [r["label"] for r in _csv(out / "table1.csv")] == ["random", "frontier"]
+    # the spec goes inside the named folder, never beside it (where a user's own spec.yaml may be)
+    assert (out / "eval_spec.yaml").is_file() and not (tmp_path / "spec.yaml").exists()
     res = runner.invoke(app, ["eval", "--spec", str(spec), "--policy", "agent"])
     assert res.exit_code == 2 and "needs a RUN" in res.output
 

@@ -17,24 +17,10 @@ ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
 
 
-def tiny_quickstart(tmp: Path) -> Path:
-    """The quickstart on test-boxes at 64×48, three phases of 30 steps, tiny networks."""
-    data = yaml.safe_load((ROOT / "semx" / "examples" / "quickstart.yaml").read_text())
-    data["scene"] = {"plugin": "test-boxes", "scenes": "train", "params": {"renderer": "tiny"}}
-    data["env"].update(width=64, height=48, state_size=16, max_steps=15)
-    data["agent"].update(actor_hidden=[16], critic_hidden=[16], batch_size=8, buffer_size=300, learning_starts=10)
-    for phase in data["curriculum"]:
-        phase["steps"] = 30
-    data["train"].update(checkpoint_every=1000, log_every=10, tensorboard=False)
-    path = tmp / "tiny.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
-
-
 @pytest.fixture(scope="module")
-def run(tmp_path_factory) -> Path:
+def run(tmp_path_factory, tiny_quickstart) -> Path:
     tmp = tmp_path_factory.mktemp("report")
-    spec = tiny_quickstart(tmp)
+    spec = tiny_quickstart(tmp, steps=30, max_steps=15, buffer_size=300)
     res = runner.invoke(app, ["train", str(spec), "--name", "r", "--output-dir", str(tmp / "runs"), "-q"])
     assert res.exit_code == 0, res.output
     run = tmp / "runs" / "r"

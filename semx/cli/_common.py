@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import os
 import sys
 from typing import Any, Callable, TypeVar
 
@@ -33,8 +34,22 @@ def report_error(err: SemxError) -> None:
         print(line, file=sys.stderr)
 
 
+DEBUG_ENV = "SEMX_DEBUG"
+
+
+def _is_cli_control(err: BaseException) -> bool:
+    """typer/click's own exits and usage errors, which must pass through untouched."""
+    return type(err).__module__.split(".")[0] in ("typer", "click")
+
+
 def handles_errors(fn: F) -> F:
-    """Turn a SemxError raised by a command into its lines on stderr and a non-zero exit."""
+    """The error boundary of every command.
+
+    A :class:`SemxError` (bad input) becomes its lines on stderr and exit code 2. Anything else
+    is a bug or an environment failure: one line on stderr and exit code 1, with the full
+    traceback only when ``SEMX_DEBUG=1`` is set (tracebacks can show values a user did not
+    mean to share).
+    """
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -43,6 +58,13 @@ def handles_errors(fn: F) -> F:
         except SemxError as err:
             report_error(err)
             raise typer.Exit(err.exit_code) from None
+        except Exception as err:  # noqa: BLE001 - the last resort, see the docstring
+            if _is_cli_control(err) or os.environ.get(DEBUG_ENV):
+                raise
+            message = str(err).splitlines()[0] if str(err) else ""
+            print(f"error: {type(err).__name__}: {message}", file=sys.stderr)
+            print(f"(unexpected; run again with {DEBUG_ENV}=1 for the traceback)", file=sys.stderr)
+            raise typer.Exit(1) from None
 
     return wrapper  # type: ignore[return-value]
 

@@ -63,16 +63,14 @@ def evaluate(
     spec_path: Optional[Path] = typer.Option(
         None, "--spec", help="Spec for a baseline-only evaluation without RUN (default: the built-in quickstart)."),
     set_: Optional[List[str]] = typer.Option(
-        None, "--set", help="Override a spec field, e.g. --set env.width=160 (repeatable)."),
+        None, "--set", metavar="KEY=VALUE", help="Override a spec field, e.g. --set env.width=160 (repeatable)."),
     out: Optional[Path] = typer.Option(
         None, "--out", help="Output folder (default RUN/eval, or <output_dir>/baselines/eval without RUN)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress display; print Table 1 only."),
 ) -> None:
     """Evaluate a run's phase checkpoints and baselines on the same scenes and start poses.
 
-    Writes Table 1 and Table 2 (CSV, JSON, Markdown), the per-episode records (episodes.jsonl)
-    and the trajectory figure (trajectories.png) into the output folder. Baselines evaluated
-    later under the same protocol join the earlier rows.
+    Writes Table 1 and Table 2 (CSV, JSON, Markdown), the per-episode records (episodes.jsonl) and the trajectory figure (trajectories.png) into the output folder. Baselines evaluated later under the same protocol join the earlier rows.
     """
     from semx.evaluate import EVAL_DIR, evaluate as run_eval, parse_phases, run_phases_present, write_outputs
     from semx.spec import dump_spec, load_spec
@@ -105,6 +103,7 @@ def evaluate(
         phase_numbers = present if phases.strip().lower() == "all" else parse_phases(phases, len(spec.curriculum))
     figs = [s.strip() for s in figure_scenes.split(",") if s.strip()] if figure_scenes else None
 
+    default_out = out is None
     if out is None:
         out = run_dir / EVAL_DIR if run_dir is not None else Path(spec.output_dir) / "baselines" / EVAL_DIR
     bar, update = _progress_display(quiet)
@@ -116,9 +115,13 @@ def evaluate(
     finally:
         if bar is not None:
             bar.stop()
-    if run_dir is None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        dump_spec(spec, out.parent / "spec.yaml")
+    if run_dir is None:  # record the spec the baselines ran under
+        if default_out:  # <output_dir>/baselines is then a run folder of its own (for `semx report`)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            dump_spec(spec, out.parent / "spec.yaml")
+        else:  # never write beside a folder the user named: that may hold their own spec.yaml
+            out.mkdir(parents=True, exist_ok=True)
+            dump_spec(spec, out / "eval_spec.yaml")
     written = write_outputs(out, result, figure_scenes=figs)
     print_tables(written["tables"], quiet=quiet)
     plan = result.plan

@@ -18,7 +18,7 @@ from semx.spec import load_spec
 def validate(
     spec: Path = typer.Argument(..., help="Run spec (YAML) to check."),
     set_: Optional[List[str]] = typer.Option(
-        None, "--set", help="Override a field, e.g. --set agent.batch_size=64 (repeatable)."
+        None, "--set", metavar="KEY=VALUE", help="Override a field, e.g. --set agent.batch_size=64 (repeatable)."
     ),
     plugins: bool = typer.Option(
         True, "--plugins/--no-plugins", help="Also load each named plugin and validate its params."
