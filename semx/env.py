@@ -23,10 +23,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from semx.errors import SemxError
+from semx.errors import PluginError, SemxError
 from semx.protocols import Action, CameraIntrinsics, Detection, Frame, PluginContext, StepContext, VlmResult
 from semx.seeding import derive
-from semx.spec import RunSpec, apply_overrides, spec_from_mapping
+from semx.spec import EnvSpec, RunSpec, apply_overrides, spec_from_mapping
 
 ENV_ID = "semx/Explore-v0"
 
@@ -46,28 +46,51 @@ def depth_state(depth: np.ndarray, n: int, depth_max: float) -> np.ndarray:
     return (np.clip(vec, 0.0, depth_max) / depth_max).astype(np.float32)
 
 
-def _as_spec(spec: RunSpec | Mapping[str, Any] | None, overrides: Sequence[str]) -> RunSpec:
+_RUN_FIELDS = frozenset(RunSpec.model_fields)
+_ENV_FIELDS = frozenset(EnvSpec.model_fields)
+
+
+def _as_spec(spec: RunSpec | EnvSpec | Mapping[str, Any] | None, overrides: Sequence[str]) -> RunSpec:
+    """A RunSpec from a RunSpec, an EnvSpec, or a mapping of either (see :class:`ExploreEnv`)."""
     if spec is None:
         spec = RunSpec()
+    if isinstance(spec, EnvSpec):
+        spec = RunSpec(env=spec)
     if isinstance(spec, RunSpec):
         if not overrides:
             return spec
         data = spec.model_dump(mode="json")
     elif isinstance(spec, Mapping):
         data = dict(spec)
+        keys = {str(k) for k in data}
+        if keys and keys <= _ENV_FIELDS:  # the env part alone (no key is also a RunSpec field)
+            data = {"env": data}
     else:
-        raise SemxError(f"spec: expected a RunSpec or a mapping, not {type(spec).__name__}")
+        raise SemxError(f"spec: expected a RunSpec, an EnvSpec or a mapping, not {type(spec).__name__}")
     return spec_from_mapping(apply_overrides(data, overrides, "<overrides>"))
 
 
 class ExploreEnv(gym.Env):
-    """Semantic exploration in a scene plugin, rewarded by a layered reward (see module doc)."""
+    """Semantic exploration in a scene plugin, rewarded by a layered reward (see module doc).
+
+    ``spec`` is a :class:`~semx.spec.RunSpec`, its env part (an :class:`~semx.spec.EnvSpec`), a
+    mapping of either, or ``None`` (every default). A mapping whose keys are all ``env`` field
+    names (``{"width": 64, "max_steps": 50}``) is the env part. The env part alone is run as
+    ``RunSpec(env=...)``: every other section keeps its full RunSpec default (the ``rooms``
+    scene on ``train``, the paper's three reward layers and curriculum, whose first phase sets
+    the weights, ``oracle-seg`` and ``scene-oracle``), exactly as a YAML spec with only an
+    ``env:`` section would. ``overrides`` (``"env.max_steps=50"``) apply on top.
+
+    ``env.step`` raises only for a bad action or a plugin bug: a VLM backend (or its cache) that
+    raises is a ``VlmResult(ok=False, error="internal")`` counted in :attr:`vlm_internal_errors`;
+    a detector that raises is a :class:`~semx.errors.PluginError` naming the plugin.
+    """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
 
     def __init__(
         self,
-        spec: RunSpec | Mapping[str, Any] | None = None,
+        spec: RunSpec | EnvSpec | Mapping[str, Any] | None = None,
         *,
         registry: Any = None,
         run_dir: str | None = None,
@@ -104,6 +127,7 @@ class ExploreEnv(gym.Env):
         self.detector: Any = None
         self.vlm: Any = None
         self._prompt: str | None = None
+        self.vlm_internal_errors = 0
 
         self.observation_space = spaces.Box(0.0, 1.0, (self.state_size,), dtype=np.float32)
         if e.action_space == "continuous":
@@ -169,10 +193,28 @@ class ExploreEnv(gym.Env):
         if self.detector is None:
             s = self.spec_run
             ctx = PluginContext(seed=derive(s.seed, "detector", self.env_index), camera=self.camera, run_dir=self.run_dir)
-            self.detector = self.registry.create("detector", s.detector.plugin, s.detector.params, ctx, path="detector.params")
-            self.detector.set_vocabulary(self.scene.object_classes())
-            self.detector.reset(derive(self._episode_seed, "detector"))
+            detector = self.registry.create("detector", s.detector.plugin, s.detector.params, ctx, path="detector.params")
+            self.detector = detector
+            self._detector_call("set_vocabulary", self.scene.object_classes())
+            self._detector_call("reset", derive(self._episode_seed, "detector"))
         return self.detector
+
+    def _detector_call(self, method: str, *args: Any) -> Any:
+        """Call a detector method; an exception from it is a plugin bug, raised as PluginError."""
+        try:
+            return getattr(self.detector, method)(*args)
+        except SemxError:
+            raise
+        except Exception as err:  # noqa: BLE001 - wrapped so the CLI prints one line naming it
+            name = self.spec_run.detector.plugin
+            try:
+                origin = self.registry.info("detector", name).origin
+            except SemxError:
+                origin = name
+            raise PluginError(
+                f"detector plugin {origin} raised in {method}(): {type(err).__name__}: {str(err)[:300]}",
+                kind="detector", name=name, origin=origin,
+            ) from err
 
     def _ensure_vlm(self) -> Any:
         if self.vlm is None:
@@ -242,7 +284,7 @@ class ExploreEnv(gym.Env):
         frame = self.scene.reset(episode_seed)
         self.stack.reset()
         if self.detector is not None:
-            self.detector.reset(derive(episode_seed, "detector"))
+            self._detector_call("reset", derive(episode_seed, "detector"))
         if self.vlm is not None:
             self.vlm.reset(derive(episode_seed, "vlm"))
         self.last_frame = frame
@@ -283,14 +325,29 @@ class ExploreEnv(gym.Env):
         run_for_layer = wants_dets and (self.detector_runs == "every_step" or a == Action.QUERY)
         run_for_query = a == Action.QUERY and self.query_target == "detector"
         if run_for_layer or run_for_query:
-            detections = list(self._ensure_detector().detect(frame))
+            self._ensure_detector()
+            detections = list(self._detector_call("detect", frame))
             detector_called = run_for_query
             info["detections"] = detections
         vlm: VlmResult | None = None
         if a == Action.QUERY and self.needs_vlm:
             from semx.protocols import VlmRequest
 
-            vlm = self._ensure_vlm().query(VlmRequest(image=frame.rgb, prompt=self._prompt_text(), frame=frame))
+            backend = self._ensure_vlm()
+            try:
+                vlm = backend.query(VlmRequest(image=frame.rgb, prompt=self._prompt_text(), frame=frame))
+            except Exception as err:  # noqa: BLE001 - never an exception out of step for a query
+                vlm = None
+                failure = err
+            else:
+                failure = None
+            if failure is not None or not isinstance(vlm, VlmResult):
+                if failure is None:
+                    failure = TypeError(f"query() returned {type(vlm).__name__}, not a VlmResult")
+                self.vlm_internal_errors += 1
+                from semx.vlm import internal_failure
+
+                vlm = internal_failure(failure, self.spec_run.vlm.params.get("api_key_env"))
             info["vlm"] = vlm
         info["detector_called"] = detector_called
         info["detector_ran"] = detections is not None
@@ -327,8 +384,45 @@ class ExploreEnv(gym.Env):
         super().close()
 
 
-def make(spec: RunSpec | Mapping[str, Any] | None = None, **kwargs: Any) -> ExploreEnv:
-    """Entry point of ``semx/Explore-v0``: ``gymnasium.make("semx/Explore-v0", spec=...)``."""
+_ENV_KWARGS = frozenset({"registry", "run_dir", "render_mode", "env_index", "overrides"})
+
+
+def make(spec: RunSpec | EnvSpec | Mapping[str, Any] | None = None, **kwargs: Any) -> ExploreEnv:
+    """Entry point of ``semx/Explore-v0``.
+
+    ``gymnasium.make("semx/Explore-v0", spec=...)`` takes what :class:`ExploreEnv` takes: a
+    RunSpec, an EnvSpec, a mapping of either, or nothing. ``env=`` gives the env part (an EnvSpec
+    or a mapping), and further keywords that are ``env`` field names set those fields::
+
+        gymnasium.make("semx/Explore-v0", spec=run_spec)
+        gymnasium.make("semx/Explore-v0", env=EnvSpec(width=64, height=48, state_size=16))
+        gymnasium.make("semx/Explore-v0", width=64, height=48, state_size=16, max_steps=50)
+
+    With ``env=`` or env field keywords, they replace or update the env part of ``spec``
+    (the RunSpec defaults when ``spec`` is not given). ``registry``, ``run_dir``,
+    ``render_mode``, ``env_index`` and ``overrides`` go to :class:`ExploreEnv`; any other
+    keyword is an error.
+    """
+    from semx.errors import did_you_mean
+
+    env_part = kwargs.pop("env", None)
+    fields = {k: kwargs.pop(k) for k in list(kwargs) if k in _ENV_FIELDS}
+    unknown = sorted(set(kwargs) - _ENV_KWARGS)
+    if unknown:
+        known = sorted(_ENV_KWARGS | _ENV_FIELDS | {"spec", "env"})
+        raise SemxError(f"{ENV_ID}: unknown keyword {unknown[0]!r}{did_you_mean(unknown[0], known)}; "
+                        "give spec=, env=, an env field, or one of " + ", ".join(sorted(_ENV_KWARGS)))
+    if env_part is not None or fields:
+        run = _as_spec(spec, ())
+        data = run.model_dump(mode="json")
+        if isinstance(env_part, EnvSpec):
+            data["env"] = env_part.model_dump(mode="json")
+        elif isinstance(env_part, Mapping):
+            data["env"] = dict(env_part)
+        elif env_part is not None:
+            raise SemxError(f"env: expected an EnvSpec or a mapping, not {type(env_part).__name__}")
+        data["env"] = {**data["env"], **fields}
+        spec = spec_from_mapping(data)
     return ExploreEnv(spec, **kwargs)
 
 

@@ -17,8 +17,12 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from _chat_server import ChatServer  # noqa: E402
 
+from pydantic import BaseModel, ConfigDict
+
 from semx.env import ExploreEnv
+from semx.errors import PluginError
 from semx.protocols import Action, VlmResult
+from semx.registry import Registry
 
 KEY = "sk-env-SECRET-9f8e7d6c5b4a"
 KEY_ENV = "SEMX_ENV_TEST_KEY"
@@ -209,7 +213,7 @@ def test_record_then_replay_through_the_env_makes_zero_requests(tmp_path):
         assert info["reward_terms"]["semantic"] == 0.0 and info["reward_metrics"]["semantic/failed"] == 1.0
         s = env.vlm.stats()
         assert s["hits"] == 4 and s["replay_misses"] == 1 and s["failures"] == 1
-        assert s["live_calls"] == 0 and s["live/requests"] == 0
+        assert s["live_calls"] == 0 and not any(k.startswith("live/") for k in s)  # no live backend built
         assert srv.count == 0
         env.close()
     written = files_free(tmp_path)
@@ -301,3 +305,136 @@ def test_a_replay_cache_that_is_missing_fails_at_construction(tmp_path):
         with pytest.raises(SemxError, match="replay mode needs an existing cache file"):
             ExploreEnv(spec(srv.base_url, cache={"mode": "replay", "path": str(tmp_path / "none.sqlite")}))
         assert srv.count == 0
+
+
+def test_replay_needs_no_api_key(tmp_path, monkeypatch):
+    """Record with the key set, then replay with the key variable unset: same terms, no request."""
+    db = tmp_path / "vlm.sqlite"
+    with ChatServer([reply(s) for s in (0.7, -0.4, 0.05)]) as srv:
+        env = ExploreEnv(spec(srv.base_url, cache={"mode": "record", "path": str(db)}))
+        recorded, rec_terms = _episode(env, seed=5, queries=3)
+        env.close()
+        assert srv.count == 3
+    monkeypatch.delenv(KEY_ENV)
+    with ChatServer([reply(-1.0, "must not be asked")]) as srv:
+        env = ExploreEnv(spec(srv.base_url, cache={"mode": "replay", "path": str(db)}))
+        replayed, rep_terms = _episode(env, seed=5, queries=3)
+        assert srv.count == 0
+        assert rep_terms == rec_terms == [1.0, -1.0, 0.0]
+        assert [r.score for r in replayed] == [r.score for r in recorded] and all(r.cached for r in replayed)
+        assert env.vlm.inner.built is None
+        env.close()
+    # record mode still needs the key at construction
+    with ChatServer() as srv, pytest.raises(PluginError, match=KEY_ENV):
+        ExploreEnv(spec(srv.base_url, cache={"mode": "record", "path": str(db)}))
+
+
+# a VLM backend, a detector or the cache that raises inside env.step ------------------------
+
+class _Boom(RuntimeError):
+    pass
+
+
+class _RaisingBackend:
+    """A VLM backend plugin with a bug: query() raises, its message carrying the API key."""
+
+    class Params(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+        api_key_env: str = KEY_ENV
+
+    backend_name = "raising"
+    model = "m"
+
+    def __init__(self, params, ctx):
+        self.calls = 0
+
+    def reset(self, seed):
+        pass
+
+    def query(self, request):
+        self.calls += 1
+        raise _Boom(f"unexpected state, key {KEY} in a message")
+
+    def stats(self):
+        return {"calls": float(self.calls)}
+
+
+class _RaisingDetector:
+    class Params(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+
+    def __init__(self, params, ctx):
+        pass
+
+    def set_vocabulary(self, classes):
+        pass
+
+    def reset(self, seed):
+        pass
+
+    def detect(self, frame):
+        raise ZeroDivisionError("division by zero in the box decoder")
+
+
+def _plugin_spec(cache=None, **top):
+    data = spec("http://127.0.0.1:9/v1", cache=cache)
+    data["vlm"] = {"plugin": "raising", "cache": cache or {"mode": "off"}}
+    data.update(top)
+    return data
+
+
+@pytest.mark.parametrize("cache", ["off", "record"])
+def test_a_vlm_backend_that_raises_is_an_internal_failure_not_an_exception(tmp_path, cache):
+    reg = Registry()
+    reg.register("vlm_backend", "raising", _RaisingBackend)
+    env = ExploreEnv(_plugin_spec({"mode": cache, "path": str(tmp_path / "c.sqlite")}), registry=reg)
+    env.reset(seed=0)
+    for n in (1, 2):
+        info = query(env)
+        r = info["vlm"]
+        assert not r.ok and r.score is None and r.error == "internal"
+        assert r.reason.startswith("_Boom: unexpected state") and KEY not in r.reason
+        assert info["reward_terms"]["semantic"] == 0.0 and info["reward_metrics"]["semantic/failed"] == 1.0
+    if cache == "off":
+        assert env.vlm_internal_errors == 2  # counted by the env: the backend itself counted nothing
+    else:
+        assert env.vlm.stats()["failures"] == 2 and env.vlm.stats()["live/calls"] == 2
+    secret_free(info, env.vlm.stats())
+    env.close()
+
+
+def test_a_detector_that_raises_is_a_plugin_error_naming_it():
+    reg = Registry()
+    reg.register("detector", "raising-det", _RaisingDetector)
+    data = spec("http://127.0.0.1:9/v1")
+    data["vlm"] = {"plugin": "scene-oracle"}
+    data["detector"] = {"plugin": "raising-det"}
+    data["reward"] = {"layers": [{"name": "objects"}]}
+    data["curriculum"] = [{"name": "only", "weights": {"objects": 1.0}, "steps": 10}]
+    env = ExploreEnv(data, registry=reg)
+    env.reset(seed=0)
+    with pytest.raises(PluginError) as info:
+        env.step(act(Action.ROTATE_LEFT))
+    err = info.value
+    assert err.kind == "detector" and err.name == "raising-det"
+    assert str(err).count("\n") == 0 and "raising-det" in str(err) and "detect()" in str(err)
+    assert "ZeroDivisionError: division by zero in the box decoder" in str(err)
+    assert isinstance(err.__cause__, ZeroDivisionError)
+    env.close()
+
+
+def test_a_cache_whose_table_went_away_is_a_counted_failure(tmp_path):
+    db = tmp_path / "c.sqlite"
+    with ChatServer([reply(0.6)]) as srv:
+        env = ExploreEnv(spec(srv.base_url, cache={"mode": "record", "path": str(db)}))
+        env.reset(seed=0)
+        assert query(env)["vlm"].ok
+        with sqlite3.connect(str(db)) as con:
+            con.execute("DROP TABLE answers")
+        env.step(act(Action.ROTATE_LEFT))
+        info = query(env)
+        assert not info["vlm"].ok and info["vlm"].error == "cache" and "no such table" in info["vlm"].reason
+        assert info["reward_terms"]["semantic"] == 0.0
+        s = env.vlm.stats()
+        assert s["cache_errors"] == 1 and s["failures"] == 1 and srv.count == 1
+        env.close()

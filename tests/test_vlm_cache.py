@@ -121,3 +121,93 @@ def test_replay_without_a_file_is_a_clear_error(tmp_path):
         CachedBackend(inner, path=tmp_path / "missing.sqlite", mode="replay")
     with pytest.raises(SemxError, match="vlm.cache.mode"):
         CachedBackend(inner, path=tmp_path / "x.sqlite", mode="sometimes")
+
+
+# a cache file that cannot be used ------------------------------------------------------------
+
+def test_a_corrupt_file_is_a_clear_error_naming_it(tmp_path):
+    bad = tmp_path / "corrupt.sqlite"
+    bad.write_bytes(b"this is not SQLite at all " * 200)
+    inner = Registry().create("vlm_backend", "scene-oracle")
+    for mode in ("record", "replay"):
+        with pytest.raises(SemxError) as info:
+            CachedBackend(inner, path=bad, mode=mode)
+        msg = str(info.value)
+        assert str(bad) in msg and "vlm.cache.path" in msg and "corrupt" in msg and "\n" not in msg
+
+
+def test_a_foreign_answers_table_is_a_clear_error(tmp_path):
+    other = tmp_path / "other.sqlite"
+    with sqlite3.connect(str(other)) as con:
+        con.execute("CREATE TABLE answers (key TEXT PRIMARY KEY, score REAL, reason TEXT)")
+    with pytest.raises(SemxError, match="not a semx VLM cache") as info:
+        CachedBackend(Registry().create("vlm_backend", "scene-oracle"), path=other, mode="record")
+    assert str(other) in str(info.value)
+
+
+def test_a_locked_file_at_start_is_a_clear_error(tmp_path):
+    path = tmp_path / "locked.sqlite"
+    holder = sqlite3.connect(str(path), isolation_level=None)
+    holder.execute("CREATE TABLE t (x)")
+    holder.execute("BEGIN EXCLUSIVE")
+    try:
+        with pytest.raises(SemxError, match="locked") as info:
+            CachedBackend(Registry().create("vlm_backend", "scene-oracle"), path=path, mode="record", timeout_s=0.1)
+        assert str(path) in str(info.value)
+    finally:
+        holder.execute("ROLLBACK")
+        holder.close()
+    CachedBackend(Registry().create("vlm_backend", "scene-oracle"), path=path, mode="record").close()
+
+
+def test_a_write_that_fails_keeps_the_answer_and_is_counted(tmp_path):
+    path = tmp_path / "c.sqlite"
+    a, b = images(2)
+    with ChatServer([{"content": '{"score": 0.4, "reason": "w"}'}]) as srv:
+        rec = CachedBackend(live(srv), path=path, mode="record", timeout_s=0.1)
+        holder = sqlite3.connect(str(path), isolation_level=None)
+        holder.execute("BEGIN IMMEDIATE")  # another writer holds the write lock
+        try:
+            r = rec.query(VlmRequest(a, "p"))
+        finally:
+            holder.execute("ROLLBACK")
+            holder.close()
+        assert r.ok and r.score == 0.4 and not r.cached  # the live answer is not thrown away
+        s = rec.stats()
+        assert s["store_failures"] == 1 and s["cache_errors"] == 1 and s["stored"] == 0 and s["failures"] == 0
+        assert len(rec) == 0
+        assert rec.query(VlmRequest(b, "p")).ok and len(rec) == 1  # the cache works again afterwards
+        rec.close()
+
+
+def test_a_failing_read_is_a_counted_failure(tmp_path):
+    path = tmp_path / "c.sqlite"
+    (a,) = images(1)
+    with ChatServer([{"content": '{"score": 0.4, "reason": "w"}'}]) as srv:
+        rec = CachedBackend(live(srv), path=path, mode="record")
+        with sqlite3.connect(str(path)) as con:
+            con.execute("DROP TABLE answers")
+        r = rec.query(VlmRequest(a, "p"))
+        assert not r.ok and r.error == "cache" and srv.count == 0
+        s = rec.stats()
+        assert s["cache_errors"] == 1 and s["failures"] == 1 and s["ok"] == 0
+        rec.close()
+
+
+def test_replay_builds_no_backend_and_needs_no_key(tmp_path, monkeypatch):
+    path = tmp_path / "c.sqlite"
+    imgs = images(2)
+    with ChatServer([{"content": '{"score": 0.8, "reason": "a"}'}, {"content": '{"score": -0.3, "reason": "b"}'}]) as srv:
+        params = {"base_url": srv.base_url, "api_key_env": "SEMX_TEST_KEY", "max_retries": 0}
+        rec = build_backend(VlmSpec(plugin="openai", params=params, cache={"mode": "record", "path": str(path)}),
+                            Registry(), PluginContext(seed=1))
+        first = run(rec, imgs)
+        rec.close()
+        monkeypatch.delenv("SEMX_TEST_KEY")
+        rep = build_backend(VlmSpec(plugin="openai", params=params, cache={"mode": "replay", "path": str(path)}),
+                            Registry(), PluginContext(seed=1))
+        again = run(rep, imgs)
+        assert srv.count == 2 and [r.score for r in again] == [r.score for r in first] == [0.8, -0.3]
+        assert rep.backend_name == "openai" and rep.model == "gpt-4o" and rep.inner.built is None
+        assert protocol_problems("vlm_backend", rep) == []
+        rep.close()

@@ -10,7 +10,18 @@ covering its shape, dtype and bytes. Modes:
   wrapped backend is never called, so a replay run makes zero live calls;
 * ``off``: every query goes to the wrapped backend.
 
-A replayed GPT-4o run reproduces the recorded answers offline. Caching suits stateless backends
+A replayed GPT-4o run reproduces the recorded answers offline. In ``replay`` mode the wrapped
+backend may be an unbuilt stand-in (:func:`semx.vlm.build_backend` builds none when the backend
+declares its identity, so replaying needs no API key).
+
+The file is checked when the cache opens: one that is locked past ``timeout_s``, corrupt, not
+SQLite, or holds an ``answers`` table of another shape is a :class:`~semx.errors.SemxError`
+naming the file. During a run the cache never raises: a failing read is
+``VlmResult(ok=False, error="cache")`` counted in ``failures`` and ``cache_errors``; a failing
+write keeps the live answer (it was paid for) and is counted in ``store_failures`` and
+``cache_errors``; a wrapped backend that raises is ``error="internal"``, counted in ``failures``.
+
+Caching suits stateless backends
 (``openai``); a backend with per-episode memory (``scene-oracle``) answers the same image
 differently within an episode, and the cache would freeze its first answer.
 """
@@ -75,7 +86,7 @@ class CachedBackend:
         mode: Literal["off", "record", "replay"] = Field("record", description="Cache mode.")
 
     def __init__(self, backend: VlmBackend, path: str | Path, mode: str = "record",
-                 ctx: PluginContext | None = None):
+                 ctx: PluginContext | None = None, *, timeout_s: float = 30.0):
         if mode not in ("off", "record", "replay"):
             raise SemxError(f"vlm.cache.mode: {mode!r} is not one of off, record, replay")
         self.inner = backend
@@ -86,17 +97,40 @@ class CachedBackend:
         self.model = backend.model
         if mode == "replay" and not self.path.exists():
             raise SemxError(f"vlm.cache.path: replay mode needs an existing cache file, {str(self.path)!r} is missing")
+        where = f"vlm.cache.path: SQLite cache {str(self.path)!r}"
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._db = sqlite3.connect(str(self.path), timeout=30.0, check_same_thread=False)
-            self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute(_SCHEMA)
-            self._db.commit()
+        except OSError as err:
+            raise SemxError(f"{where}: cannot create its folder: {err.strerror or err}") from None
+        db = None
+        try:
+            db = sqlite3.connect(str(self.path), timeout=float(timeout_s), check_same_thread=False)
+            db.execute("PRAGMA journal_mode=WAL")
+            db.execute(_SCHEMA)
+            db.commit()
+            db.execute("SELECT key, score, reason FROM answers LIMIT 1").fetchall()
+            columns = [row[1] for row in db.execute("PRAGMA table_info(answers)")]
         except sqlite3.Error as err:
-            raise SemxError(f"vlm.cache.path: cannot open SQLite cache {str(self.path)!r}: {err}") from None
+            if db is not None:
+                db.close()
+            text = str(err)
+            if "locked" in text or "busy" in text:
+                hint = f"another process holds it locked (waited {timeout_s:g} s); stop it or use another path"
+            elif "not a database" in text or "malformed" in text or "corrupt" in text:
+                hint = "the file is corrupt or not a SQLite database; move it away or use another path"
+            else:
+                hint = "check the path, its permissions and the free disk space"
+            raise SemxError(f"{where} cannot be opened: {text}; {hint}") from None
+        expected = ["key", "backend", "model", "prompt_sha", "image_sha", "score", "reason", "prompt_tokens",
+                    "completion_tokens", "cost_usd", "latency_s", "created"]
+        if columns != expected:
+            db.close()
+            raise SemxError(f"{where}: its `answers` table is not a semx VLM cache (columns "
+                            f"{', '.join(columns)}); move it away or use another path")
+        self._db = db
         self._lock = threading.Lock()
         self._c = {"queries": 0.0, "hits": 0.0, "misses": 0.0, "replay_misses": 0.0, "live_calls": 0.0,
-                   "stored": 0.0, "failures": 0.0}
+                   "stored": 0.0, "failures": 0.0, "cache_errors": 0.0, "store_failures": 0.0}
 
     def __repr__(self) -> str:
         return f"CachedBackend({self.inner!r}, path={str(self.path)!r}, mode={self.mode!r})"
@@ -128,9 +162,14 @@ class CachedBackend:
         self._c["queries"] += 1
         if self.mode == "off":
             return self._live(request, None)
-        key, psha, isha = self.key_of(request)
-        with self._lock:
-            row = self._db.execute("SELECT score, reason FROM answers WHERE key = ?", (key,)).fetchone()
+        try:
+            key, psha, isha = self.key_of(request)
+            with self._lock:
+                row = self._db.execute("SELECT score, reason FROM answers WHERE key = ?", (key,)).fetchone()
+        except (sqlite3.Error, ValueError, TypeError) as err:
+            self._c["cache_errors"] += 1
+            self._c["failures"] += 1
+            return VlmResult(ok=False, error="cache", reason=f"cache read failed: {type(err).__name__}: {err}"[:300])
         if row is not None:
             self._c["hits"] += 1
             return VlmResult(ok=True, score=float(row[0]), reason=str(row[1]), cached=True)
@@ -143,18 +182,33 @@ class CachedBackend:
 
     def _live(self, request: VlmRequest, key: tuple[str, str, str] | None) -> VlmResult:
         self._c["live_calls"] += 1
-        result = self.inner.query(request)
+        try:
+            result = self.inner.query(request)
+        except Exception as err:  # noqa: BLE001 - a backend that raises is a counted failure
+            self._c["failures"] += 1
+            from semx.vlm import internal_failure
+
+            return internal_failure(err)
         if not result.ok:
             self._c["failures"] += 1
             return result
         if key is not None and result.score is not None:
-            with self._lock:
-                self._db.execute(
-                    "INSERT OR REPLACE INTO answers VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
-                    (key[0], self.backend_name, self.model, key[1], key[2], float(result.score), result.reason,
-                     int(result.prompt_tokens), int(result.completion_tokens), float(result.cost_usd),
-                     float(result.latency_s), time.time()),
-                )
-                self._db.commit()
+            try:
+                with self._lock:
+                    try:
+                        self._db.execute(
+                            "INSERT OR REPLACE INTO answers VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
+                            (key[0], self.backend_name, self.model, key[1], key[2], float(result.score),
+                             result.reason, int(result.prompt_tokens), int(result.completion_tokens),
+                             float(result.cost_usd), float(result.latency_s), time.time()),
+                        )
+                        self._db.commit()
+                    except sqlite3.Error:
+                        self._db.rollback()
+                        raise
+            except sqlite3.Error:
+                self._c["cache_errors"] += 1
+                self._c["store_failures"] += 1
+                return result
             self._c["stored"] += 1
         return result
