@@ -166,3 +166,53 @@ def test_render_returns_the_rgb_frame(tiny_spec):
     assert img.shape == (48, 64, 3) and img.dtype == np.uint8 and img.std() > 5
     assert env.renderer == "tiny"
     env.close()
+
+
+# built from the env part alone ----------------------------------------------------------------
+
+TINY_ENV = {"width": 64, "height": 48, "state_size": 16, "max_steps": 7, "renderer": "tiny"}
+
+
+def test_an_env_spec_or_its_mapping_builds_with_the_full_run_spec_defaults():
+    from semx.spec import EnvSpec, RunSpec
+
+    defaults = RunSpec()
+    for given in (EnvSpec(**TINY_ENV), dict(TINY_ENV)):
+        env = ExploreEnv(given)
+        s = env.spec_run
+        assert s.env == EnvSpec(**TINY_ENV)
+        assert (s.scene, s.reward, s.detector, s.vlm, s.curriculum) == (
+            defaults.scene, defaults.reward, defaults.detector, defaults.vlm, defaults.curriculum)
+        assert env.observation_space.shape == (16,) and env.max_steps == 7
+        obs, info = env.reset(seed=0)
+        assert obs.shape == (16,) and info["scene_id"] in env.scene.resolve("train")
+        env.close()
+    # the same as a RunSpec with only that env part
+    assert ExploreEnv(dict(TINY_ENV)).spec_run == RunSpec(env=EnvSpec(**TINY_ENV))
+
+
+def test_a_mapping_mixing_run_and_env_fields_is_a_run_spec_mapping_and_is_refused():
+    from semx.errors import SpecError
+
+    with pytest.raises(SpecError) as info:
+        ExploreEnv({"seed": 1, "width": 64})
+    assert any(p.path == "width" for p in info.value.problems)
+    with pytest.raises(SpecError):
+        ExploreEnv({"width": 64, "heigth": 48})  # a typo is not silently ignored
+
+
+def test_gymnasium_make_takes_an_env_spec_env_kwarg_and_env_fields(tiny_spec):
+    from semx.spec import EnvSpec
+
+    for kwargs in ({"spec": EnvSpec(**TINY_ENV)}, {"env": EnvSpec(**TINY_ENV)}, {"env": dict(TINY_ENV)}, TINY_ENV):
+        env = gym.make(ENV_ID, **kwargs)
+        assert env.unwrapped.spec_run.env == EnvSpec(**TINY_ENV), kwargs
+        env.close()
+    # env fields update the env part of a given spec and keep the rest of it
+    env = gym.make(ENV_ID, spec=tiny_spec, max_steps=5, state_size=8)
+    run = env.unwrapped.spec_run
+    assert run.env.max_steps == 5 and run.env.state_size == 8 and run.env.width == tiny_spec.env.width
+    assert run.scene == tiny_spec.scene and run.seed == tiny_spec.seed
+    env.close()
+    with pytest.raises(SemxError, match="unknown keyword 'widht'.*did you mean 'width'"):
+        gym.make(ENV_ID, widht=64)
