@@ -5,8 +5,9 @@
 #
 # The paper used YOLO-World and GPT-4o. This spec asks GPT-4o through the `openai` backend
 # (key from $OPENAI_API_KEY; answers recorded in <run>/vlm_cache.sqlite) and YOLO-World through
-# the `yolo-world` plugin (pip install ./plugins/semx-yoloworld). Without them, set
-# `detector.plugin: oracle-seg` and `vlm.plugin: scene-oracle`: the same run, no network.
+# the `yolo-world` plugin (pip install ./plugins/semx-yoloworld; set detector.params.weights
+# below). Without them, set `detector.plugin: oracle-seg` (and drop its params) and
+# `vlm.plugin: scene-oracle`: the same run, no network.
 seed: 0
 scene:
   plugin: rooms
@@ -25,6 +26,10 @@ reward:
     - name: semantic
 detector:
   plugin: yolo-world
+  params:
+    # Set this to your local YOLO-World weights file (e.g. yolov8s-worldv2.pt from Ultralytics);
+    # nothing is downloaded, and `semx validate` refuses the placeholder until it is replaced.
+    weights: <path to yolov8s-worldv2.pt>
 vlm:
   plugin: openai
   params:
@@ -41,6 +46,7 @@ agent:
   batch_size: 128
   buffer_size: 100000
   learning_starts: 1000
+  action_l2: 0.01            # keeps the actor's tanh out of saturation (docs/training.md)
   updates_per_step: 1.0
   noise: {kind: gaussian, sigma: 0.3, sigma_final: 0.05, decay_steps: 100000}
   relabel: relabel

@@ -48,7 +48,7 @@ def frame():
 
 def test_detections_from_the_model():
     model = StandIn()
-    det = YoloWorldDetector(YoloWorldDetector.Params(conf=0.2, device="cpu"), None, model=model)
+    det = YoloWorldDetector(YoloWorldDetector.Params(weights="injected.pt", conf=0.2, device="cpu"), None, model=model)
     assert protocol_problems("detector", det) == []
     det.set_vocabulary(["sofa", "chair", "chair"])
     det.set_vocabulary(["sofa", "chair"])
@@ -63,7 +63,7 @@ def test_detections_from_the_model():
 
 
 def test_detect_needs_a_vocabulary():
-    det = YoloWorldDetector(YoloWorldDetector.Params(), None, model=StandIn())
+    det = YoloWorldDetector(YoloWorldDetector.Params(weights="injected.pt"), None, model=StandIn())
     with pytest.raises(PluginError, match="set_vocabulary"):
         det.detect(frame())
 
@@ -71,8 +71,35 @@ def test_detect_needs_a_vocabulary():
 def test_missing_weights_is_a_clear_error(tmp_path):
     with pytest.raises(PluginError, match="params.weights"):
         YoloWorldDetector(YoloWorldDetector.Params(weights=str(tmp_path / "none.pt")), None)
-    with pytest.raises(PluginError, match="params.weights"):
-        YoloWorldDetector(YoloWorldDetector.Params(), None)
+
+
+@pytest.mark.parametrize("params", [{}, {"weights": ""}, {"weights": "<path to yolov8s-worldv2.pt>"}],
+                         ids=["absent", "empty", "placeholder"])
+def test_weights_are_required_and_a_placeholder_is_refused(params):
+    from semx.errors import SpecError
+    from semx.registry import Registry
+
+    reg = Registry()
+    reg.register("detector", "yw-under-test", YoloWorldDetector)
+    with pytest.raises(SpecError) as info:
+        reg.validate_params("detector", "yw-under-test", params, path="detector.params")
+    (line,) = info.value.lines()
+    assert line.startswith("<spec>: detector.params.weights: ") and "local path" in line
+
+
+def test_paper_example_fails_validation_on_the_weights_placeholder_only():
+    from semx.errors import Problem
+    from semx.registry import Registry, spec_plugin_problems
+    from semx.spec import load_spec
+
+    reg = Registry()
+    if "yolo-world" not in reg.names("detector"):
+        reg.register("detector", "yolo-world", YoloWorldDetector)
+    paper = HERE.parents[1] / "examples" / "paper.yaml"
+    problems = spec_plugin_problems(load_spec(paper), reg, source=str(paper))
+    assert [p.path for p in problems] == ["detector.params.weights"]
+    assert "placeholder" in problems[0].message
+    assert isinstance(problems[0], Problem)
 
 
 def test_entry_point_is_found_when_installed(tmp_path, monkeypatch):

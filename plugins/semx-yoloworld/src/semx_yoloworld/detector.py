@@ -15,10 +15,14 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from semx.errors import PluginError
 from semx.protocols import Detection, Frame, PluginContext
+
+
+_WEIGHTS_HELP = ("required: set it to the local path of a YOLO-World .pt file, e.g. "
+                 "yolov8s-worldv2.pt (nothing is downloaded)")
 
 
 def _array(x: Any) -> np.ndarray:
@@ -35,13 +39,26 @@ class YoloWorldDetector:
         model_config = ConfigDict(extra="forbid")
 
         weights: str = Field(
-            "", description="Local path of the YOLO-World weights (e.g. yolov8s-worldv2.pt); required."
+            ..., description="Local path of the YOLO-World weights (e.g. yolov8s-worldv2.pt); required, "
+            "nothing is downloaded."
         )
         device: str = Field("cpu", description="Torch device for inference, e.g. cpu or cuda:0.")
         conf: float = Field(0.1, ge=0.0, le=1.0, description="Ultralytics confidence threshold.")
         iou: float = Field(0.5, ge=0.0, le=1.0, description="NMS IoU threshold.")
         imgsz: int = Field(640, ge=32, le=4096, description="Inference image size.")
         max_det: int = Field(100, ge=1, le=10_000, description="Most detections per frame.")
+
+        @model_validator(mode="before")
+        @classmethod
+        def _weights_given(cls, data: Any) -> Any:
+            # "@weights: ..." puts the message on the field (semx's per-field problem lines)
+            if isinstance(data, dict):
+                w = data.get("weights")
+                if "weights" not in data or w is None or (isinstance(w, str) and not w.strip()):
+                    raise ValueError(f"@weights: {_WEIGHTS_HELP}")
+                if isinstance(w, str) and w.strip().startswith("<") and w.strip().endswith(">"):
+                    raise ValueError(f"@weights: {w.strip()} is a placeholder; {_WEIGHTS_HELP}")
+            return data
 
     def __init__(self, params: "YoloWorldDetector.Params", ctx: PluginContext | None = None, *, model: Any = None):
         self.params = params
@@ -56,7 +73,7 @@ class YoloWorldDetector:
     @staticmethod
     def _load(params: "YoloWorldDetector.Params") -> Any:
         path = Path(params.weights).expanduser()
-        if not params.weights or not path.is_file():
+        if not path.is_file():
             raise PluginError(
                 f"detector 'yolo-world': detector.params.weights: no weights file at {params.weights!r}; "
                 "give the local path of a YOLO-World .pt file (nothing is downloaded)",
