@@ -23,6 +23,22 @@ from semx.protocols import ENTRY_POINT_GROUPS, PROTOCOLS, PluginContext
 
 KINDS = tuple(ENTRY_POINT_GROUPS)
 
+#: plugins that ship in this repository's ``plugins/`` folder, by (kind, name): their folder
+REPO_PLUGINS: dict[tuple[str, str], str] = {
+    ("scene", "ai2thor"): "plugins/semx-ai2thor",
+    ("detector", "yolo-world"): "plugins/semx-yoloworld",
+    ("reward_layer", "visited-cells"): "plugins/semx-example",
+    ("vlm_backend", "constant"): "plugins/semx-example",
+}
+
+
+def install_hint(kind: str, name: str) -> str:
+    """``"; install it: pip install ./plugins/..."`` for a plugin that ships with semx, else ``""``."""
+    folder = REPO_PLUGINS.get((kind, name))
+    if folder is None:
+        return ""
+    return f"; it ships in semx's repository, install it from a checkout: pip install ./{folder}"
+
 
 @dataclass(frozen=True)
 class PluginInfo:
@@ -156,7 +172,7 @@ class Registry:
             installed = self.names(kind)
             raise PluginNotFoundError(
                 f"no {kind.replace('_', ' ')} plugin named {name!r}{did_you_mean(name, installed)}; "
-                f"installed: {', '.join(installed) or 'none'}",
+                f"installed: {', '.join(installed) or 'none'}{install_hint(kind, name)}",
                 kind=kind,
                 name=name,
             )

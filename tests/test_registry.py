@@ -91,3 +91,25 @@ def test_a_builtin_name_cannot_be_shadowed_in_process():
 
 def test_kinds_match_the_entry_point_groups():
     assert KINDS == ("scene", "reward_layer", "detector", "vlm_backend")
+
+
+@pytest.mark.parametrize("kind, name, folder", [
+    ("scene", "ai2thor", "semx-ai2thor"), ("detector", "yolo-world", "semx-yoloworld"),
+    ("reward_layer", "visited-cells", "semx-example"), ("vlm_backend", "constant", "semx-example"),
+])
+def test_a_missing_plugin_that_ships_in_the_repo_gets_the_install_hint(kind, name, folder):
+    from pathlib import Path
+
+    reg = Registry(entry_points=[])  # nothing installed
+    with pytest.raises(PluginNotFoundError) as info:
+        reg.load(kind, name)
+    msg = str(info.value)
+    assert f"pip install ./plugins/{folder}" in msg and "\n" not in msg
+    pyproject = Path(__file__).resolve().parents[1] / "plugins" / folder / "pyproject.toml"
+    assert f"\n{name} = " in pyproject.read_text()  # the hint names the distribution that provides it
+
+
+def test_no_install_hint_for_a_plugin_that_does_not_ship_here():
+    with pytest.raises(PluginNotFoundError) as info:
+        Registry(entry_points=[]).load("detector", "grounding-dino")
+    assert "pip install" not in str(info.value)
