@@ -62,7 +62,7 @@ def test_update_returns_losses_and_moves_targets_by_tau():
     before = [p.clone() for p in agent.actor_target.parameters()]
     online_before = [p.clone() for p in agent.actor.parameters()]
     losses = agent.update(buf.sample(16))
-    assert set(losses) == {"critic", "actor", "q_mean"} and all(np.isfinite(list(losses.values())))
+    assert set(losses) == {"critic", "actor", "q_mean", "preact_abs"} and all(np.isfinite(list(losses.values())))
     for t0, t1, s0, s1 in zip(before, agent.actor_target.parameters(), online_before, agent.actor.parameters()):
         # θ' ← 0.1 θ_new + 0.9 θ'_old, and the online actor did move
         assert torch.allclose(t1, 0.1 * s1.detach() + 0.9 * t0, atol=1e-6)
@@ -129,3 +129,71 @@ def test_noise_schedules_and_processes():
     assert np.array_equal(ou(0), after)
     ou.reset()
     assert np.all(ou.x == 0)
+
+
+class EdgeSeeker(gym.Env):
+    """One-step episodes whose reward rises towards the box edge: r = a₀ − a₁ − a₂ − a₃.
+
+    The greedy actor saturates its tanh at once, the case where plain DDPG's pre-activations run
+    away (the argmax-of-a-4-vector collapse of `semx train`).
+    """
+
+    observation_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
+    action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.obs = self.np_random.uniform(-1, 1, 3).astype(np.float32)
+        return self.obs, {}
+
+    def step(self, action):
+        a = np.asarray(action)
+        return self.obs, float(a[0] - a[1:].sum()), True, False, {}
+
+
+def _preactivation_after_training(action_l2):
+    from semx.train import Collector, Learner
+
+    env = EdgeSeeker()
+    agent = tiny_agent(env.observation_space, env.action_space, action_l2=action_l2)
+    buf = ReplayBuffer(2000, (3,), 4, rng=np.random.default_rng(0))
+    noise = GaussianNoise(4, LinearSchedule(0.2, 0.2, 0), np.random.default_rng(2))
+    collector = Collector(env, agent, buf, noise, seed=0, learning_starts=50)
+    learner = Learner(agent, buf, batch_size=32, learning_starts=50)
+    for step in range(600):
+        collector.step(step)
+        losses = learner.after_env_step(step + 1)
+    return losses["preact_abs"]
+
+
+def test_action_l2_keeps_the_tanh_out_of_saturation():
+    # Without the penalty Adam keeps pushing the saturated pre-activations outwards; with it they
+    # settle where the penalty's pull balances the critic's (vanishing) gradient through the tanh.
+    plain, penalised = _preactivation_after_training(0.0), _preactivation_after_training(0.01)
+    assert plain > 4.0, plain  # tanh(4) = 0.9993: saturated
+    assert penalised < 3.0 and penalised < 0.65 * plain, (penalised, plain)
+
+
+def test_epsilon_exploration_flips_a_saturated_argmax():
+    """Gaussian noise of σ 0.3 never changes the argmax of [-1, -1, 1, -1]; ε-random actions do."""
+    from semx.train import Collector
+
+    env = EdgeSeeker()
+    agent = tiny_agent(env.observation_space, env.action_space)
+    with torch.no_grad():  # a saturated actor: always [-1, -1, 1, -1]
+        last = agent.actor.net[-1]
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([-50.0, -50.0, 50.0, -50.0]))
+    noise = GaussianNoise(4, LinearSchedule(0.3, 0.3, 0), np.random.default_rng(2))
+
+    def executed(epsilon):
+        buf = ReplayBuffer(600, (3,), 4, rng=np.random.default_rng(0))
+        collector = Collector(env, agent, buf, noise, seed=0, learning_starts=0, epsilon=epsilon)
+        for step in range(400):
+            collector.step(step)
+        return np.bincount(buf.actions[:400].argmax(1), minlength=4)
+
+    assert list(executed(None)) == [0, 0, 400, 0]
+    counts = executed(LinearSchedule(0.2, 0.2, 0))
+    assert all(c > 0 for c in np.delete(counts, 2)), counts  # ε = 0.2: ~20 of each other action
+    assert 300 < counts[2] < 380, counts

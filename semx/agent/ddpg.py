@@ -41,6 +41,11 @@ class Actor(nn.Module):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.bias + self.scale * torch.tanh(self.net(obs))
 
+    def forward_with_preactivation(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The action and the MLP's output before the tanh (for the action-magnitude penalty)."""
+        pre = self.net(obs)
+        return self.bias + self.scale * torch.tanh(pre), pre
+
 
 class Critic(nn.Module):
     """``Q(s, a)``: an MLP over the concatenated state and continuous action."""
@@ -76,12 +81,14 @@ class DDPG:
         critic_lr: float = 1e-3,
         gamma: float = 0.99,
         tau: float = 0.005,
+        action_l2: float = 0.0,
         device: str | torch.device = "cpu",
     ):
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
         self.low = np.asarray(low, dtype=np.float32).reshape(act_dim)
         self.high = np.asarray(high, dtype=np.float32).reshape(act_dim)
         self.gamma, self.tau = float(gamma), float(tau)
+        self.action_l2 = float(action_l2)
         self.device = torch.device(device)
         self.actor = Actor(obs_dim, act_dim, actor_hidden, self.low, self.high).to(self.device)
         self.critic = Critic(obs_dim, act_dim, critic_hidden).to(self.device)
@@ -114,6 +121,7 @@ class DDPG:
             critic_lr=agent.critic_lr,
             gamma=agent.gamma,
             tau=agent.tau,
+            action_l2=getattr(agent, "action_l2", 0.0),
             device=dev,
         )
 
@@ -135,7 +143,13 @@ class DDPG:
 
         Critic: minimise ``(r + γ(1−d) Q'(s', μ'(s')) − Q(s, a))²`` (eq. 5, with ``d`` = 1 only
         for a true terminal state; a time-limit truncation bootstraps). Actor: maximise
-        ``Q(s, μ(s))``. Targets: Polyak averaging with τ.
+        ``Q(s, μ(s))`` minus ``action_l2 · mean(u²)``, ``u`` the actor's output before the tanh.
+        Targets: Polyak averaging with τ.
+
+        The penalty keeps the tanh out of saturation. Without it, wherever the critic's ``Q``
+        still rises towards the box edge the actor's pre-activations keep growing (Adam rescales
+        the vanishing gradient of a saturated tanh into full-size steps), the gradient through
+        the tanh dies, and the actor can no longer follow the critic.
         """
         with torch.no_grad():
             next_q = self.critic_target(batch.next_obs, self.actor_target(batch.next_obs))
@@ -146,7 +160,10 @@ class DDPG:
         critic_loss.backward()
         self.critic_opt.step()
 
-        actor_loss = -self.critic(batch.obs, self.actor(batch.obs)).mean()
+        action, pre = self.actor.forward_with_preactivation(batch.obs)
+        actor_loss = -self.critic(batch.obs, action).mean()
+        if self.action_l2 > 0.0:
+            actor_loss = actor_loss + self.action_l2 * pre.pow(2).mean()
         self.actor_opt.zero_grad()
         actor_loss.backward()
         self.actor_opt.step()
@@ -158,6 +175,7 @@ class DDPG:
             "critic": float(critic_loss.item()),
             "actor": float(actor_loss.item()),
             "q_mean": float(q.mean().item()),
+            "preact_abs": float(pre.detach().abs().mean().item()),
         }
 
     # -- checkpointing --------------------------------------------------------------------
