@@ -188,6 +188,14 @@ class NoiseSpec(StrictModel):
         20_000, ge=0, description="Env steps over which sigma decays linearly (0 = no decay)."
     )
     theta: float = Field(0.15, gt=0.0, le=10.0, description="OU mean reversion rate.")
+    epsilon: float = Field(
+        0.2, ge=0.0, le=1.0,
+        description="Probability of a uniformly random action instead of the actor's noisy one "
+        "(after `learning_starts`); added noise cannot change the argmax of a saturated actor, this can.",
+    )
+    epsilon_final: float = Field(
+        0.05, ge=0.0, le=1.0, description="Random-action probability after `decay_steps` (linear decay)."
+    )
 
 
 class AgentSpec(StrictModel):
@@ -206,6 +214,11 @@ class AgentSpec(StrictModel):
         "float32", description="How the replay buffer stores observations (float16 halves their memory)."
     )
     learning_starts: int = Field(1000, ge=0, description="Env steps before the first update.")
+    action_l2: float = Field(
+        0.0, ge=0.0, le=10.0,
+        description="Actor-loss penalty on the mean square of the actor's pre-tanh output; keeps "
+        "the tanh out of saturation (0 = plain DDPG; the example specs use 0.01).",
+    )
     updates_per_step: float = Field(
         1.0, gt=0.0, le=64.0, description="Gradient updates per env step (fractions allowed)."
     )

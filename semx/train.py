@@ -27,7 +27,7 @@ import torch
 
 from semx.agent.buffer import ReplayBuffer
 from semx.agent.ddpg import DDPG
-from semx.agent.noise import GaussianNoise, OUNoise, make_noise
+from semx.agent.noise import GaussianNoise, LinearSchedule, OUNoise, make_noise
 from semx.seeding import derive, generator
 
 
@@ -117,7 +117,9 @@ def _terms_vector(info: dict[str, Any], names: Sequence[str], reward: float) -> 
 class Collector:
     """Steps one env with the agent's policy plus exploration noise and fills the buffer.
 
-    Before ``learning_starts`` env steps it acts uniformly at random. Each episode starts with
+    Before ``learning_starts`` env steps it acts uniformly at random; after that, with
+    probability ``epsilon(step)`` (a schedule, none = never) it still takes a uniformly random
+    action instead of the actor's noisy one. Each episode starts with
     ``reset(seed=derive(root, "episode", k))``, so episode ``k``'s scene and start pose depend
     only on the root seed and ``k`` (which makes resume exact without the env's internals).
     """
@@ -132,8 +134,10 @@ class Collector:
         seed: int,
         learning_starts: int = 0,
         term_names: Sequence[str] | None = None,
+        epsilon: LinearSchedule | None = None,
     ):
         self.env, self.agent, self.buffer, self.noise = env, agent, buffer, noise
+        self.epsilon = epsilon
         self.seed = int(seed)
         self.learning_starts = int(learning_starts)
         self.term_names = list(term_names) if term_names is not None else ["reward"]
@@ -167,10 +171,16 @@ class Collector:
         space = self.env.action_space
         return self.rng.uniform(space.low, space.high).astype(np.float32)
 
+    def _explore_at_random(self, global_step: int) -> bool:
+        if self.epsilon is None:
+            return False
+        eps = self.epsilon(global_step)
+        return eps > 0.0 and bool(self.rng.random() < eps)
+
     def step(self, global_step: int) -> StepResult:
         if self.obs is None:
             self.begin_episode()
-        if global_step < self.learning_starts:
+        if global_step < self.learning_starts or self._explore_at_random(global_step):
             action = self.random_action()
         else:
             action = self.agent.act(self.obs, self.noise(global_step))
@@ -297,8 +307,10 @@ class Trainer:
             rng=generator(spec.seed, "buffer"),
         )
         noise = make_noise(a.noise, act_space.shape[0], generator(spec.seed, "noise"))
+        epsilon = LinearSchedule(a.noise.epsilon, a.noise.epsilon_final, a.noise.decay_steps)
         self.collector = Collector(self.env, self.agent, self.buffer, noise, seed=spec.seed,
-                                   learning_starts=a.learning_starts, term_names=self.term_names)
+                                   learning_starts=a.learning_starts, term_names=self.term_names,
+                                   epsilon=epsilon if a.noise.epsilon > 0 or a.noise.epsilon_final > 0 else None)
         self.learner = Learner(self.agent, self.buffer, batch_size=a.batch_size,
                                learning_starts=a.learning_starts, updates_per_step=a.updates_per_step)
         self.phase_index = 0  # the phase running now (= phases completed)
