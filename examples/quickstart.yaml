@@ -28,6 +28,7 @@ agent:
   batch_size: 64
   buffer_size: 20000
   learning_starts: 300
+  action_l2: 0.01            # keeps the actor's tanh out of saturation (docs/training.md)
   updates_per_step: 1.0
   noise: {kind: gaussian, sigma: 0.3, sigma_final: 0.1, decay_steps: 3000}
   torch_threads: 1
