@@ -26,8 +26,15 @@ from semx.scenes.layout import GRID_RES, RoomLayout, blocked, path_blocked
 DEFAULT_CAMERA = CameraIntrinsics(width=640, height=480, fov_deg=90.0, height_m=1.5)
 
 
-def resolve_selector(selector: str | Sequence[str], sets: Mapping[str, Sequence[str]]) -> list[str]:
-    """Scene ids for set names, ids, globs or comma-separated lists of those (order kept)."""
+def resolve_selector(selector: str | Sequence[str], sets: Mapping[str, Sequence[str]], *,
+                     id_hint: str | None = None) -> list[str]:
+    """Scene ids for set names, ids, globs or comma-separated lists of those (order kept).
+
+    ``sets`` maps set names to ids and must hold ``"all"``, every id of the catalogue. Every
+    scene plugin may use it for its ``resolve``. ``id_hint`` ends the message for an unknown
+    name (default: ``ids look like <the first id>``). A ``name-7`` for a catalogue id
+    ``name-07`` gets that as its did-you-mean; other near names get the closest sets and ids.
+    """
     items: list[str] = []
     for part in [selector] if isinstance(selector, str) else list(selector):
         if not isinstance(part, str):
@@ -53,7 +60,7 @@ def resolve_selector(selector: str | Sequence[str], sets: Mapping[str, Sequence[
             hint = f" (did you mean {padded!r}?)" if padded in known else did_you_mean(item, [*sets, *every])
             raise SceneNotFoundError(
                 f"unknown scene {item!r}{hint}; "
-                f"sets: {', '.join(sets)}; ids look like {every[0]!r}"
+                f"sets: {', '.join(sets)}; {id_hint or f'ids look like {every[0]!r}'}"
             )
         out += [s for s in found if s not in out]
     return out

@@ -111,6 +111,23 @@ def test_the_120_floorplans_and_sets(scene):
         scene.resolve("FloorPlan1000")
 
 
+def test_resolve_is_semx_shared_selector_logic(scene):
+    from semx.scenes.base import resolve_selector
+
+    for selector in ("train", "FloorPlan2?, kitchen", ["val", "FloorPlan1,FloorPlan401"], "FloorPlan[12]"):
+        assert scene.resolve(selector) == resolve_selector(selector, SCENE_SETS)
+    with pytest.raises(SceneNotFoundError) as info:
+        scene.resolve("FloorPlan1000")
+    msg = str(info.value)
+    assert "sets: train, val, test, all, kitchen" in msg and msg.endswith("ids look like 'FloorPlan1', 'FloorPlan201'")
+    with pytest.raises(SceneNotFoundError, match="matches no scene; sets: train"):
+        scene.resolve("Kitchen*")
+    with pytest.raises(SceneNotFoundError, match="must be strings"):
+        scene.resolve(["train", 7])
+    with pytest.raises(SceneNotFoundError, match="empty scene selector"):
+        scene.resolve(" , ")
+
+
 def test_controller_built_from_camera_and_motion(scene):
     scene.load("FloorPlan7")
     kw = scene.made[0].kwargs

@@ -23,7 +23,6 @@ from ``Params.controller_factory`` (``"module:callable"``), else ``ai2thor.contr
 
 from __future__ import annotations
 
-import fnmatch
 import importlib
 import math
 from typing import Any, Mapping, Sequence
@@ -31,8 +30,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from semx.errors import PluginError, SceneNotFoundError, SemxError, did_you_mean
+from semx.errors import PluginError, SemxError
 from semx.protocols import Action, CameraIntrinsics, Frame, PluginContext, Pose, TopDownMap, VisibleObject
+from semx.scenes.base import resolve_selector
 
 TYPES = {"kitchen": 0, "living_room": 200, "bedroom": 300, "bathroom": 400}
 
@@ -107,26 +107,7 @@ class Ai2ThorScene:
         return list(OBJECT_TYPES)
 
     def resolve(self, selector: str | Sequence[str]) -> list[str]:
-        items: list[str] = []
-        for part in [selector] if isinstance(selector, str) else list(selector):
-            items += [s.strip() for s in str(part).split(",") if s.strip()]
-        if not items:
-            raise SceneNotFoundError("empty scene selector; give a set name, a FloorPlan id or a glob")
-        every, out = SCENE_SETS["all"], []
-        for item in items:
-            if item in SCENE_SETS:
-                found = SCENE_SETS[item]
-            elif item in every:
-                found = [item]
-            elif any(ch in item for ch in "*?["):
-                found = [s for s in every if fnmatch.fnmatchcase(s, item)]
-                if not found:
-                    raise SceneNotFoundError(f"scene glob {item!r} matches no FloorPlan")
-            else:
-                raise SceneNotFoundError(f"unknown scene {item!r}{did_you_mean(item, [*SCENE_SETS, *every])}; "
-                                         "ids look like 'FloorPlan1', 'FloorPlan201'")
-            out += [s for s in found if s not in out]
-        return out
+        return resolve_selector(selector, SCENE_SETS, id_hint="ids look like 'FloorPlan1', 'FloorPlan201'")
 
     # the controller ----------------------------------------------------------------------
 
