@@ -126,14 +126,15 @@ def test_replay_without_a_file_is_a_clear_error(tmp_path):
 # a cache file that cannot be used ------------------------------------------------------------
 
 def test_a_corrupt_file_is_a_clear_error_naming_it(tmp_path):
-    bad = tmp_path / "corrupt.sqlite"
+    bad = tmp_path / "answers.sqlite"
     bad.write_bytes(b"this is not SQLite at all " * 200)
     inner = Registry().create("vlm_backend", "scene-oracle")
     for mode in ("record", "replay"):
         with pytest.raises(SemxError) as info:
             CachedBackend(inner, path=bad, mode=mode)
         msg = str(info.value)
-        assert str(bad) in msg and "vlm.cache.path" in msg and "corrupt" in msg and "\n" not in msg
+        assert str(bad) in msg and "vlm.cache.path" in msg and "\n" not in msg
+        assert "the file is corrupt or not a SQLite database" in msg
 
 
 def test_a_foreign_answers_table_is_a_clear_error(tmp_path):
