@@ -70,6 +70,9 @@ def _as_spec(spec: RunSpec | EnvSpec | Mapping[str, Any] | None, overrides: Sequ
     return spec_from_mapping(apply_overrides(data, overrides, "<overrides>"))
 
 
+#: values appended by ``env.observe_last_action``: the last action one-hot, then its collided flag
+LAST_ACTION_SIZE = 5
+
 class ExploreEnv(gym.Env):
     """Semantic exploration in a scene plugin, rewarded by a layered reward (see module doc).
 
@@ -129,7 +132,9 @@ class ExploreEnv(gym.Env):
         self._prompt: str | None = None
         self.vlm_internal_errors = 0
 
-        self.observation_space = spaces.Box(0.0, 1.0, (self.state_size,), dtype=np.float32)
+        self.observe_last_action = e.observe_last_action
+        obs_size = self.state_size + (LAST_ACTION_SIZE if self.observe_last_action else 0)
+        self.observation_space = spaces.Box(0.0, 1.0, (obs_size,), dtype=np.float32)
         if e.action_space == "continuous":
             self.action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
         else:
@@ -367,7 +372,16 @@ class ExploreEnv(gym.Env):
         return self._obs(frame), float(reward), terminated, truncated, info
 
     def _obs(self, frame: Frame) -> np.ndarray:
-        return depth_state(frame.depth, self.state_size, self.depth_max_m)
+        depth = depth_state(frame.depth, self.state_size, self.depth_max_m)
+        if not self.observe_last_action:
+            return depth
+        # a query or a blocked move leaves the depth unchanged: without this a memoryless
+        # deterministic policy that once chose such an action would repeat it forever
+        extra = np.zeros(LAST_ACTION_SIZE, dtype=np.float32)
+        if self._previous is not None:
+            extra[int(self._previous)] = 1.0
+            extra[4] = float(frame.collided)
+        return np.concatenate([depth, extra])
 
     def render(self):
         if self.last_frame is None:

@@ -95,6 +95,12 @@ class EnvSpec(StrictModel):
     terminate_on_collision: bool = Field(
         False, description="End the episode (terminated=True) on the first collision."
     )
+    observe_last_action: bool = Field(
+        False,
+        description="Append the last action (one-hot, 4 values) and whether it collided (1 value) "
+        "to the depth state vector, so the state shows what the consecutive-query penalty and a "
+        "blocked move depend on (the paper's state is the depth vector alone).",
+    )
     domain_randomization: DomainRandomizationSpec = Field(
         default_factory=DomainRandomizationSpec, description="Domain randomisation switches."
     )

@@ -216,3 +216,27 @@ def test_gymnasium_make_takes_an_env_spec_env_kwarg_and_env_fields(tiny_spec):
     env.close()
     with pytest.raises(SemxError, match="unknown keyword 'widht'.*did you mean 'width'"):
         gym.make(ENV_ID, widht=64)
+
+
+def test_observe_last_action_appends_the_action_and_the_collision(tiny_spec_dict):
+    from gymnasium.utils.env_checker import check_env
+
+    tiny_spec_dict["env"]["observe_last_action"] = True
+    env = ExploreEnv(tiny_spec_dict)
+    n = env.state_size
+    assert env.observation_space.shape == (n + 5,)
+    check_env(env, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    assert obs[n:].tolist() == [0.0] * 5  # nothing done yet
+    env.scene.load("boxes-01")
+    env.scene.set_pose(Pose(2.0, 2.0, math.pi / 2))
+    obs, _, _, _, _ = env.step(one_hot(Action.QUERY))
+    assert obs[n:].tolist() == [0.0, 0.0, 0.0, 1.0, 0.0]
+    for _ in range(12):  # walk into the wall ahead
+        obs, _, _, _, info = env.step(one_hot(Action.MOVE_FORWARD))
+        if info["collided"]:
+            break
+    assert info["collided"] and obs[n:].tolist() == [0.0, 1.0, 0.0, 0.0, 1.0]
+    # the depth part is the same vector as without the extras
+    assert np.array_equal(obs[:n], depth_state(env.last_frame.depth, n, env.depth_max_m))
+    env.close()
