@@ -351,6 +351,40 @@ def _raw_cross_field_problems(data: Mapping[str, Any]) -> list[tuple[str, str]]:
     return _cross_field_problems(names, phases)
 
 
+#: plugin params named exactly like one of these (case-insensitive) are refused: secrets come
+#: from the environment only, through a param that names the variable (e.g. ``api_key_env``)
+SECRET_PARAM_NAMES = frozenset({
+    "api_key", "apikey", "secret", "secret_key", "client_secret", "password", "passwd",
+    "token", "access_token", "auth_token", "refresh_token", "bearer", "authorization",
+    "credentials", "private_key",
+})
+
+
+def _secret_keys(data: Any, path: str) -> list[tuple[str, str]]:
+    out: list[tuple[str, str]] = []
+    if isinstance(data, Mapping):
+        for k, v in data.items():
+            sub = f"{path}.{k}"
+            if str(k).lower() in SECRET_PARAM_NAMES:
+                out.append((sub, f"a secret does not belong in a spec (it is saved with the run); put it "
+                                 f"in an environment variable and name that with `{k}_env` instead"))
+            out += _secret_keys(v, sub)
+    elif isinstance(data, list):
+        for i, v in enumerate(data):
+            out += _secret_keys(v, f"{path}[{i}]")
+    return out
+
+
+def secret_param_problems(spec: "RunSpec") -> list[tuple[str, str]]:
+    """``(path, message)`` for every plugin param named like a secret (see SECRET_PARAM_NAMES)."""
+    found = _secret_keys(spec.scene.params, "scene.params")
+    found += _secret_keys(spec.detector.params, "detector.params")
+    found += _secret_keys(spec.vlm.params, "vlm.params")
+    for i, layer in enumerate(spec.reward.layers):
+        found += _secret_keys(layer.params, f"reward.layers[{i}].params")
+    return found
+
+
 class RunSpec(StrictModel):
     """The whole description of a run."""
 
@@ -380,6 +414,7 @@ class RunSpec(StrictModel):
             [layer.name for layer in self.reward.layers],
             [(p.name, list(p.weights)) for p in self.curriculum],
         )
+        problems += secret_param_problems(self)
         if problems:
             raise ValueError("\n".join(f"{_AT}{path}: {msg}" for path, msg in problems))
         return self
