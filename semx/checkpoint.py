@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import os
 import re
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -104,13 +103,19 @@ def phase_checkpoints(folder: str | Path) -> dict[int, Path]:
     return {int(m.group(1)): p for p in sorted(folder.iterdir()) if (m := _PHASE_RE.match(p.name))}
 
 
-def load_latest(folder: str | Path) -> tuple[dict[str, Any], Path] | None:
-    """The newest readable periodic checkpoint; a damaged newer one is skipped with a warning."""
+def load_latest(folder: str | Path, skipped: list[tuple[Path, str]] | None = None
+                ) -> tuple[dict[str, Any], Path] | None:
+    """The newest readable periodic checkpoint, or None.
+
+    A damaged newer one is skipped; ``(path, reason)`` of each skipped file is appended to
+    ``skipped`` when given, for the caller to report (nothing is printed or warned here).
+    """
     for path in reversed(step_checkpoints(folder)):
         try:
             return load(path), path
         except CheckpointError as err:
-            warnings.warn(f"{err}; falling back to the previous checkpoint", RuntimeWarning, stacklevel=2)
+            if skipped is not None:
+                skipped.append((path, str(err)))
     return None
 
 
