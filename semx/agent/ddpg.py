@@ -65,6 +65,22 @@ def polyak(target: nn.Module, source: nn.Module, tau: float) -> None:
             t.mul_(1.0 - tau).add_(s, alpha=tau)
 
 
+def resolve_device(device: str) -> str:
+    """``agent.device`` as a torch device: ``auto`` is cuda when available, else cpu.
+
+    ``cuda`` on a machine where ``torch.cuda.is_available()`` is false is a :class:`SemxError`
+    naming ``agent.device``, raised before any tensor is placed there."""
+    from semx.errors import SemxError
+
+    name = str(device)
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        why = "torch was built without CUDA" if torch.version.cuda is None else "no CUDA GPU is visible"
+        raise SemxError(f"agent.device: {name!r} is not available here ({why}); use cpu or auto")
+    return name
+
+
 class DDPG:
     """Actor, critic, their targets and optimisers. Build with :meth:`from_spaces`."""
 
@@ -108,8 +124,7 @@ class DDPG:
                 raise TypeError(f"DDPG needs a Box {what} space, got {space}")
         if len(action_space.shape) != 1:
             raise TypeError(f"DDPG needs a 1-D action space, got shape {action_space.shape}")
-        dev = device or ("cuda" if agent.device == "auto" and torch.cuda.is_available() else
-                         "cpu" if agent.device == "auto" else agent.device)
+        dev = resolve_device(device or agent.device)
         return cls(
             int(np.prod(observation_space.shape)),
             int(action_space.shape[0]),
