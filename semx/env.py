@@ -129,6 +129,7 @@ class ExploreEnv(gym.Env):
         self.stack = self._build_stack()
         self.detector: Any = None
         self.vlm: Any = None
+        self._vlm_state: Any = None  # a checkpoint's backend state, applied when the backend is built
         self._prompt: str | None = None
         self.vlm_internal_errors = 0
 
@@ -229,7 +230,25 @@ class ExploreEnv(gym.Env):
             ctx = PluginContext(seed=derive(s.seed, "vlm", self.env_index), camera=self.camera, run_dir=self.run_dir)
             self.vlm = build_backend(s.vlm, self.registry, ctx, self.run_dir)
             self.vlm.reset(derive(self._episode_seed, "vlm"))
+            if self._vlm_state:
+                self.load_vlm_state(self._vlm_state)
         return self.vlm
+
+    def vlm_state_dict(self) -> dict[str, Any]:
+        """The VLM backend's per-run state (budget counters) for a checkpoint; ``{}`` if it keeps none.
+
+        Optional for backends: one without ``state_dict()`` is simply not saved."""
+        if self.vlm is None:
+            return dict(self._vlm_state or {})
+        get = getattr(self.vlm, "state_dict", None)
+        return dict(get()) if callable(get) else {}
+
+    def load_vlm_state(self, state: Mapping[str, Any] | None) -> None:
+        """Restore :meth:`vlm_state_dict`; kept until the backend is built when it is not yet."""
+        self._vlm_state = dict(state) if state else None
+        load = getattr(self.vlm, "load_state_dict", None)
+        if self.vlm is not None and state and callable(load):
+            load(state)
 
     def _prompt_text(self) -> str:
         if self._prompt is None:

@@ -46,6 +46,7 @@ class UnbuiltBackend:
         self._build = build
         self.built: VlmBackend | None = None
         self._seed: int | None = None
+        self._state: Mapping[str, Any] | None = None  # a checkpoint's state, applied when built
 
     def __repr__(self) -> str:
         return f"UnbuiltBackend({self.backend_name!r}, model={self.model!r}, built={self.built is not None})"
@@ -60,7 +61,23 @@ class UnbuiltBackend:
             self.built = self._build()
             if self._seed is not None:
                 self.built.reset(self._seed)
+            load = getattr(self.built, "load_state_dict", None)
+            if self._state and callable(load):
+                load(self._state)
         return self.built.query(request)
+
+    def state_dict(self) -> dict[str, Any]:
+        if self.built is None:
+            return dict(self._state or {})
+        get = getattr(self.built, "state_dict", None)
+        return get() if callable(get) else {}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        load = getattr(self.built, "load_state_dict", None)
+        if self.built is None:
+            self._state = state
+        elif callable(load):
+            load(state)
 
     def stats(self) -> Mapping[str, float]:
         return dict(self.built.stats()) if self.built is not None else {}

@@ -144,6 +144,19 @@ class CachedBackend:
         if callable(close):
             close()
 
+    def state_dict(self) -> dict:
+        """The cache's counters and the wrapped backend's state (when it has one), for checkpoints."""
+        inner = getattr(self.inner, "state_dict", None)
+        return {"counters": dict(self._c), "inner": inner() if callable(inner) else {}}
+
+    def load_state_dict(self, state: Mapping) -> None:
+        for k, v in dict(state.get("counters", {})).items():
+            if k in self._c:
+                self._c[k] = float(v)
+        load = getattr(self.inner, "load_state_dict", None)
+        if callable(load) and state.get("inner"):
+            load(state["inner"])
+
     def key_of(self, request: VlmRequest) -> tuple[str, str, str]:
         psha, isha = prompt_hash(request.prompt), image_hash(request.image)
         return cache_key(self.backend_name, self.model, psha, isha), psha, isha

@@ -11,8 +11,9 @@ with exponential backoff, waiting what ``retry-after-ms`` / ``retry-after`` ask 
 Other 4xx are not retried. ``query`` never raises: every outcome is a score or a
 ``VlmResult(ok=False, error=...)`` counted in :meth:`OpenAIBackend.stats`.
 
-A budget (``max_queries`` and/or ``max_usd`` per backend instance, i.e. per run) makes later
-queries fail fast with ``error="budget"`` without sending anything.
+A budget (``max_queries`` and/or ``max_usd`` per run) makes later queries fail fast with
+``error="budget"`` without sending anything. The counters it is checked against travel in
+checkpoints (:meth:`OpenAIBackend.state_dict`), so a resumed run keeps what it already spent.
 
 The API key is read from the environment variable named by ``api_key_env`` and handed to the
 client only; it is never stored in params, results, stats, reprs or error strings.
@@ -195,6 +196,17 @@ class OpenAIBackend:
         for kind, count in sorted(self._fail_kinds.items()):
             out[f"failures_{kind}"] = float(count)
         return out
+
+    def state_dict(self) -> dict[str, Any]:
+        """The per-run counters (budget, cost, failures) as primitives, for checkpoints."""
+        return {"counters": {k: float(v) for k, v in self._c.items()}, "failure_kinds": dict(self._fail_kinds)}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Continue the counters of a checkpoint, so a resumed run keeps its budget."""
+        for k, v in dict(state.get("counters", {})).items():
+            if k in self._c:
+                self._c[k] = float(v)
+        self._fail_kinds = {str(k): int(v) for k, v in dict(state.get("failure_kinds", {})).items()}
 
     def close(self) -> None:
         self._client.close()
