@@ -290,6 +290,9 @@ class Trainer:
         self.spec = spec
         self.callbacks = list(callbacks)
         a = spec.agent
+        # process-wide: torch's thread count and the global RNGs (network init draws from torch's);
+        # held for this Trainer's life and put back by close()
+        self._saved_globals = (torch.get_num_threads(), rng_states())
         if a.torch_threads:
             torch.set_num_threads(a.torch_threads)
         seed_everything(spec.seed)
@@ -300,7 +303,11 @@ class Trainer:
         self.layered = names is not None
         self.term_names = list(names) if names is not None else ["reward"]
         obs_space, act_space = self.env.observation_space, self.env.action_space
-        self.agent = DDPG.from_spaces(obs_space, act_space, a)
+        try:
+            self.agent = DDPG.from_spaces(obs_space, act_space, a)
+        except BaseException:  # e.g. agent.device: cuda without CUDA
+            self.close()
+            raise
         self.buffer = ReplayBuffer(
             a.buffer_size, obs_space.shape, act_space.shape[0], self.term_names,
             final_capacity=self._final_capacity(), obs_dtype=getattr(a, "buffer_obs_dtype", "float32"),
@@ -392,6 +399,11 @@ class Trainer:
         close = getattr(self.env, "close", None)
         if close:
             close()
+        if self._saved_globals is not None:
+            threads, states = self._saved_globals
+            self._saved_globals = None
+            torch.set_num_threads(threads)
+            set_rng_states(states)
 
     # -- checkpointing --------------------------------------------------------------------
 
@@ -406,6 +418,9 @@ class Trainer:
             "rng": rng_states(),
             "term_names": list(self.term_names),
         }
+        vlm_state = getattr(getattr(self.env, "unwrapped", self.env), "vlm_state_dict", None)
+        if callable(vlm_state):
+            state["vlm"] = vlm_state()  # per-run budget counters of the VLM backend
         if include_buffer:
             state["buffer"] = self.buffer.state_dict()
         return state
@@ -421,3 +436,6 @@ class Trainer:
             self.buffer.load_state_dict(state["buffer"])
             self.buffer.truncate_last()  # the interrupted episode ends where the checkpoint is
         set_rng_states(state["rng"])
+        load_vlm = getattr(getattr(self.env, "unwrapped", self.env), "load_vlm_state", None)
+        if callable(load_vlm) and state.get("vlm"):
+            load_vlm(state["vlm"])
