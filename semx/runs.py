@@ -2,14 +2,16 @@
 
 ``<output_dir>/<name>/`` holds::
 
-    spec.yaml        the fully resolved spec (secret-looking keys removed)
+    spec.yaml        the fully resolved spec, exactly (a spec holds no secrets, see below)
     metadata.json    versions, renderer, seed, spec hash, git revision, status
     metrics.jsonl    one JSON record per episode, per log interval and per phase end
     tb/              TensorBoard events: charts/, losses/, reward_terms/, vlm/
     checkpoints/     step-<n>.pt (resume) and phase-<k>.pt (evaluation)
 
-Nothing secret is written: keys that look like credentials are dropped from the saved spec,
-and the command line is not recorded.
+Nothing secret is written: a spec cannot hold a secret (validation refuses plugin params named
+like one, :data:`semx.spec.SECRET_PARAM_NAMES`; keys come from environment variables named by
+``*_env`` params), so ``spec.yaml`` is the resolved spec unchanged and loads back to the same
+``spec_hash``. The command line is not recorded.
 """
 
 from __future__ import annotations
@@ -32,22 +34,27 @@ from semx.train import Callback, StepEvent, Trainer, TrainResult
 SPEC_FILE = "spec.yaml"
 METADATA_FILE = "metadata.json"
 METRICS_FILE = "metrics.jsonl"
-_SECRET = re.compile(r"(api[_-]?key|secret|token|password|credential)", re.IGNORECASE)
 
 
-def _is_secret_key(key: Any) -> bool:
-    k = str(key)
-    # `api_key_env` names an environment variable; it holds no secret itself
-    return bool(_SECRET.search(k)) and not k.lower().endswith("_env")
+def vlm_backend(trainer: Any) -> Any:
+    """The env's VLM backend once built, else None (plain gymnasium envs have none)."""
+    base = getattr(trainer.env, "unwrapped", trainer.env)
+    return getattr(base, "vlm", None)
 
 
-def strip_secrets(data: Any) -> Any:
-    """A copy of ``data`` without mapping keys that look like credentials."""
-    if isinstance(data, dict):
-        return {k: strip_secrets(v) for k, v in data.items() if not _is_secret_key(k)}
-    if isinstance(data, list):
-        return [strip_secrets(v) for v in data]
-    return data
+def vlm_stats(trainer: Any) -> dict[str, float]:
+    """The VLM backend's ``stats()`` (cost, failures, retries, latency, cache hits/misses), or ``{}``."""
+    backend = vlm_backend(trainer)
+    stats = getattr(backend, "stats", None)
+    if not callable(stats):
+        return {}
+    out: dict[str, float] = {}
+    for k, v in dict(stats()).items():
+        try:
+            out[str(k)] = float(v)
+        except (TypeError, ValueError):
+            continue
+    return out
 
 
 def _version(dist: str) -> str | None:
@@ -127,12 +134,15 @@ class RunFolder:
         return run
 
     @classmethod
-    def create(cls, spec: RunSpec, name: str, output_dir: str | Path | None = None) -> "RunFolder":
-        """Make ``<output_dir>/<name>/`` and write the resolved spec; refuse an existing run."""
-        run = cls.new(spec, name, output_dir)
+    def create(cls, spec: RunSpec, name: str, output_dir: str | Path | None = None,
+               checked: bool = False) -> "RunFolder":
+        """Make ``<output_dir>/<name>/`` and write the resolved spec; refuse an existing run.
+
+        ``checked``: :meth:`new` already refused an existing run before the env was built (the
+        env may have put its VLM cache file into the folder since)."""
+        run = cls(Path(output_dir or spec.output_dir) / name) if checked else cls.new(spec, name, output_dir)
         run.checkpoints.mkdir(parents=True, exist_ok=True)
-        clean = RunSpec.model_validate(strip_secrets(spec.model_dump(mode="json")))
-        dump_spec(clean, run.spec_path)
+        dump_spec(spec, run.spec_path)
         return run
 
     @classmethod
@@ -256,8 +266,13 @@ class MetricsLogger(Callback):
             for key, value in values.items():
                 self.writer.add_scalar(key, value, step)
 
+    def on_train_start(self, trainer: Trainer) -> None:
+        # a resumed run's first window starts at its checkpoint, not at step 0
+        self._window_reset(time.perf_counter(), trainer.global_step)
+
     def on_phase_start(self, trainer: Trainer, phase_index: int) -> None:
-        self._record({"type": "phase_start", "step": trainer.global_step, "phase": phase_index,
+        kind = "phase_start" if trainer.phase_step == 0 else "phase_resume"
+        self._record({"type": kind, "step": trainer.global_step, "phase": phase_index,
                       "name": trainer.spec.curriculum[phase_index].name})
 
     def on_step(self, trainer: Trainer, event: StepEvent) -> bool:
@@ -286,6 +301,7 @@ class MetricsLogger(Callback):
                 "charts/collision_rate": self.collisions / n,
                 "vlm/query_rate": self.queries / n,
                 **{f"losses/{k}": sum(v) / len(v) for k, v in self.losses.items()},
+                **{f"vlm/{k}": v for k, v in vlm_stats(trainer).items()},
             }
             self._record({"type": "scalars", "step": step, "phase": event.phase_index, **values})
             self._scalars(step, values)
@@ -314,9 +330,12 @@ class MetricsLogger(Callback):
 # --------------------------------------------------------------------------------------------
 
 
-def prepare_resume(run: RunFolder, trainer: Trainer) -> Path | None:
-    """Load the run's last good checkpoint into ``trainer``; ``None`` when it has none yet."""
-    found = ckpt.load_latest(run.checkpoints)
+def prepare_resume(run: RunFolder, trainer: Trainer, skipped: list[tuple[Path, str]] | None = None) -> Path | None:
+    """Load the run's last good checkpoint into ``trainer``; ``None`` when it has none yet.
+
+    Damaged newer checkpoints that were passed over are appended to ``skipped`` as ``(path, reason)``.
+    """
+    found = ckpt.load_latest(run.checkpoints, skipped)
     if found is None:
         if ckpt.step_checkpoints(run.checkpoints):
             raise ckpt.CheckpointError(f"{run.checkpoints}: no readable checkpoint to resume from")

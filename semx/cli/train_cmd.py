@@ -120,7 +120,7 @@ def train(
 ) -> None:
     """Train an agent through the spec's curriculum phases, writing a run folder."""
     from semx.registry import Registry, spec_plugin_problems
-    from semx.runs import RunFolder, prepare_resume, run_callbacks
+    from semx.runs import RunFolder, prepare_resume, run_callbacks, vlm_stats
     from semx.spec import load_spec
     from semx.train import Trainer
 
@@ -145,11 +145,16 @@ def train(
     # builds the env: a bad scene or plugin fails here, before any folder is written
     trainer = Trainer(run_spec, run_dir=str(run.path))
     resumed_from = None
+    running = False  # metadata.json says "running": a crash must not leave it so
     try:
         if resume is None:
-            run = RunFolder.create(run_spec, run_name, output_dir)
+            run = RunFolder.create(run_spec, run_name, output_dir, checked=True)
         else:
-            resumed_from = prepare_resume(run, trainer)
+            skipped: list[tuple[Path, str]] = []
+            resumed_from = prepare_resume(run, trainer, skipped)
+            for _, reason in skipped:
+                err_console.print(f"warning: {reason}; using the previous checkpoint", soft_wrap=True,
+                                  markup=False, highlight=False)
             if trainer.completed:
                 console.print(f"{run.path}: all {len(run_spec.curriculum)} phases are already trained.", soft_wrap=True)
                 _print_next(run.path)
@@ -161,6 +166,8 @@ def train(
         callbacks.append(stopper)
         trainer.callbacks = callbacks
         run.write_metadata(run_spec, trainer, status="running")
+        running = True
+        start_step = trainer.global_step
         if resumed_from is not None:
             err_console.print(f"resuming {run.path} from {resumed_from.name}: phase "
                               f"{trainer.phase_index + 1}, step {trainer.phase_step} of the phase, "
@@ -172,7 +179,17 @@ def train(
             stopper.restore()
         status = "completed" if result.completed else "interrupted"
         run.write_metadata(run_spec, trainer, status=status, global_step=result.global_step,
-                           phases_completed=result.phase_index, episodes=result.episodes)
+                           phases_completed=result.phase_index, episodes=result.episodes,
+                           vlm_stats=vlm_stats(trainer))
+        running = False
+    except BaseException as err:
+        if running:  # died mid-run (a bug, a full disk, a second Ctrl-C): say so, then re-raise
+            try:
+                run.write_metadata(run_spec, trainer, status="failed", error=type(err).__name__,
+                                   global_step=trainer.global_step, vlm_stats=vlm_stats(trainer))
+            except Exception:  # noqa: BLE001 - the original error is the one to report
+                pass
+        raise
     finally:
         trainer.close()
 
@@ -180,8 +197,10 @@ def train(
         console.print(f"stopped at step {result.global_step}; checkpoint written in {run.checkpoints}", soft_wrap=True)
         console.print(f"continue with: semx train --resume {run.path}", soft_wrap=True)
         raise typer.Exit(130 if stopper.signum in (None, signal.SIGINT) else 143)
-    console.print(f"trained {result.global_step} steps in {result.wall_s:.0f} s "
-                  f"({result.global_step / max(result.wall_s, 1e-9):.1f} steps/s), "
+    session = result.global_step - start_step  # a resumed run's rate counts only this session's steps
+    total = f", {result.global_step} in all" if start_step else ""
+    console.print(f"trained {session} steps in {result.wall_s:.0f} s "
+                  f"({session / max(result.wall_s, 1e-9):.1f} steps/s){total}, "
                   f"{result.episodes} episodes", soft_wrap=True)
     _print_next(run.path)
     if spec is None and resume is None:  # the built-in quickstart ends with its Table-1 summary
