@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -92,10 +93,27 @@ def test_sigkill_mid_phase_then_resume_matches_an_uninterrupted_run(tmp_path):
     finally:
         trainer.close()
     assert (result.global_step, trainer.phase_index, len(trainer.buffer)) == (600, 3, 600)
-    # the metrics log has no records from after the checkpoint that the kill lost
-    import json
-
-    steps = [json.loads(line)["step"] for line in (run / "metrics.jsonl").read_text().splitlines()]
+    # what the resumed run wrote depends on the resume being right, not only on the step budget:
+    # the transitions saved before the kill are kept as they were (their raw terms, actions,
+    # collision flags), the phase-2 end checkpoint has phase 2's counters
+    k = c["global_step"]
+    for field in ("obs", "terms", "actions", "collided"):
+        assert torch.equal(torch.as_tensor(final["buffer"][field][:k]), torch.as_tensor(data["buffer"][field][:k])), field
+    assert len(final["buffer"]["terms"]) == 600
+    p2 = ckpt.load(run / "checkpoints" / "phase-2.pt")["counters"]
+    assert (p2["phase_index"], p2["phase_step"], p2["global_step"]) == (2, 0, 400)
+    assert p2["episodes"] > c["episodes"]
+    # metrics.jsonl: every log interval exactly once across the kill, no episode logged twice,
+    # and missing only episodes that were cut (two phase changes, the end, the resume)
+    records = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in records if r["type"] == "scalars"] == list(range(50, 601, 50))
+    assert [(r["type"], r["phase"]) for r in records if r["type"].startswith("phase_")] == [
+        ("phase_start", 0), ("phase_end", 0), ("phase_start", 1), ("phase_resume", 1), ("phase_end", 1),
+        ("phase_start", 2), ("phase_end", 2)]
+    episodes = [r["episode"] for r in records if r["type"] == "episode"]
+    assert episodes == sorted(set(episodes))
+    assert episodes[-1] < fc["episodes"] and len(set(range(fc["episodes"])) - set(episodes)) <= 4
+    steps = [r["step"] for r in records]
     assert steps == sorted(steps) and steps[-1] == 600
 
 
@@ -116,11 +134,23 @@ def test_sigterm_writes_a_checkpoint_then_exits(tmp_path):
     meta = json.loads((run / "metadata.json").read_text())
     assert meta["status"] == "interrupted" and meta["global_step"] == data["counters"]["global_step"]
 
+    latest = ckpt.step_checkpoints(run / "checkpoints")[-1]
+    latest.write_bytes(latest.read_bytes()[:1000])  # torn: the resume falls back to step 200
+    done = subprocess.run([*SEMX, "train", "--resume", str(run), "--quiet"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    warnings_ = [line for line in done.stderr.splitlines() if "warning" in line.lower()]
+    assert len(warnings_) == 1 and warnings_[0].startswith(f"warning: {latest}: unreadable checkpoint")
+    assert "Warning:" not in done.stderr and "warnings.warn" not in done.stderr
+    assert "phase 2, step 0 of the phase, 200 in all" in done.stderr
+    # the rate is this session's 400 steps over this session's time, the total said apart
+    assert "trained 400 steps in " in done.stdout and ", 600 in all," in done.stdout
+
 
 import json  # noqa: E402
 
 
-def test_atomic_write_rotation_fallback_and_shape_check(tmp_path, recwarn):
+def test_atomic_write_rotation_fallback_and_shape_check(tmp_path):
     spec = spec_from_mapping({**SPEC, "curriculum": [{"name": "p", "weights": {"geometric": 1.0}, "steps": 120}],
                               "train": {"checkpoint_every": 40, "keep_checkpoints": 2, "log_every": 40}})
     run = RunFolder.create(spec, "r", tmp_path)
@@ -137,9 +167,12 @@ def test_atomic_write_rotation_fallback_and_shape_check(tmp_path, recwarn):
     assert data["header"]["obs_shape"] == [16] and data["header"]["action_shape"] == [4]
 
     steps[-1].write_bytes(steps[-1].read_bytes()[:1000])  # a torn latest checkpoint
-    data, path = ckpt.load_latest(run.checkpoints)
+    skipped = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the fallback reports through `skipped`, never a warning
+        data, path = ckpt.load_latest(run.checkpoints, skipped)
     assert path == steps[0] and data["counters"]["global_step"] == 80
-    assert any("falling back" in str(w.message) for w in recwarn)
+    assert [p for p, _ in skipped] == [steps[-1]] and "unreadable checkpoint" in skipped[0][1]
 
     with pytest.raises(CheckpointError, match=r"observation shape \(16,\) does not fit the spec's \(8,\)"):
         ckpt.check_fits(data, (8,), (4,), source="x")
@@ -184,10 +217,115 @@ def test_invalid_input_exits_2_and_writes_no_run_folder(tmp_path):
     assert not (tmp_path / "out").exists() and not (tmp_path / "runs").exists()
 
 
-def test_run_folder_never_holds_an_api_key(tmp_path):
+def test_saved_spec_loads_back_as_exactly_the_resolved_spec(tmp_path):
+    # names that merely contain a secret word are ordinary settings and must all be kept
     spec = spec_from_mapping({**SPEC, "vlm": {"plugin": "openai", "params": {
-        "api_key": "sk-not-a-real-key-123", "api_key_env": "MY_KEY", "model": "gpt-4o"}}})
+        "api_key_env": "MY_KEY", "model": "gpt-4o", "max_tokens": 77, "price_input_per_mtok": 1.5}},
+        "detector": {"plugin": "oracle-seg", "params": {"tokenizer": "x", "secret_sauce_level": 3}}})
     run = RunFolder.create(spec, "s", tmp_path)
-    text = run.spec_path.read_text()
-    assert "sk-not-a-real-key-123" not in text and "api_key:" not in text
-    assert "api_key_env: MY_KEY" in text
+    loaded = run.load_spec()
+    assert loaded == spec and loaded.spec_hash() == spec.spec_hash()
+    assert loaded.vlm.params["max_tokens"] == 77 and loaded.detector.params["tokenizer"] == "x"
+
+
+@pytest.mark.parametrize("key", ["api_key", "token", "Password", "access_token", "bearer", "secret"])
+def test_a_secret_valued_param_is_refused_with_one_line(tmp_path, key):
+    spec_path = write_spec(tmp_path)
+    bad = subprocess.run([*SEMX, "train", str(spec_path), "--set", "vlm.plugin=openai",
+                          "--set", f"vlm.params.{key}=sk-not-a-real-key-123", "--output-dir", "out"],
+                         cwd=tmp_path, capture_output=True, text=True)
+    assert bad.returncode == 2, bad.stderr
+    lines = bad.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"vlm.params.{key}:" in lines[0] and f"`{key}_env`" in lines[0], bad.stderr
+    assert "sk-not-a-real-key-123" not in bad.stderr and not (tmp_path / "out").exists()
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without CUDA")
+def test_cuda_device_without_cuda_is_one_line_exit_2(tmp_path):
+    spec_path = write_spec(tmp_path)
+    bad = subprocess.run([*SEMX, "train", str(spec_path), "--set", "agent.device=cuda", "--output-dir", "out",
+                          "--name", "gpu"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2, bad.stderr
+    lines = bad.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("agent.device: 'cuda' is not available here"), bad.stderr
+    assert not (tmp_path / "out").exists()
+    from semx.agent.ddpg import resolve_device
+
+    assert resolve_device("auto") == "cpu"
+
+
+def test_a_run_that_dies_is_marked_failed(tmp_path):
+    spec_path = write_spec(tmp_path)
+    proc = semx_train(str(spec_path), "--name", "dies", "--output-dir", "out", cwd=tmp_path)
+    run = tmp_path / "out" / "dies"
+    wait_for_step(run / "checkpoints", 50, proc)
+    # the checkpoint folder turns into a file: the next checkpoint write fails unexpectedly
+    (run / "checkpoints").rename(run / "checkpoints.moved")
+    (run / "checkpoints").write_text("not a folder")
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 1, err
+    assert "Traceback" not in err and err.startswith("error: ")
+    meta = json.loads((run / "metadata.json").read_text())
+    assert meta["status"] == "failed" and meta["error"] == err.split(":")[1].strip()
+    assert 50 <= meta["global_step"] < 600
+
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _chat_server import ChatServer  # noqa: E402
+
+KEY = "sk-run-SECRET-0a1b2c3d4e5f6789"
+KEY_ENV = "SEMX_RUN_TEST_KEY"
+
+
+def test_openai_run_keeps_its_budget_across_a_resume_and_writes_no_key(tmp_path):
+    budget = 3
+    spec = {**SPEC,
+            "reward": {"layers": [{"name": "semantic", "params": {"consecutive_penalty": 0.0}}]},
+            "vlm": {"plugin": "openai", "cache": {"mode": "record"}, "params": {
+                "api_key_env": KEY_ENV, "timeout_s": 5.0, "max_retries": 0, "max_queries": budget}},
+            # random actions all along: a query about every 4th step, in both sessions
+            "agent": {**SPEC["agent"], "learning_starts": 10_000},
+            "curriculum": [{"name": "semantic", "weights": {"semantic": 1.0}, "steps": 400}]}
+    spec_path = tmp_path / "vlm.yaml"
+    spec_path.write_text(yaml.safe_dump(spec))
+    env = {**os.environ, KEY_ENV: KEY}
+    run = tmp_path / "out" / "vlm"
+    with ChatServer([{"content": '{"score": 0.6, "reason": "open"}'}]) as srv:
+        spec["vlm"]["params"]["base_url"] = srv.base_url
+        spec_path.write_text(yaml.safe_dump(spec))
+        proc = subprocess.Popen([*SEMX, "train", str(spec_path), "--name", "vlm", "--output-dir", "out", "--quiet"],
+                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        deadline = time.monotonic() + 120
+        while srv.count < budget:
+            assert time.monotonic() < deadline and proc.poll() is None, proc.communicate()
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGTERM)
+        out1, err1 = proc.communicate(timeout=60)
+        assert proc.returncode == 143, err1
+        assert srv.count == budget and srv.requests[0]["headers"]["authorization"] == f"Bearer {KEY}"
+        saved, _ = ckpt.load_latest(run / "checkpoints")
+        assert saved["vlm"]["inner"]["counters"]["live_queries"] == budget
+
+        done = subprocess.run([*SEMX, "train", "--resume", str(run), "--quiet"], cwd=tmp_path,
+                              capture_output=True, text=True, timeout=300, env=env)
+        assert done.returncode == 0, done.stderr
+        assert srv.count == budget  # the resumed run knew its budget was spent: nothing more was sent
+
+    meta = json.loads((run / "metadata.json").read_text())
+    stats = meta["vlm_stats"]
+    assert stats["live/live_queries"] == budget and stats["live/failures_budget"] > 0
+    assert stats["live/cost_usd"] > 0 and stats["queries"] == stats["hits"] + stats["misses"]
+    scalars = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    scalars = [r for r in scalars if r["type"] == "scalars"]
+    assert scalars and all("vlm/live/cost_usd" in r and "vlm/hits" in r for r in scalars)
+    assert scalars[-1]["vlm/live/live_queries"] == budget
+
+    # the key went to the server only: no file of the run, nor its output, holds it
+    files = [f for f in run.rglob("*") if f.is_file()]
+    kinds = {f.suffix for f in files} | {f.name for f in files}
+    assert {"spec.yaml", "metadata.json", "metrics.jsonl", "vlm_cache.sqlite", ".pt"} <= kinds
+    assert any(f.name.startswith("events.out.tfevents") for f in files)
+    for f in files:
+        assert KEY.encode() not in f.read_bytes(), f
+    for text in (out1, err1, done.stdout, done.stderr):
+        assert KEY not in text
