@@ -156,3 +156,59 @@ def test_packaged_quickstart_is_the_example_and_runs_three_phases():
         {"geometric": 1.0}, {"geometric": 0.25, "objects": 0.75},
         {"geometric": 0.25, "objects": 0.75, "semantic": 2.0}]
     assert (paper.env.width, paper.env.height, paper.env.state_size) == (640, 480, 128)
+
+
+def test_trainer_puts_process_wide_settings_back_on_close():
+    import random
+
+    torch.set_num_threads(2)
+    random.seed(123)
+    np.random.seed(123)
+    torch.manual_seed(123)
+    expected = (random.random(), np.random.random(), torch.rand(1).item())
+    random.seed(123)
+    np.random.seed(123)
+    torch.manual_seed(123)
+    trainer = Trainer(tiny_spec())  # torch_threads 1 and seed 7 while it lives
+    try:
+        assert torch.get_num_threads() == 1
+    finally:
+        trainer.close()
+    try:
+        assert torch.get_num_threads() == 2
+        assert (random.random(), np.random.random(), torch.rand(1).item()) == expected
+    finally:
+        torch.set_num_threads(1)
+
+
+def test_vlm_stats_are_logged_each_interval(tmp_path):
+    import json
+
+    from semx.runs import RunFolder, run_callbacks, vlm_stats
+
+    spec = spec_from_mapping({
+        "seed": 5,
+        "scene": {"plugin": "test-boxes"},
+        "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 25},
+        "reward": {"layers": [{"name": "semantic"}]},
+        "vlm": {"plugin": "scene-oracle"},
+        "agent": {"actor_hidden": [16], "critic_hidden": [16], "batch_size": 16, "learning_starts": 1000,
+                  "buffer_size": 500, "torch_threads": 1},
+        "curriculum": [{"name": "semantic", "weights": {"semantic": 1.0}, "steps": 120}],
+        "train": {"log_every": 40, "tensorboard": False},
+    })
+    run = RunFolder.create(spec, "oracle", tmp_path)
+    trainer = Trainer(spec, callbacks=run_callbacks(run, spec))
+    try:
+        trainer.run()
+        final = vlm_stats(trainer)
+    finally:
+        trainer.close()
+    scalars = [json.loads(line) for line in run.metrics_path.read_text().splitlines()]
+    scalars = [r for r in scalars if r["type"] == "scalars"]
+    assert [r["step"] for r in scalars] == [40, 80, 120]
+    for r in scalars:
+        for key in ("queries", "failures", "retries", "cost_usd", "latency_mean_s"):
+            assert f"vlm/{key}" in r, key
+    queries = [r["vlm/queries"] for r in scalars]
+    assert queries == sorted(queries) and 0 < queries[-1] == final["queries"]
