@@ -148,6 +148,11 @@ class ExploreEnv(gym.Env):
         # (a missing API key, an unreadable replay cache) fails here, not in step() hours later.
         planned = frozenset().union(*(self._requires_under(p.weights) for p in s.curriculum))
         self._build_needed(planned)
+        # With `agent.relabel: relabel` a later phase re-weights the raw terms stored now, so a
+        # detection layer weighted in any phase must score true detections in every phase
+        # (a term of 0 because no detector ran would be relabelled as "nothing new in view").
+        # The VLM is not called for this: its answers cost money (docs/rewards.md).
+        self._detect_always = s.agent.relabel == "relabel" and "detections" in planned
         self.last_frame: Frame | None = None
         self.t = 0
         self._previous: Action | None = None
@@ -345,7 +350,7 @@ class ExploreEnv(gym.Env):
 
         detections: list[Detection] | None = None
         detector_called = False
-        wants_dets = "detections" in self.stack.requires
+        wants_dets = self._detect_always or "detections" in self.stack.requires
         run_for_layer = wants_dets and (self.detector_runs == "every_step" or a == Action.QUERY)
         run_for_query = a == Action.QUERY and self.query_target == "detector"
         if run_for_layer or run_for_query:

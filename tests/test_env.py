@@ -240,3 +240,31 @@ def test_observe_last_action_appends_the_action_and_the_collision(tiny_spec_dict
     # the depth part is the same vector as without the extras
     assert np.array_equal(obs[:n], depth_state(env.last_frame.depth, n, env.depth_max_m))
     env.close()
+
+
+def _objects_curriculum(tiny_spec_dict, relabel):
+    tiny_spec_dict["reward"] = {"layers": [{"name": "geometric", "params": {"detector": "fast"}}, {"name": "objects"}]}
+    tiny_spec_dict["curriculum"] = [
+        {"name": "geometric", "weights": {"geometric": 1.0}, "steps": 10},
+        {"name": "object-aware", "weights": {"geometric": 0.25, "objects": 0.75}, "steps": 10},
+    ]
+    tiny_spec_dict["agent"] = {"relabel": relabel}
+    return ExploreEnv(tiny_spec_dict)
+
+
+def test_relabelled_runs_score_detection_layers_in_every_phase(tiny_spec_dict):
+    """Phase 1 weighs `objects` 0, but its raw term is stored and re-weighted in phase 2: it must
+    come from real detections, not be 0 because no detector ran."""
+    env = _objects_curriculum(tiny_spec_dict, "relabel")
+    env.reset(seed=3)
+    infos = [env.step(one_hot(Action.ROTATE_LEFT))[4] for _ in range(12)]
+    assert all(info["detector_ran"] for info in infos)
+    assert sum(info["reward_terms"]["objects"] for info in infos) > 0  # a full turn sees new classes
+    assert all(not info["detector_called"] for info in infos)  # not a TDC call: the agent asked nothing
+    env.close()
+    # a run that keeps or clears its buffer at a phase change never re-weights: no detector in phase 1
+    env = _objects_curriculum(tiny_spec_dict, "keep")
+    env.reset(seed=3)
+    info = env.step(one_hot(Action.ROTATE_LEFT))[4]
+    assert not info["detector_ran"] and info["reward_terms"]["objects"] == 0.0
+    env.close()
