@@ -2,8 +2,9 @@
 #
 # `semx train` with no spec runs this file (a copy ships inside the package). It trains on the
 # built-in pybullet `rooms` at a low resolution, with the oracle detector and the scene-oracle
-# VLM (no network, no API key), for a few thousand env steps in all: minutes on 2 CPU cores.
-# examples/paper.yaml is the same method at the paper's size.
+# VLM (no network, no API key), for 10 000 env steps in all: a few minutes on 2 CPU cores.
+# examples/paper.yaml is the same method at the paper's size. Two settings differ from the
+# paper's, for the reasons given where they are set.
 seed: 0
 scene:
   plugin: rooms
@@ -14,8 +15,17 @@ env:
   state_size: 128
   max_steps: 100
   renderer: auto
+  # the last action and its collision join the depth state: a query or a blocked move leaves
+  # the depth unchanged, and a memoryless policy would repeat it forever (docs/state.md)
+  observe_last_action: true
 reward:
   collision_penalty: -1.0
+  layers:
+    # ORB finds about 40 keypoints in a 128x96 frame (500 at 640x480): normalising by 40 keeps a
+    # wholly new view's term near 1, on the scale of R_C, as max_features does at full size
+    - {name: geometric, params: {normalizer: 40}}
+    - {name: objects}
+    - {name: semantic}
 detector:
   plugin: oracle-seg
 vlm:
@@ -35,13 +45,13 @@ agent:
 curriculum:
   - name: geometric
     weights: {geometric: 1.0}
-    steps: 2000
+    steps: 4000
   - name: object-aware
     weights: {geometric: 0.25, objects: 0.75}
-    steps: 2000
+    steps: 3000
   - name: semantic
     weights: {geometric: 0.25, objects: 0.75, semantic: 2.0}
-    steps: 2000
+    steps: 3000
 train:
   checkpoint_every: 1000
   keep_checkpoints: 2
