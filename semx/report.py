@@ -12,6 +12,7 @@ import base64
 import html
 import json
 import shutil
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -62,7 +63,8 @@ def _spec_pairs(spec: Any) -> list[tuple[str, str]]:
         ("scenes", f"{spec.scene.plugin}: {scenes}"),
         ("camera", f"{e.width}×{e.height}, {e.fov_deg:g}° vertical FOV, {e.camera_height_m:g} m high"),
         ("motion", f"{e.step_size_m:g} m forward, {e.rotation_deg:g}° turns, {e.max_steps} steps per episode"),
-        ("state / actions", f"{e.state_size}-value depth vector; {e.action_space} actions; query → {e.query_target}"),
+        ("state / actions", f"{e.state_size}-value depth vector{' + last action and collision' if e.observe_last_action else ''}; "
+                            f"{e.action_space} actions; query → {e.query_target}"),
         ("reward", f"collision {spec.reward.collision_penalty:g}; layers {layers}"),
         ("detector / VLM", f"{spec.detector.plugin} / {spec.vlm.plugin} (cache {spec.vlm.cache.mode})"),
         ("agent", f"DDPG, actor {a.actor_hidden}, critic {a.critic_hidden}, lr {a.actor_lr:g}/{a.critic_lr:g}, "
@@ -238,12 +240,13 @@ def write_report(run_dir: str | Path, fmt: str = "md", out: str | Path | None = 
         raise RunError(f"{run_dir}: no such run folder")
     target = Path(out) if out is not None else run_dir / f"report.{fmt}"
     target.parent.mkdir(parents=True, exist_ok=True)
-    assets = target.parent / "report_files"
-    assets.mkdir(parents=True, exist_ok=True)
-    blocks = build_blocks(run_dir, assets)
     if fmt == "md":
+        assets = target.parent / "report_files"
+        assets.mkdir(parents=True, exist_ok=True)
+        blocks = build_blocks(run_dir, assets)
         target.write_text(render_markdown(blocks, target.parent), encoding="utf-8")
-    else:
-        target.write_text(render_html(blocks), encoding="utf-8")
-        shutil.rmtree(assets, ignore_errors=True)  # everything is inside the page
+    else:  # everything goes inside the page; a Markdown report's report_files/ stays untouched
+        with tempfile.TemporaryDirectory(prefix="semx-report-") as tmp:
+            blocks = build_blocks(run_dir, Path(tmp))
+            target.write_text(render_html(blocks), encoding="utf-8")
     return target

@@ -60,3 +60,11 @@ def test_report_errors(tmp_path: Path):
     assert res.exit_code == 2 and "no such run folder" in res.output
     res = runner.invoke(app, ["report", str(tmp_path), "--format", "pdf"])
     assert res.exit_code == 2 and "--format" in res.output
+
+
+def test_an_html_report_leaves_the_markdown_report_whole(run: Path):
+    assert runner.invoke(app, ["report", str(run)]).exit_code == 0
+    assert runner.invoke(app, ["report", str(run), "--format", "html"]).exit_code == 0
+    text = (run / "report.md").read_text()
+    images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
+    assert images and all((run / img).is_file() for img in images)
