@@ -228,6 +228,12 @@ class AgentSpec(StrictModel):
     updates_per_step: float = Field(
         1.0, gt=0.0, le=64.0, description="Gradient updates per env step (fractions allowed)."
     )
+    critic_action: Literal["continuous", "onehot"] = Field(
+        "continuous",
+        description="What the critic sees of an action: the continuous 4-vector (the paper's "
+        "DDPG), or the one-hot of its argmax, the action actually executed (actor trained "
+        "through a straight-through softmax).",
+    )
     noise: NoiseSpec = Field(default_factory=NoiseSpec, description="Exploration noise.")
     relabel: Literal["relabel", "keep", "clear"] = Field(
         "relabel",

@@ -197,3 +197,41 @@ def test_epsilon_exploration_flips_a_saturated_argmax():
     counts = executed(LinearSchedule(0.2, 0.2, 0))
     assert all(c > 0 for c in np.delete(counts, 2)), counts  # ε = 0.2: ~20 of each other action
     assert 300 < counts[2] < 380, counts
+
+
+def _bandit_batch(n, rng, best):
+    """States in [0, 1]^3; reward 1 when the action's argmax depends on the state as ``best`` says."""
+    from semx.agent.buffer import Batch
+
+    obs = rng.uniform(0, 1, (n, 3)).astype(np.float32)
+    actions = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+    rewards = (actions.argmax(1) == best(obs)).astype(np.float32)
+    t = lambda x: torch.as_tensor(x)  # noqa: E731
+    return Batch(t(obs), t(actions), t(rewards), t(obs), torch.ones(n))
+
+
+def test_onehot_critic_sees_only_the_executed_action():
+    spaces4 = spaces.Box(0.0, 1.0, (3,), dtype=np.float32), spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+    agent = tiny_agent(*spaces4, critic_action="onehot")
+    obs = torch.rand(2, 3)
+    a1 = torch.tensor([[0.9, 0.1, -1.0, -1.0]] * 2)
+    a2 = torch.tensor([[0.2, 0.1, -0.5, -1.0]] * 2)  # same argmax, other values
+    q1 = agent.critic(obs, agent._critic_input(a1))
+    q2 = agent.critic(obs, agent._critic_input(a2))
+    assert torch.equal(q1, q2)
+    cont = tiny_agent(*spaces4)  # the paper's DDPG tells them apart
+    assert not torch.equal(cont.critic(obs, cont._critic_input(a1)), cont.critic(obs, cont._critic_input(a2)))
+
+
+def test_onehot_critic_learns_a_state_dependent_discrete_choice():
+    """A contextual bandit over the four actions: the best action is 2 when obs[0] > 0.5, else 0.
+    Trained on uniformly random actions, the actor's argmax must follow the state."""
+    spaces4 = spaces.Box(0.0, 1.0, (3,), dtype=np.float32), spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+    agent = tiny_agent(*spaces4, critic_action="onehot", gamma=0.0)
+    best = lambda o: np.where(o[:, 0] > 0.5, 2, 0)  # noqa: E731
+    rng = np.random.default_rng(0)
+    for _ in range(1500):
+        agent.update(_bandit_batch(64, rng, best))
+    test_obs = rng.uniform(0, 1, (200, 3)).astype(np.float32)
+    chosen = np.array([agent.act(o).argmax() for o in test_obs])
+    assert (chosen == best(test_obs)).mean() > 0.8  # measured 0.91; the continuous critic stays at 0.5

@@ -19,6 +19,13 @@ from torch import nn
 from semx.agent.buffer import Batch
 
 
+#: what the critic sees of an action (see :meth:`DDPG._critic_input`)
+CRITIC_ACTIONS = ("continuous", "onehot")
+#: softmax temperature of the straight-through gradient for ``critic_action: onehot``; the actor's
+#: outputs lie in [-1, 1], so 0.5 keeps the softmax far from flat and far from saturated
+ONEHOT_TEMPERATURE = 0.5
+
+
 def mlp(sizes: Sequence[int]) -> nn.Sequential:
     """Linear layers with ReLU between them (none after the last)."""
     layers: list[nn.Module] = []
@@ -98,6 +105,7 @@ class DDPG:
         gamma: float = 0.99,
         tau: float = 0.005,
         action_l2: float = 0.0,
+        critic_action: str = "continuous",
         device: str | torch.device = "cpu",
     ):
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
@@ -105,6 +113,9 @@ class DDPG:
         self.high = np.asarray(high, dtype=np.float32).reshape(act_dim)
         self.gamma, self.tau = float(gamma), float(tau)
         self.action_l2 = float(action_l2)
+        if critic_action not in CRITIC_ACTIONS:
+            raise ValueError(f"critic_action must be one of {', '.join(CRITIC_ACTIONS)}, not {critic_action!r}")
+        self.critic_action = critic_action
         self.device = torch.device(device)
         self.actor = Actor(obs_dim, act_dim, actor_hidden, self.low, self.high).to(self.device)
         self.critic = Critic(obs_dim, act_dim, critic_hidden).to(self.device)
@@ -137,6 +148,7 @@ class DDPG:
             gamma=agent.gamma,
             tau=agent.tau,
             action_l2=getattr(agent, "action_l2", 0.0),
+            critic_action=getattr(agent, "critic_action", "continuous"),
             device=dev,
         )
 
@@ -167,16 +179,16 @@ class DDPG:
         the tanh dies, and the actor can no longer follow the critic.
         """
         with torch.no_grad():
-            next_q = self.critic_target(batch.next_obs, self.actor_target(batch.next_obs))
+            next_q = self.critic_target(batch.next_obs, self._critic_input(self.actor_target(batch.next_obs)))
             target = batch.rewards + self.gamma * (1.0 - batch.dones) * next_q
-        q = self.critic(batch.obs, batch.actions)
+        q = self.critic(batch.obs, self._critic_input(batch.actions))
         critic_loss = F.mse_loss(q, target)
         self.critic_opt.zero_grad()
         critic_loss.backward()
         self.critic_opt.step()
 
         action, pre = self.actor.forward_with_preactivation(batch.obs)
-        actor_loss = -self.critic(batch.obs, action).mean()
+        actor_loss = -self.critic(batch.obs, self._critic_input(action, straight_through=True)).mean()
         if self.action_l2 > 0.0:
             actor_loss = actor_loss + self.action_l2 * pre.pow(2).mean()
         self.actor_opt.zero_grad()
@@ -192,6 +204,23 @@ class DDPG:
             "q_mean": float(q.mean().item()),
             "preact_abs": float(pre.detach().abs().mean().item()),
         }
+
+    def _critic_input(self, action: torch.Tensor, straight_through: bool = False) -> torch.Tensor:
+        """What the critic sees of an action vector.
+
+        ``continuous`` (the paper's DDPG): the vector itself. ``onehot``: the one-hot of its
+        argmax, i.e. the discrete action the env executes, so the critic learns Q(s, k) of the
+        four actions instead of a function that is flat between argmax boundaries. The actor's
+        gradient then flows through a softmax of the vector (straight-through, as in
+        Gumbel-softmax DDPG for discrete actions): forward one-hot, backward softmax.
+        """
+        if self.critic_action == "continuous":
+            return action
+        hard = F.one_hot(action.argmax(dim=-1), self.act_dim).to(action.dtype)
+        if not straight_through:
+            return hard
+        soft = torch.softmax(action / ONEHOT_TEMPERATURE, dim=-1)
+        return hard + soft - soft.detach()
 
     # -- checkpointing --------------------------------------------------------------------
 
