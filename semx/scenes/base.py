@@ -12,6 +12,7 @@ field of view, camera height) and ``ctx.extras`` keys ``step_size_m``, ``rotatio
 
 from __future__ import annotations
 
+import abc
 import fnmatch
 import math
 import re
@@ -66,7 +67,7 @@ def resolve_selector(selector: str | Sequence[str], sets: Mapping[str, Sequence[
     return out
 
 
-class BulletScene:
+class BulletScene(abc.ABC):
     """Base of the built-in pybullet scenes (see the module docstring)."""
 
     renderer: str
@@ -101,14 +102,17 @@ class BulletScene:
 
     # subclasses ----------------------------------------------------------------------------
 
+    @abc.abstractmethod
     def scene_sets(self) -> Mapping[str, Sequence[str]]:
-        raise NotImplementedError
+        """Named sets of scene ids (train, val, test, all, ...)."""
 
+    @abc.abstractmethod
     def make_layout(self, scene_id: str) -> RoomLayout:
-        raise NotImplementedError
+        """The room layout of ``scene_id`` (deterministic)."""
 
+    @abc.abstractmethod
     def object_classes(self) -> list[str]:
-        raise NotImplementedError
+        """Every object class the scenes can show."""
 
     def paintings(self) -> list[str] | None:
         return None
