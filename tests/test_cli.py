@@ -137,3 +137,21 @@ def test_an_unexpected_error_is_one_line_and_exit_1(monkeypatch):
     monkeypatch.setenv("SEMX_DEBUG", "1")
     result = runner.invoke(demo, [])
     assert isinstance(result.exception, ZeroDivisionError)
+
+
+def test_wide_tables_are_transposed_to_fit_the_terminal(monkeypatch):
+    from rich.console import Console
+
+    import semx.cli.eval_cmd as eval_cmd
+    from semx.tables import Column, Table
+
+    cols = [Column("label", "Policy")] + [Column(f"m{i}", f"Measure {i}", "m") for i in range(8)]
+    rows = [{"label": f"Phase {k}", **{f"m{i}": 1234.5678 for i in range(8)}} for k in (1, 2, 3)]
+    table = Table("t", "T", cols, rows)
+    for width, transposed in ((80, True), (250, False)):
+        monkeypatch.setattr(eval_cmd, "console", Console(width=width, record=True))
+        eval_cmd.console.print(eval_cmd._fitting(table))
+        text = eval_cmd.console.export_text()
+        assert max(len(line) for line in text.splitlines()) <= width
+        assert ("Measure 7 (m)" in text.splitlines()[-2]) is transposed  # measures down the side
+        assert "1234.57" in text  # no number broken across lines

@@ -29,13 +29,25 @@ def _progress_display(quiet: bool):
     return bar, update
 
 
+def _fitting(table):
+    """The table as rich renders it, transposed (measures down the side) when its natural width
+    would not fit the terminal, so that no number is broken across lines."""
+    from rich.measure import Measurement
+
+    from semx.tables import to_rich
+
+    wide = to_rich(table)
+    natural = Measurement.get(console, console.options.update(max_width=10_000), wide).maximum
+    return wide if natural <= console.width else to_rich(table, transpose=True)
+
+
 def print_tables(tables, quiet: bool = False) -> None:
     from semx.tables import TABLE1_PAPER, table2_long, to_rich
 
     t1, t2 = tables
     head = t1.subset(TABLE1_PAPER + ("mc", "coverage"), title=t1.title)
     head.note = ""
-    console.print(to_rich(head))
+    console.print(_fitting(head))
     if quiet:
         return
     extra = [k for k in t1.keys() if k not in TABLE1_PAPER or k == "label"]
@@ -144,4 +156,4 @@ def print_summary(run_dir: Path, quiet: bool = False) -> None:
     finally:
         if bar is not None:
             bar.stop()
-    console.print(to_rich(table))
+    console.print(_fitting(table))
