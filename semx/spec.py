@@ -11,23 +11,49 @@ spec back, so a run folder records exactly what ran.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
+import re
 from pathlib import Path
-from typing import Any, Literal, Mapping, Sequence, Union
+from typing import Annotated, Any, Literal, Mapping, Sequence, Union
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from semx.errors import Problem, SpecError, did_you_mean
 
-SceneSelector = Union[str, list[str]]
+#: upper bounds of fields that have no natural one: far above any real run, low enough that a
+#: value that passes cannot crash training by size alone
+MAX_STEPS = 1_000_000_000  # env steps of a phase, decay and warm-up lengths, intervals
+MAX_BUFFER = 10_000_000  # replay-buffer transitions
+MAX_HIDDEN = 4096  # units of one hidden layer
+MAX_HIDDEN_LAYERS = 16
+MAX_SEED = 2**32 - 1
+MAX_NAME = 100  # phase, layer and run names
+MAX_PLUGIN_NAME = 200
+MAX_PATH = 4096
+MAX_WEIGHT = 1000.0  # |phase weight| and |R_C|
+MAX_LIST = 1000  # phases, layers, scene-selector items
+
+Name = Annotated[str, Field(min_length=1, max_length=MAX_NAME)]
+PluginName = Annotated[str, Field(min_length=1, max_length=MAX_PLUGIN_NAME)]
+Selector = Annotated[str, Field(max_length=10_000)]
+SceneSelector = Union[Selector, Annotated[list[Selector], Field(max_length=MAX_LIST)]]
+Weight = Annotated[float, Field(ge=-MAX_WEIGHT, le=MAX_WEIGHT)]
+HiddenSizes = Annotated[list[Annotated[int, Field(ge=1, le=MAX_HIDDEN)]],
+                        Field(min_length=1, max_length=MAX_HIDDEN_LAYERS)]
 
 
 class StrictModel(BaseModel):
-    """Base of every spec model: unknown keys are errors, defaults are validated too."""
+    """Base of every spec model: unknown keys are errors, defaults are validated too.
 
-    model_config = ConfigDict(extra="forbid", validate_default=True, validate_assignment=True)
+    Numbers are strict: a boolean is not a number, a string is never converted to one, an int
+    field refuses 64.0 (a float field takes 64), and NaN and infinities are refused.
+    """
+
+    model_config = ConfigDict(extra="forbid", validate_default=True, validate_assignment=True,
+                              strict=True, allow_inf_nan=False)
 
 
 # --------------------------------------------------------------------------------------------
@@ -38,7 +64,7 @@ class StrictModel(BaseModel):
 class SceneSpec(StrictModel):
     """Which simulator and which of its scenes to train in."""
 
-    plugin: str = Field("rooms", description="Scene plugin name (entry point in `semx.scenes`).")
+    plugin: PluginName = Field("rooms", description="Scene plugin name (entry point in `semx.scenes`).")
     params: dict[str, Any] = Field(
         default_factory=dict, description="Params for the scene plugin, validated by the plugin."
     )
@@ -118,9 +144,9 @@ class LayerSpec(StrictModel):
     """One reward layer: a plugin instance under a name that phase weights refer to."""
 
     name: str = Field(
-        ..., min_length=1, pattern=r"^[A-Za-z_][A-Za-z0-9_\-]*$", description="Layer name."
+        ..., min_length=1, max_length=MAX_NAME, pattern=r"^[A-Za-z_][A-Za-z0-9_\-]*$", description="Layer name."
     )
-    plugin: str | None = Field(
+    plugin: PluginName | None = Field(
         None, description="Reward-layer plugin (in `semx.reward_layers`); defaults to `name`."
     )
     params: dict[str, Any] = Field(default_factory=dict, description="Params for the plugin.")
@@ -138,10 +164,10 @@ class RewardSpec(StrictModel):
     """The layered reward: `R_C` on a collision, otherwise the weighted sum of the layers."""
 
     collision_penalty: float = Field(
-        -1.0, le=0.0, description="R_C, the reward of a step that collided (≤ 0)."
+        -1.0, ge=-MAX_WEIGHT, le=0.0, description="R_C, the reward of a step that collided (≤ 0)."
     )
     layers: list[LayerSpec] = Field(
-        default_factory=_default_layers, description="Reward layers, weighted per phase."
+        default_factory=_default_layers, max_length=MAX_LIST, description="Reward layers, weighted per phase."
     )
 
     @model_validator(mode="after")
@@ -156,7 +182,7 @@ class RewardSpec(StrictModel):
 class DetectorSpec(StrictModel):
     """The object detector."""
 
-    plugin: str = Field("oracle-seg", description="Detector plugin (in `semx.detectors`).")
+    plugin: PluginName = Field("oracle-seg", description="Detector plugin (in `semx.detectors`).")
     params: dict[str, Any] = Field(default_factory=dict, description="Params for the plugin.")
 
 
@@ -169,17 +195,17 @@ class CacheSpec(StrictModel):
         "fails (counted); `off`: no cache.",
     )
     path: str | None = Field(
-        None, description="SQLite file; default `<run>/vlm_cache.sqlite`."
+        None, min_length=1, max_length=MAX_PATH, description="SQLite file; default `<run>/vlm_cache.sqlite`."
     )
 
 
 class VlmSpec(StrictModel):
     """The VLM backend asked on a VLM-Query action."""
 
-    plugin: str = Field("scene-oracle", description="VLM backend plugin (in `semx.vlm_backends`).")
+    plugin: PluginName = Field("scene-oracle", description="VLM backend plugin (in `semx.vlm_backends`).")
     params: dict[str, Any] = Field(default_factory=dict, description="Params for the plugin.")
     prompt: str | None = Field(
-        None, description="Prompt sent with the image; null uses the documented default."
+        None, max_length=100_000, description="Prompt sent with the image; null uses the documented default."
     )
     cache: CacheSpec = Field(default_factory=CacheSpec, description="Answer cache.")
 
@@ -191,7 +217,7 @@ class NoiseSpec(StrictModel):
     sigma: float = Field(0.3, ge=0.0, le=5.0, description="Initial noise scale.")
     sigma_final: float = Field(0.05, ge=0.0, le=5.0, description="Noise scale after decay.")
     decay_steps: int = Field(
-        20_000, ge=0, description="Env steps over which sigma decays linearly (0 = no decay)."
+        20_000, ge=0, le=MAX_STEPS, description="Env steps over which sigma decays linearly (0 = no decay)."
     )
     theta: float = Field(0.15, gt=0.0, le=10.0, description="OU mean reversion rate.")
     epsilon: float = Field(
@@ -208,18 +234,18 @@ class AgentSpec(StrictModel):
     """DDPG hyperparameters."""
 
     algo: Literal["ddpg"] = Field("ddpg", description="The learning algorithm.")
-    actor_hidden: list[int] = Field([256, 256], min_length=1, description="Actor MLP hidden sizes.")
-    critic_hidden: list[int] = Field([256, 256], min_length=1, description="Critic MLP hidden sizes.")
+    actor_hidden: HiddenSizes = Field([256, 256], description="Actor MLP hidden sizes.")
+    critic_hidden: HiddenSizes = Field([256, 256], description="Critic MLP hidden sizes.")
     actor_lr: float = Field(1e-4, gt=0.0, le=1.0, description="Actor Adam learning rate.")
     critic_lr: float = Field(1e-3, gt=0.0, le=1.0, description="Critic Adam learning rate.")
     gamma: float = Field(0.99, ge=0.0, le=1.0, description="Discount factor γ.")
     tau: float = Field(0.005, gt=0.0, le=1.0, description="Polyak factor τ for target networks.")
     batch_size: int = Field(128, ge=1, le=65536, description="Minibatch size.")
-    buffer_size: int = Field(100_000, ge=1, description="Replay buffer capacity, transitions.")
+    buffer_size: int = Field(100_000, ge=1, le=MAX_BUFFER, description="Replay buffer capacity, transitions.")
     buffer_obs_dtype: Literal["float32", "float16"] = Field(
         "float32", description="How the replay buffer stores observations (float16 halves their memory)."
     )
-    learning_starts: int = Field(1000, ge=0, description="Env steps before the first update.")
+    learning_starts: int = Field(1000, ge=0, le=MAX_STEPS, description="Env steps before the first update.")
     action_l2: float = Field(
         0.0, ge=0.0, le=10.0,
         description="Actor-loss penalty on the mean square of the actor's pre-tanh output; keeps "
@@ -234,6 +260,12 @@ class AgentSpec(StrictModel):
         "DDPG), or the one-hot of its argmax, the action actually executed (actor trained "
         "through a straight-through softmax).",
     )
+    actor_gradient: Literal["straight_through", "all_actions"] = Field(
+        "straight_through",
+        description="With `critic_action: onehot`: train the actor through a straight-through "
+        "softmax of the taken action, or on the expected Q of all four actions under that softmax "
+        "(`all_actions`, needs `critic_action: onehot`).",
+    )
     noise: NoiseSpec = Field(default_factory=NoiseSpec, description="Exploration noise.")
     relabel: Literal["relabel", "keep", "clear"] = Field(
         "relabel",
@@ -245,27 +277,27 @@ class AgentSpec(StrictModel):
         None, ge=1, le=256, description="torch.set_num_threads; null leaves torch's default."
     )
 
-    @field_validator("actor_hidden", "critic_hidden")
-    @classmethod
-    def _positive(cls, v: list[int]) -> list[int]:
-        if any(h < 1 for h in v):
-            raise ValueError("hidden sizes must be ≥ 1")
-        return v
+    @model_validator(mode="after")
+    def _actor_gradient_needs_onehot(self) -> "AgentSpec":
+        if self.actor_gradient == "all_actions" and self.critic_action != "onehot":
+            raise ValueError("actor_gradient 'all_actions' needs critic_action 'onehot' (the critic must "
+                             "score each discrete action)")
+        return self
 
 
 class PhaseSpec(StrictModel):
     """One curriculum phase."""
 
-    name: str = Field(..., min_length=1, description="Phase name (shown in tables and logs).")
-    weights: dict[str, float] = Field(
+    name: str = Field(..., min_length=1, max_length=MAX_NAME, description="Phase name (shown in tables and logs).")
+    weights: dict[Annotated[str, Field(max_length=MAX_NAME)], Weight] = Field(
         default_factory=dict, description="Weight of each reward layer; missing layers weigh 0."
     )
-    steps: int = Field(..., ge=1, description="Env-step budget of the phase.")
+    steps: int = Field(..., ge=1, le=MAX_STEPS, description="Env-step budget of the phase.")
     scenes: SceneSelector | None = Field(
         None, description="Scene set of the phase; null uses `scene.scenes`."
     )
     max_steps: int | None = Field(
-        None, ge=1, description="Episode length in this phase; null uses `env.max_steps`."
+        None, ge=1, le=1_000_000, description="Episode length in this phase; null uses `env.max_steps`."
     )
 
 
@@ -284,10 +316,10 @@ def _paper_curriculum() -> list[PhaseSpec]:
 class TrainSpec(StrictModel):
     """Run control while training."""
 
-    checkpoint_every: int = Field(5000, ge=1, description="Write a checkpoint every N env steps.")
-    keep_checkpoints: int = Field(3, ge=1, description="Periodic checkpoints kept (phase ends are kept).")
+    checkpoint_every: int = Field(5000, ge=1, le=MAX_STEPS, description="Write a checkpoint every N env steps.")
+    keep_checkpoints: int = Field(3, ge=1, le=1000, description="Periodic checkpoints kept (phase ends are kept).")
     save_buffer: bool = Field(True, description="Include the replay buffer in checkpoints.")
-    log_every: int = Field(500, ge=1, description="Write scalars every N env steps.")
+    log_every: int = Field(500, ge=1, le=MAX_STEPS, description="Write scalars every N env steps.")
     tensorboard: bool = Field(True, description="Write TensorBoard event files.")
 
 
@@ -295,9 +327,9 @@ class EvalSpec(StrictModel):
     """Default evaluation protocol."""
 
     scenes: SceneSelector = Field("test", description="Scene set, ids or glob to evaluate on.")
-    episodes: int = Field(4, ge=1, description="Episodes per scene (and per phase).")
-    max_steps: int | None = Field(None, ge=1, description="Episode length; null uses `env.max_steps`.")
-    seed: int = Field(1000, ge=0, description="Seed of the evaluation episodes (start poses).")
+    episodes: int = Field(4, ge=1, le=100_000, description="Episodes per scene (and per phase).")
+    max_steps: int | None = Field(None, ge=1, le=1_000_000, description="Episode length; null uses `env.max_steps`.")
+    seed: int = Field(1000, ge=0, le=MAX_SEED, description="Seed of the evaluation episodes (start poses).")
     visibility_m: float = Field(
         3.0, gt=0.0, le=100.0,
         description="Floor cells within this distance in view count as covered, metres.",
@@ -396,12 +428,13 @@ class RunSpec(StrictModel):
 
     name: str | None = Field(
         None,
+        max_length=MAX_NAME,
         pattern=r"^[A-Za-z0-9_.\-]+$",
         description="Run name; the run folder is `<output_dir>/<name>`. Null derives one from the "
         "spec file and time.",
     )
-    seed: int = Field(0, ge=0, le=2**32 - 1, description="Root seed; every other seed derives from it.")
-    output_dir: str = Field("runs", min_length=1, description="Folder that holds run folders.")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="Root seed; every other seed derives from it.")
+    output_dir: str = Field("runs", min_length=1, max_length=MAX_PATH, description="Folder that holds run folders.")
     scene: SceneSpec = Field(default_factory=SceneSpec, description="Scene plugin and scenes.")
     env: EnvSpec = Field(default_factory=EnvSpec, description="Environment.")
     reward: RewardSpec = Field(default_factory=RewardSpec, description="Layered reward.")
@@ -409,7 +442,8 @@ class RunSpec(StrictModel):
     vlm: VlmSpec = Field(default_factory=VlmSpec, description="VLM backend.")
     agent: AgentSpec = Field(default_factory=AgentSpec, description="DDPG agent.")
     curriculum: list[PhaseSpec] = Field(
-        default_factory=_paper_curriculum, min_length=1, description="Curriculum phases, in order."
+        default_factory=_paper_curriculum, min_length=1, max_length=MAX_LIST,
+        description="Curriculum phases, in order."
     )
     train: TrainSpec = Field(default_factory=TrainSpec, description="Run control.")
     eval: EvalSpec = Field(default_factory=EvalSpec, description="Evaluation protocol.")
@@ -447,7 +481,7 @@ class RunSpec(StrictModel):
 # --------------------------------------------------------------------------------------------
 
 
-_UNION_TAGS = {"str", "list[str]", "int", "float", "none"}
+_UNION_TAGS = {"str", "list[str]", "int", "float", "none", "constrained-str", "list[constrained-str]"}
 _AT = "@"  # prefix of a cross-field problem line: "@curriculum[1].weights.foo: message"
 
 
@@ -461,28 +495,89 @@ def _loc_to_path(loc: Sequence[Any]) -> str:
     return out
 
 
+#: what a type error expected, in words
+_EXPECTED = {
+    "int_type": "an integer", "float_type": "a number", "bool_type": "true or false",
+    "string_type": "a string", "list_type": "a list", "dict_type": "a mapping", "model_type": "a mapping",
+    "model_attributes_type": "a mapping",
+}
+
+
+def _input_words(value: Any) -> str:
+    if isinstance(value, bool):
+        return f"a boolean ({str(value).lower()})"
+    if value is None:
+        return "null"
+    if isinstance(value, str):
+        from semx.errors import shorten
+
+        return f"the string {shorten(repr(value), 60)}"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, Mapping):
+        return "a mapping"
+    return type(value).__name__
+
+
+def _type_message(expected: Sequence[str], value: Any) -> str:
+    msg = f"expected {' or '.join(expected)}, not {_input_words(value)}"
+    if isinstance(value, bool) and any(e in ("an integer", "a number") for e in expected):
+        msg += "; true and false are not numbers"
+    elif isinstance(value, float) and expected == ["an integer"] and value.is_integer():
+        msg += f" (write {int(value)})"
+    elif isinstance(value, str) and any(e in ("an integer", "a number", "true or false") for e in expected):
+        msg += "; remove the quotes if you mean the value"
+    return msg
+
+
 def problems_from_validation(err: ValidationError, source: str, prefix: str = "") -> list[Problem]:
-    """Turn a pydantic ValidationError into one :class:`Problem` per error, with field paths."""
+    """Turn a pydantic ValidationError into one :class:`Problem` per error, with field paths.
+
+    Type errors say what was expected and what was given (``expected an integer, not a boolean
+    (true)``); the members of a union that all refuse a value's type make one line.
+    """
     problems: list[Problem] = []
+    unions: dict[str, tuple[int, list[str]]] = {}  # path -> (index in problems, expected types)
     for e in err.errors(include_url=False):
         # pydantic adds union-member tags ("str", "list[str]") to the loc of union errors
         loc = [p for p in e["loc"] if not (isinstance(p, str) and p in _UNION_TAGS)]
+        in_union = len(loc) != len(e["loc"])
         path = _loc_to_path(loc)
+        if prefix:
+            path = f"{prefix}.{path}" if path else prefix
         msg = e["msg"]
         if msg.startswith("Value error, "):
             msg = msg[len("Value error, ") :]
         if e["type"] == "extra_forbidden":
             msg = "unknown field"
+        elif e["type"] == "finite_number":
+            msg = "NaN and infinities are not allowed here"
+        elif e["type"] in _EXPECTED:
+            expected = _EXPECTED[e["type"]]
+            if in_union and path in unions:  # another member of the same union: one line for both
+                index, words = unions[path]
+                if expected not in words:
+                    words.append(expected)
+                problems[index] = Problem(source, path, _type_message(words, e.get("input")))
+                continue
+            msg = _type_message([expected], e.get("input"))
+            if in_union:
+                unions[path] = (len(problems), [expected])
         # a cross-field validator reports several problems, one "@path: message" per line
         for line in msg.split("\n"):
             sub = path
             if line.startswith(_AT):
                 rel, line = line[len(_AT) :].split(": ", 1)
                 sub = f"{path}.{rel}" if path else rel
-            if prefix:
-                sub = f"{prefix}.{sub}" if sub else prefix
             problems.append(Problem(source, sub, line))
-    return problems
+    # a union member that got inside the value (a list with one bad item, or too many) says
+    # more than the member that refused its type: drop the latter
+    drop = {index for path, (index, _) in unions.items()
+            if any(i != index and (p.path == path or p.path.startswith((path + "[", path + ".")))
+                   for i, p in enumerate(problems))}
+    return [p for i, p in enumerate(problems) if i not in drop]
 
 
 def spec_from_mapping(data: Any, source: str = "<spec>") -> RunSpec:
@@ -502,24 +597,308 @@ def spec_from_mapping(data: Any, source: str = "<spec>") -> RunSpec:
         raise SpecError(problems) from None
 
 
+# --------------------------------------------------------------------------------------------
+# Reading YAML: a safe, bounded loader that builds plain JSON values only
+# --------------------------------------------------------------------------------------------
+
+#: a spec file larger than this is refused before it is parsed
+MAX_SPEC_BYTES = 1 << 20
+#: mappings and lists nested deeper than this (counting what aliases bring in) are refused
+MAX_SPEC_DEPTH = 32
+#: values in a spec after expanding aliases; more is refused (an alias bomb stops here)
+MAX_SPEC_VALUES = 20_000
+#: a number written with more characters than this is refused (Python's int limit is 4300 digits)
+MAX_NUMBER_CHARS = 40
+
+_TAG = "tag:yaml.org,2002:"
+# YAML 1.2 floats without a dot or a signed exponent (1e-4, 2E5), which PyYAML's 1.1 rules
+# read as strings; a strict float field would then refuse a value that looks right
+_EXP_FLOAT = re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$")
+
+
+class _SpecResolver(yaml.resolver.Resolver):
+    """PyYAML's resolver, plus YAML 1.2 exponent floats."""
+
+
+_SpecResolver.add_implicit_resolver(_TAG + "float", _EXP_FLOAT, list("-+0123456789"))
+
+
+class _SpecDumper(yaml.SafeDumper):
+    """Quotes every string that :func:`parse_yaml` would read as another type."""
+
+
+_SpecDumper.add_implicit_resolver(_TAG + "float", _EXP_FLOAT, list("-+0123456789"))
+
+try:  # libyaml's parser is ~20x faster; the resolver and constructor stay in Python
+    from yaml.cyaml import CParser as _CParser
+
+    class _SpecLoader(_CParser, yaml.constructor.SafeConstructor, _SpecResolver):  # type: ignore[misc]
+        def __init__(self, stream: str):
+            _CParser.__init__(self, stream)
+            yaml.constructor.SafeConstructor.__init__(self)
+            _SpecResolver.__init__(self)
+except ImportError:  # pragma: no cover - PyYAML built without libyaml
+    class _SpecLoader(yaml.reader.Reader, yaml.scanner.Scanner, yaml.parser.Parser,  # type: ignore[no-redef]
+                      yaml.constructor.SafeConstructor, _SpecResolver):
+        def __init__(self, stream: str):
+            yaml.reader.Reader.__init__(self, stream)
+            yaml.scanner.Scanner.__init__(self)
+            yaml.parser.Parser.__init__(self)
+            yaml.constructor.SafeConstructor.__init__(self)
+            _SpecResolver.__init__(self)
+
+
+class YamlRefused(Exception):
+    """A YAML construct a spec may not hold; ``path`` is the field it was found at."""
+
+    def __init__(self, path: str, message: str, line: int | None = None):
+        self.path, self.line = path, line
+        super().__init__(f"{message} (line {line})" if line else message)
+
+
+def _join(path: str, key: Any) -> str:
+    if isinstance(key, int):
+        return f"{path}[{key}]"
+    return f"{path}.{key}" if path else str(key)
+
+
+class _Frame:
+    __slots__ = ("value", "path", "anchor", "key", "key_lines", "height", "start_values")
+
+    def __init__(self, value: Any, path: str, anchor: str | None, start_values: int):
+        self.value, self.path, self.anchor = value, path, anchor
+        self.key: str | None = None  # a mapping's key waiting for its value
+        self.key_lines: dict[str, int] = {}
+        self.height = 1
+        self.start_values = start_values
+
+
+def _line(event: Any) -> int | None:
+    mark = getattr(event, "start_mark", None)
+    return mark.line + 1 if mark is not None else None
+
+
+class _Builder:
+    """Builds plain values from the parser's events, without recursion, checking as it goes:
+    no explicit tags, only JSON types, no duplicate keys, bounded depth, values and numbers,
+    and aliases counted at their expanded size (never expanded into new objects)."""
+
+    def __init__(self, loader: Any):
+        self.loader = loader
+        self.stack: list[_Frame] = []
+        self.anchors: dict[str, tuple[Any, int, int]] = {}  # name -> (value, values, height)
+        self.open_anchors: set[str] = set()
+        self.values = 0
+        self.documents = 0
+        self.root: Any = None
+
+    # where the parser is: the path of the value being read
+    def here(self) -> str:
+        if not self.stack:
+            return ""
+        top = self.stack[-1]
+        if isinstance(top.value, list):
+            return _join(top.path, len(top.value))
+        return _join(top.path, top.key) if top.key is not None else top.path
+
+    def run(self) -> Any:
+        ev_types = yaml.events
+        while self.loader.check_event():
+            ev = self.loader.get_event()
+            if isinstance(ev, ev_types.ScalarEvent):
+                self.scalar(ev)
+            elif isinstance(ev, (ev_types.MappingStartEvent, ev_types.SequenceStartEvent)):
+                self.start(ev, {} if isinstance(ev, ev_types.MappingStartEvent) else [])
+            elif isinstance(ev, (ev_types.MappingEndEvent, ev_types.SequenceEndEvent)):
+                self.end()
+            elif isinstance(ev, ev_types.AliasEvent):
+                self.alias(ev)
+            elif isinstance(ev, ev_types.DocumentStartEvent):
+                self.documents += 1
+                if self.documents > 1:
+                    raise YamlRefused("", "a spec file holds one YAML document; found a second `---`", _line(ev))
+        return self.root
+
+    def count(self, n: int, event: Any) -> None:
+        self.values += n
+        if self.values > MAX_SPEC_VALUES:
+            raise YamlRefused(self.here(), f"more than {MAX_SPEC_VALUES} values (aliases counted at their "
+                                           "expanded size); a spec is far smaller", _line(event))
+
+    def no_tag(self, event: Any) -> None:
+        tag = getattr(event, "tag", None)
+        if tag is not None:
+            shown = "!!" + tag[len(_TAG):] if tag.startswith(_TAG) else tag
+            raise YamlRefused(self.here(), f"explicit YAML tags ({_shorten(shown, 40)}) are not allowed; "
+                                           "write the plain value", _line(event))
+
+    def waiting_for_key(self) -> bool:
+        return bool(self.stack) and isinstance(self.stack[-1].value, dict) and self.stack[-1].key is None
+
+    def scalar(self, ev: Any) -> None:
+        self.no_tag(ev)
+        if self.waiting_for_key():
+            self.key(ev)
+            return
+        self.count(1, ev)
+        tag = self.loader.resolve(yaml.ScalarNode, ev.value, ev.implicit)
+        kind = tag[len(_TAG):] if tag.startswith(_TAG) else tag
+        node = yaml.ScalarNode(tag, ev.value, ev.start_mark, ev.end_mark, ev.style)
+        if kind in ("int", "float") and len(ev.value) > MAX_NUMBER_CHARS:
+            raise YamlRefused(self.here(), f"a number of {len(ev.value)} characters is not accepted "
+                                           f"(at most {MAX_NUMBER_CHARS})", _line(ev))
+        if kind == "null":
+            value: Any = None
+        elif kind == "bool":
+            value = self.loader.construct_yaml_bool(node)
+        elif kind == "int":
+            value = self.loader.construct_yaml_int(node)
+        elif kind == "float":
+            value = self.loader.construct_yaml_float(node)
+            if value != value:
+                raise YamlRefused(self.here(), "NaN is never a valid value", _line(ev))
+        elif kind == "timestamp":
+            raise YamlRefused(self.here(), f"{_shorten(ev.value, 40)!r} reads as a YAML date/time, which a "
+                                           "spec cannot hold; quote it to make it a string", _line(ev))
+        else:  # str, and PyYAML's "value" tag for a lone `=`
+            value = ev.value
+        if ev.anchor is not None:
+            self.anchors[ev.anchor] = (value, 1, 0)
+        self.add(value, 0, ev)
+
+    def key(self, ev: Any) -> None:
+        top = self.stack[-1]
+        tag = self.loader.resolve(yaml.ScalarNode, ev.value, ev.implicit)
+        if tag == _TAG + "merge":
+            raise YamlRefused(top.path, "merge keys (<<) are not supported; write the keys out", _line(ev))
+        key = ev.value  # keys are strings, as in JSON: `on:` and `1:` are the keys "on" and "1"
+        line = _line(ev) or 0
+        if key in top.key_lines:
+            raise YamlRefused(_join(top.path, key), f"duplicate key {_shorten(key, 60)!r} on lines "
+                                                     f"{top.key_lines[key]} and {line}; a key may appear once")
+        top.key_lines[key] = line
+        top.key = key
+
+    def start(self, ev: Any, value: Any) -> None:
+        self.no_tag(ev)
+        if self.waiting_for_key():
+            raise YamlRefused(self.stack[-1].path, "a key must be a plain string, not a list or mapping", _line(ev))
+        self.count(1, ev)
+        if len(self.stack) + 1 > MAX_SPEC_DEPTH:
+            raise YamlRefused(self.here(), f"nested deeper than {MAX_SPEC_DEPTH} levels", _line(ev))
+        anchor = getattr(ev, "anchor", None)
+        frame = _Frame(value, self.here(), anchor, self.values - 1)
+        if anchor is not None:
+            self.open_anchors.add(anchor)
+        self.stack.append(frame)
+
+    def end(self) -> None:
+        frame = self.stack.pop()
+        if frame.anchor is not None:
+            self.open_anchors.discard(frame.anchor)
+            self.anchors[frame.anchor] = (frame.value, self.values - frame.start_values, frame.height)
+        self.add(frame.value, frame.height, None)
+
+    def alias(self, ev: Any) -> None:
+        name = ev.anchor
+        if self.waiting_for_key():
+            raise YamlRefused(self.stack[-1].path, "a key must be a plain string, not an alias", _line(ev))
+        if name in self.open_anchors:
+            raise YamlRefused(self.here(), f"alias *{_shorten(name, 40)} refers to the value that holds it "
+                                           "(a self-referencing alias)", _line(ev))
+        if name not in self.anchors:
+            raise YamlRefused(self.here(), f"alias *{_shorten(name, 40)} has no anchor &{_shorten(name, 40)} "
+                                           "before it", _line(ev))
+        value, values, height = self.anchors[name]
+        self.count(values, ev)
+        if len(self.stack) + height > MAX_SPEC_DEPTH:
+            raise YamlRefused(self.here(), f"nested deeper than {MAX_SPEC_DEPTH} levels (through alias "
+                                           f"*{_shorten(name, 40)})", _line(ev))
+        self.add(value, height, ev)
+
+    def add(self, value: Any, height: int, ev: Any) -> None:
+        if not self.stack:
+            self.root = value
+            return
+        top = self.stack[-1]
+        top.height = max(top.height, height + 1)
+        if isinstance(top.value, list):
+            top.value.append(value)
+        else:
+            top.value[top.key] = value
+            top.key = None
+
+
+def parse_yaml(text: str) -> Any:
+    """Plain values (dict, list, str, int, float, bool, None) from YAML text.
+
+    Raises :class:`YamlRefused` (with the field path) for what a spec may not hold, and
+    ``yaml.YAMLError`` for a syntax error.
+    """
+    loader = _SpecLoader(text)
+    builder = _Builder(loader)
+    try:
+        return builder.run()
+    except yaml.MarkedYAMLError as err:
+        err.semx_path = builder.here()  # type: ignore[attr-defined]
+        raise
+    finally:
+        loader.dispose()
+
+
+def _shorten(text: str, limit: int) -> str:
+    from semx.errors import shorten
+
+    return shorten(text, limit)
+
+
+def _os_message(err: OSError) -> str:
+    if err.errno == errno.ENAMETOOLONG:
+        return "file name too long"
+    return err.strerror or type(err).__name__
+
+
 def read_yaml(path: str | Path) -> Any:
-    """Read a YAML file, turning I/O and syntax errors into :class:`SpecError`."""
+    """Read a YAML spec file with :func:`parse_yaml`; every failure is a :class:`SpecError`
+    naming the file (and the field where one is known)."""
     p = Path(path)
-    if not p.exists():
-        raise SpecError([Problem(str(p), "", "no such file")])
-    if p.is_dir():
-        raise SpecError([Problem(str(p), "", "is a folder, not a YAML file")])
+    src = str(p)
     try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        raise SpecError([Problem(str(p), "", f"cannot read: {err}")]) from None
+        if not p.exists():
+            raise SpecError([Problem(src, "", "no such file")])
+        if p.is_dir():
+            raise SpecError([Problem(src, "", "is a folder, not a YAML file")])
+        with open(p, "rb") as fh:
+            raw = fh.read(MAX_SPEC_BYTES + 1)
+    except OSError as err:
+        raise SpecError([Problem(src, "", f"cannot read: {_os_message(err)}")]) from None
+    if len(raw) > MAX_SPEC_BYTES:
+        raise SpecError([Problem(src, "", f"larger than {MAX_SPEC_BYTES // 1024} KiB; a spec is a few kB")])
     try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise SpecError([Problem(src, "", f"cannot read: not UTF-8 text (byte {err.start})")]) from None
+    return parse_text(text, src)
+
+
+def parse_text(text: str, source: str) -> Any:
+    """:func:`parse_yaml` with its failures as a :class:`SpecError` naming ``source``."""
+    try:
+        return parse_yaml(text)
+    except YamlRefused as err:
+        raise SpecError([Problem(source, err.path, str(err))]) from None
+    except yaml.MarkedYAMLError as err:
+        mark = err.problem_mark
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
-        raise SpecError([Problem(str(p), "", f"invalid YAML: {where}{problem}")]) from None
+        problem = err.problem or str(err).splitlines()[0]
+        if "maximum nesting depth" in problem:  # libyaml's own limit (1000), met while reading ahead
+            problem = f"nested deeper than {MAX_SPEC_DEPTH} levels"
+        raise SpecError([Problem(source, getattr(err, "semx_path", ""), f"invalid YAML: {where}{problem}")]) from None
+    except yaml.YAMLError as err:  # the reader: a character YAML does not allow
+        position = getattr(err, "position", None)
+        what = f"character {position + 1}: " if isinstance(position, int) else ""
+        reason = getattr(err, "reason", None) or str(err).splitlines()[0]
+        raise SpecError([Problem(source, "", f"invalid YAML: {what}{reason}")]) from None
 
 
 def load_spec(path: str | Path, overrides: Sequence[str] = ()) -> RunSpec:
@@ -554,9 +933,12 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str], source: str)
             continue
         key, raw = item.split("=", 1)
         try:
-            value = yaml.safe_load(raw)
+            value = parse_yaml(raw)
         except yaml.YAMLError:
             value = raw
+        except YamlRefused as err:
+            problems.append(Problem("--set", key, str(err)))
+            continue
         parts = key.strip().split(".")
         node: Any = data
         for part in parts[:-1]:
@@ -582,7 +964,7 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str], source: str)
 
 def dump_spec(spec: RunSpec, path: str | Path | None = None) -> str:
     """The fully resolved spec as YAML; written to ``path`` when given."""
-    text = yaml.safe_dump(spec.model_dump(mode="json"), sort_keys=False, allow_unicode=True)
+    text = yaml.dump(spec.model_dump(mode="json"), Dumper=_SpecDumper, sort_keys=False, allow_unicode=True)
     if path is not None:
         Path(path).write_text(text, encoding="utf-8")
     return text

@@ -7,6 +7,7 @@ import typing
 from typing import Any
 
 from pydantic import BaseModel
+from pydantic.fields import FieldInfo
 from pydantic_core import PydanticUndefined
 
 from semx.spec import RunSpec
@@ -14,6 +15,8 @@ from semx.spec import RunSpec
 
 def _type_name(annotation: Any) -> str:
     origin = typing.get_origin(annotation)
+    if origin is typing.Annotated:
+        return _type_name(typing.get_args(annotation)[0])
     if origin is typing.Literal:
         return " \\| ".join(f"`{a}`" for a in typing.get_args(annotation))
     if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
@@ -42,13 +45,47 @@ def _default(field: Any) -> str:
     return f"`{json.dumps(value)}`"
 
 
-def _constraints(field: Any) -> str:
+_CONSTRAINTS = (("ge", "≥"), ("gt", ">"), ("le", "≤"), ("lt", "<"), ("min_length", "min length"),
+                ("max_length", "max length"), ("pattern", "pattern"))
+
+
+def _meta_constraints(metadata: Any) -> list[str]:
     out = []
-    for meta in field.metadata:
-        for attr, sym in (("ge", "≥"), ("gt", ">"), ("le", "≤"), ("lt", "<"), ("min_length", "min length"), ("pattern", "pattern")):
-            if hasattr(meta, attr) and getattr(meta, attr) is not None:
-                out.append(f"{sym} {getattr(meta, attr)}")
-    return "; ".join(out)
+    for meta in metadata:
+        for inner in (meta.metadata if isinstance(meta, FieldInfo) else [meta]):
+            for attr, sym in _CONSTRAINTS:
+                if getattr(inner, attr, None) is not None:
+                    out.append(f"{sym} {getattr(inner, attr)}")
+    return out
+
+
+def _annotation_constraints(annotation: Any) -> list[str]:
+    """Constraints inside a type: list items, dict keys and values, union members."""
+    origin = typing.get_origin(annotation)
+    args = typing.get_args(annotation)
+    if origin is typing.Annotated:
+        return _meta_constraints(args[1:]) + _annotation_constraints(args[0])
+    if origin is list:
+        inner = _annotation_constraints(args[0])
+        return [f"items {', '.join(inner)}"] if inner else []
+    if origin is dict:
+        out = []
+        for what, arg in (("keys", args[0]), ("values", args[1])):
+            inner = _annotation_constraints(arg)
+            if inner:
+                out.append(f"{what} {', '.join(inner)}")
+        return out
+    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+        members = [(a, _annotation_constraints(a)) for a in args if a is not type(None)]
+        constrained = [(a, c) for a, c in members if c]
+        if len(constrained) == 1:
+            return constrained[0][1]
+        return [f"{_type_name(a)}: {', '.join(c)}" for a, c in constrained]
+    return []
+
+
+def _constraints(field: Any) -> str:
+    return "; ".join(_meta_constraints(field.metadata) + _annotation_constraints(field.annotation))
 
 
 def _models(model: type[BaseModel], prefix: str, seen: list[tuple[str, type[BaseModel]]]) -> None:

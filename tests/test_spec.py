@@ -168,3 +168,228 @@ def test_cross_field_problems_are_reported_with_field_errors(tmp_path):
         load_spec(path)
     assert paths_of(info.value) == ["agent.batch_size", "curriculum[0].weights.semantc"]
     assert "did you mean 'semantic'" in info.value.lines()[1]
+
+
+# --------------------------------------------------------------------------------------------
+# Strict numbers, bounds and a safe, bounded YAML loader (issue 13)
+# --------------------------------------------------------------------------------------------
+
+
+def problem_lines(tmp_path, text, name="spec.yaml"):
+    path = write(tmp_path, text, name)
+    with pytest.raises(SpecError) as info:
+        load_spec(path)
+    return path, info.value
+
+
+@pytest.mark.parametrize("text, where, words", [
+    ("seed: true\n", "seed", "not a boolean (true); true and false are not numbers"),
+    ("agent: {noise: {epsilon: true}}\n", "agent.noise.epsilon", "not a boolean (true)"),
+    ("agent: {batch_size: '64'}\n", "agent.batch_size", "not the string '64'"),
+    ("agent: {batch_size: 64.0}\n", "agent.batch_size", "not 64.0 (write 64)"),
+    ("env: {terminate_on_collision: 'yes'}\n", "env.terminate_on_collision", "expected true or false, not the string 'yes'"),
+    ("env: {width: 160.5, height: 120, state_size: 16}\n", "env.width", "expected an integer, not 160.5"),
+    ("eval: {max_steps: '20'}\n", "eval.max_steps", "expected an integer"),
+    ("agent: {actor_lr: '1e-4'}\n", "agent.actor_lr", "expected a number, not the string '1e-4'"),
+    ("reward: {layers: [{name: geometric, plugin: 5}]}\n", "reward.layers[0].plugin", "expected a string, not 5"),
+])
+def test_numbers_and_booleans_are_never_coerced(tmp_path, text, where, words):
+    path, err = problem_lines(tmp_path, text)
+    line = err.lines()[0]
+    assert line.startswith(f"{path}: {where}: ") and words in line, line
+
+
+def test_a_float_field_takes_an_int_and_yaml_1_2_exponents():
+    spec = spec_from_mapping({"agent": {"actor_lr": 1, "gamma": 1}})
+    assert spec.agent.actor_lr == 1.0 and isinstance(spec.agent.gamma, float)
+
+
+def test_exponent_floats_load_and_round_trip(tmp_path):
+    spec = load_spec(write(tmp_path, "agent: {actor_lr: 1e-4, critic_lr: 2E-3}\n"))
+    assert (spec.agent.actor_lr, spec.agent.critic_lr) == (1e-4, 2e-3)
+    odd = spec_from_mapping({"curriculum": [{"name": "1e5", "steps": 3}, {"name": "2024-01-01", "steps": 3}]})
+    again = load_spec(write(tmp_path, dump_spec(odd), "dumped.yaml"))  # such names come back quoted
+    assert again == odd
+
+
+@pytest.mark.parametrize("text, where", [
+    ("curriculum: [{name: a, steps: 5, weights: {geometric: .nan}}]\n", "curriculum[0].weights.geometric"),
+    ("scene: {params: {x: .NaN}}\n", "scene.params.x"),
+])
+def test_nan_is_never_valid(tmp_path, text, where):
+    path, err = problem_lines(tmp_path, text)
+    (line,) = err.lines()
+    assert line.startswith(f"{path}: {where}: NaN is never a valid value"), line
+
+
+@pytest.mark.parametrize("text, where", [
+    ("reward: {collision_penalty: -.inf}\n", "reward.collision_penalty"),
+    ("agent: {gamma: .inf}\n", "agent.gamma"),
+    ("curriculum: [{name: a, steps: 5, weights: {geometric: .inf}}]\n", "curriculum[0].weights.geometric"),
+])
+def test_infinities_are_refused(tmp_path, text, where):
+    path, err = problem_lines(tmp_path, text)
+    assert err.lines() == [f"{path}: {where}: NaN and infinities are not allowed here"]
+
+
+@pytest.mark.parametrize("text, where", [
+    ("agent: {buffer_size: 1000000000000000000000000000000}\n", "agent.buffer_size"),
+    ("agent: {actor_hidden: [1000000000000]}\n", "agent.actor_hidden[0]"),
+    ("agent: {critic_hidden: [" + ", ".join(["8"] * 17) + "]}\n", "agent.critic_hidden"),
+    ("curriculum: [{name: a, steps: 100000000000}]\n", "curriculum[0].steps"),
+    ("agent: {learning_starts: 100000000000, noise: {decay_steps: 100000000000}}\n", "agent.learning_starts"),
+    ("train: {checkpoint_every: 100000000000}\n", "train.checkpoint_every"),
+    ("eval: {episodes: 100000000000}\n", "eval.episodes"),
+    ("eval: {seed: 100000000000}\n", "eval.seed"),
+    ("reward: {collision_penalty: -1.0e9}\n", "reward.collision_penalty"),
+    ("curriculum: [{name: a, steps: 5, weights: {geometric: 1.0e9}}]\n", "curriculum[0].weights.geometric"),
+    ("curriculum: [{name: " + "p" * 101 + ", steps: 5}]\n", "curriculum[0].name"),
+    ("scene: {plugin: " + "x" * 201 + "}\n", "scene.plugin"),
+])
+def test_sizes_that_would_crash_training_are_refused(tmp_path, text, where):
+    path, err = problem_lines(tmp_path, text)
+    assert err.problems[0].path == where, err.lines()
+    assert all(len(line) < 400 for line in err.lines())
+
+
+def test_every_number_in_the_spec_has_both_bounds():
+    """No int or float field is unbounded above or below: a value that validates is a size
+    training can hold (new fields too)."""
+    import typing
+
+    from semx.specdoc import _models
+
+    def numeric(annotation):
+        args = typing.get_args(annotation)
+        return annotation in (int, float) or (type(None) in args and any(a in (int, float) for a in args))
+
+    seen = []
+    _models(RunSpec, "", seen)
+    unbounded = []
+    for prefix, model in seen:
+        for name, field in model.model_fields.items():
+            if not numeric(field.annotation):
+                continue
+            attrs = {a for m in field.metadata for a in ("ge", "gt", "le", "lt") if getattr(m, a, None) is not None}
+            if not ({"le", "lt"} & attrs and {"ge", "gt"} & attrs):
+                unbounded.append(f"{prefix}.{name}" if prefix else name)
+    assert unbounded == []
+
+
+def test_duplicate_keys_name_both_lines(tmp_path):
+    path, err = problem_lines(tmp_path, "seed: 1\nagent:\n  batch_size: 8\nenv: {}\nagent:\n  gamma: 0.5\n")
+    assert err.lines() == [f"{path}: agent: duplicate key 'agent' on lines 2 and 5; a key may appear once"]
+    path, err = problem_lines(tmp_path, "env: {width: 96, width: 128}\n")
+    assert err.lines() == [f"{path}: env.width: duplicate key 'width' on lines 1 and 1; a key may appear once"]
+
+
+@pytest.mark.parametrize("text, where, words", [
+    ("scene: {params: !!set {a, b}}\n", "scene.params", "explicit YAML tags (!!set)"),
+    ("seed: !!int 'zz'\n", "seed", "explicit YAML tags (!!int)"),
+    ("seed: !!python/object/apply:os.getpid []\n", "seed", "explicit YAML tags (!!python/object/apply:os.getpid)"),
+    ("scene: {params: {x: !!binary aGVsbG8=}}\n", "scene.params.x", "explicit YAML tags (!!binary)"),
+    ("scene: {params: {x: !custom 1}}\n", "scene.params.x", "explicit YAML tags (!custom)"),
+    ("curriculum: [{name: 2024-01-01, steps: 5}]\n", "curriculum[0].name", "reads as a YAML date/time"),
+    ("seed: " + "9" * 5000 + "\n", "seed", "a number of 5000 characters is not accepted"),
+    ("seed: 1\n---\nseed: 2\n", "", "a spec file holds one YAML document"),
+    ("base: &b {seed: 1}\n<<: *b\n", "", "merge keys (<<) are not supported"),
+    ("scene: {params: {[a]: 1}}\n", "scene.params", "a key must be a plain string"),
+])
+def test_only_plain_json_values_are_read(tmp_path, text, where, words):
+    path, err = problem_lines(tmp_path, text)
+    (problem,) = err.problems
+    assert (problem.path, problem.source) == (where, str(path)) and words in problem.message, err.lines()
+
+
+def test_non_json_yaml_never_builds_python_objects(tmp_path, monkeypatch):
+    import os
+
+    called = []
+    monkeypatch.setattr(os, "getpid", lambda: called.append(1) or 1)
+    problem_lines(tmp_path, "scene: {params: {x: !!python/object/apply:os.getpid []}}\n")
+    assert called == []
+
+
+@pytest.mark.parametrize("text, words", [
+    ("scene: {params: {x: " + "[" * 5000 + "]" * 5000 + "}}\n", "nested deeper than 32 levels"),
+    ("a:\n" + "".join("  " * i + "-\n" for i in range(1, 100)), "nested deeper than 32 levels"),
+    ("scene: {params: &a {x: *a}}\n", "self-referencing alias"),
+    ("scene: {params: &a [1, [2, *a]]}\n", "self-referencing alias"),
+    ("scene: {params: {x: *nowhere}}\n", "has no anchor"),
+    # anchors within the depth limit, an alias nesting them past it
+    ("a: &a " + "[" * 20 + "]" * 20 + "\nb: " + "[" * 20 + "*a" + "]" * 20 + "\n", "through alias *a"),
+])
+def test_deep_and_self_referencing_yaml_is_refused_fast(tmp_path, text, words):
+    import time
+
+    t0 = time.perf_counter()
+    _, err = problem_lines(tmp_path, text)
+    assert time.perf_counter() - t0 < 2.0
+    assert any(words in line for line in err.lines()), err.lines()
+
+
+def test_an_alias_bomb_is_refused_without_expanding_it(tmp_path):
+    import time
+
+    lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x]"]
+    lines += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 10)]
+    text = "\n".join(lines) + "\nscene: {params: {bomb: *a9}}\n"  # 9**10 values if expanded
+    t0 = time.perf_counter()
+    path, err = problem_lines(tmp_path, text)
+    assert time.perf_counter() - t0 < 2.0
+    (line,) = err.lines()
+    assert line.startswith(f"{path}: a4[1]: more than 20000 values (aliases counted at their expanded size)")
+
+
+def test_aliases_within_the_limits_still_work(tmp_path):
+    spec = load_spec(write(tmp_path, "scene: {params: &p {renderer: tiny}, plugin: test-boxes}\n"
+                                     "vlm: {params: {copy: *p}}\n"))
+    assert spec.vlm.params == {"copy": {"renderer": "tiny"}}
+
+
+def test_file_size_is_limited(tmp_path):
+    from semx.spec import MAX_SPEC_BYTES
+
+    path, err = problem_lines(tmp_path, "# " + "x" * MAX_SPEC_BYTES + "\n")
+    assert err.lines() == [f"{path}: larger than 1024 KiB; a spec is a few kB"]
+
+
+def test_unreadable_paths_are_one_problem_line(tmp_path, monkeypatch):
+    long = tmp_path / ("a" * 300 + ".yaml")
+    with pytest.raises(SpecError) as info:
+        load_spec(long)
+    (line,) = info.value.lines()
+    assert line.endswith(": cannot read: file name too long") and len(line) < 400
+
+    def denied(self, *a, **k):
+        raise PermissionError(13, "Permission denied", str(self))
+
+    path = write(tmp_path, "seed: 1\n")
+    monkeypatch.setattr(Path, "exists", denied)  # a folder without search permission
+    with pytest.raises(SpecError) as info:
+        load_spec(path)
+    assert info.value.lines() == [f"{path}: cannot read: Permission denied"]
+    monkeypatch.undo()
+    bad = write(tmp_path, b"\xff\xfe seed".decode("latin-1"), "latin.yaml")
+    bad.write_bytes(b"seed: \xff\n")
+    with pytest.raises(SpecError, match="not UTF-8"):
+        load_spec(bad)
+
+
+def test_overrides_use_the_same_loader():
+    from semx.spec import apply_overrides
+
+    with pytest.raises(SpecError) as info:
+        apply_overrides({}, ["seed=" + "9" * 5000, "agent.gamma=.nan", "x=!!python/name:os.system"], "<spec>")
+    assert [p.path for p in info.value.problems] == ["seed", "agent.gamma", "x"]
+    assert all(p.source == "--set" for p in info.value.problems)
+
+
+def test_problem_lines_are_bounded():
+    from semx.errors import MAX_PROBLEM_LINES, Problem
+
+    err = SpecError([Problem("f.yaml", f"x[{i}]", "bad") for i in range(200_000)])
+    lines = err.lines()
+    assert len(lines) == MAX_PROBLEM_LINES + 1 and lines[-1] == f"f.yaml: ... and {200_000 - MAX_PROBLEM_LINES} more problems"
+    huge = str(Problem("f" * 10**6, "k" * 10**6, "m" * 10**6))
+    assert len(huge) < 1600 and "more characters" in huge
