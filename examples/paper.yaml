@@ -24,6 +24,9 @@ reward:
     - name: geometric
     - name: objects
     - name: semantic
+      # the paper penalises consecutive queries and says nothing of repeated views; semx's
+      # default (`no_gain`) stops a deterministic VLM from paying the same view twice
+      params: {repeats: pay}
 detector:
   plugin: yolo-world
   params:

@@ -24,6 +24,7 @@ import numpy as np
 from gymnasium import spaces
 
 from semx.errors import PluginError, SemxError
+from semx.perception.egomap import EGOMAP_SIZE, EgoMap
 from semx.protocols import Action, CameraIntrinsics, Detection, Frame, PluginContext, StepContext, VlmResult
 from semx.seeding import derive
 from semx.spec import EnvSpec, RunSpec, apply_overrides, spec_from_mapping
@@ -134,7 +135,12 @@ class ExploreEnv(gym.Env):
         self.vlm_internal_errors = 0
 
         self.observe_last_action = e.observe_last_action
-        obs_size = self.state_size + (LAST_ACTION_SIZE if self.observe_last_action else 0)
+        self.egomap = None
+        if e.observe_map:
+            self.egomap = EgoMap(self.camera, e.step_size_m)
+        self._map_features: np.ndarray | None = None
+        obs_size = (self.state_size + (LAST_ACTION_SIZE if self.observe_last_action else 0)
+                    + (EGOMAP_SIZE if self.egomap is not None else 0))
         self.observation_space = spaces.Box(0.0, 1.0, (obs_size,), dtype=np.float32)
         if e.action_space == "continuous":
             self.action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
@@ -144,6 +150,7 @@ class ExploreEnv(gym.Env):
         self.max_steps = s.phase_max_steps(0)
         self._scene_ids = self.scene.resolve(s.phase_scenes(0))
         self.stack.set_weights(s.curriculum[0].weights)
+        self.stack.collision_penalty = s.phase_collision_penalty(0)
         # Build the detector and the VLM now if any phase will need them, so that a bad config
         # (a missing API key, an unreadable replay cache) fails here, not in step() hours later.
         planned = frozenset().union(*(self._requires_under(p.weights) for p in s.curriculum))
@@ -266,10 +273,11 @@ class ExploreEnv(gym.Env):
         return self._prompt
 
     def set_phase(self, weights: Mapping[str, float], scenes: str | Sequence[str] | None = None,
-                  max_steps: int | None = None) -> None:
-        """Switch curriculum phase: new layer weights, and optionally a scene set and episode length.
+                  max_steps: int | None = None, collision_penalty: float | None = None) -> None:
+        """Switch curriculum phase: new layer weights, and optionally a scene set, an episode length
+        and the collision penalty R_C.
 
-        Takes effect at the next reset (weights at once). ``None`` keeps the current value.
+        Takes effect at the next reset (weights and R_C at once). ``None`` keeps the current value.
         """
         try:
             self.stack.set_weights(weights)
@@ -278,6 +286,8 @@ class ExploreEnv(gym.Env):
         self._build_needed(self.stack.requires)
         if scenes is not None:
             self._scene_ids = self.scene.resolve(scenes)
+        if collision_penalty is not None:
+            self.stack.collision_penalty = float(collision_penalty)
         if max_steps is not None:
             if int(max_steps) < 1:
                 raise SemxError(f"max_steps: must be ≥ 1, not {max_steps}")
@@ -290,6 +300,7 @@ class ExploreEnv(gym.Env):
     # the gymnasium API --------------------------------------------------------------------
 
     _episode_seed = 0
+    _last_detections: list[Detection] | None = None
 
     def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None):
         if seed is None and not self._seeded:
@@ -317,6 +328,9 @@ class ExploreEnv(gym.Env):
         if self.vlm is not None:
             self.vlm.reset(derive(episode_seed, "vlm"))
         self.last_frame = frame
+        self._last_detections = None
+        if self.egomap is not None:
+            self._map_features = self.egomap.reset(frame)
         self.t = 0
         self._previous = None
         info = {"scene_id": scene_id, "pose": (frame.pose.x, frame.pose.y, frame.pose.yaw),
@@ -354,10 +368,16 @@ class ExploreEnv(gym.Env):
         run_for_layer = wants_dets and (self.detector_runs == "every_step" or a == Action.QUERY)
         run_for_query = a == Action.QUERY and self.query_target == "detector"
         if run_for_layer or run_for_query:
-            self._ensure_detector()
-            detections = list(self._detector_call("detect", frame))
+            if a == Action.QUERY and not run_for_query and self._last_detections is not None:
+                # the query shows the very frame of the step before: its detections stand (running a
+                # noisy detector again would pay the objects layer for asking, not for looking)
+                detections = list(self._last_detections)
+            else:
+                self._ensure_detector()
+                detections = list(self._detector_call("detect", frame))
             detector_called = run_for_query
             info["detections"] = detections
+        self._last_detections = detections
         vlm: VlmResult | None = None
         if a == Action.QUERY and self.needs_vlm:
             from semx.protocols import VlmRequest
@@ -391,21 +411,25 @@ class ExploreEnv(gym.Env):
         info["scene_id"] = frame.scene_id
         self.last_frame = frame
         self._previous = a
+        if self.egomap is not None:
+            self._map_features = self.egomap.update(frame, moved=a != Action.QUERY, collided=bool(frame.collided))
         terminated = bool(self.terminate_on_collision and frame.collided)
         truncated = bool(self.t >= self.max_steps and not terminated)
         return self._obs(frame), float(reward), terminated, truncated, info
 
     def _obs(self, frame: Frame) -> np.ndarray:
-        depth = depth_state(frame.depth, self.state_size, self.depth_max_m)
-        if not self.observe_last_action:
-            return depth
-        # a query or a blocked move leaves the depth unchanged: without this a memoryless
-        # deterministic policy that once chose such an action would repeat it forever
-        extra = np.zeros(LAST_ACTION_SIZE, dtype=np.float32)
-        if self._previous is not None:
-            extra[int(self._previous)] = 1.0
-            extra[4] = float(frame.collided)
-        return np.concatenate([depth, extra])
+        parts = [depth_state(frame.depth, self.state_size, self.depth_max_m)]
+        if self.observe_last_action:
+            # a query or a blocked move leaves the depth unchanged: without this a memoryless
+            # deterministic policy that once chose such an action would repeat it forever
+            extra = np.zeros(LAST_ACTION_SIZE, dtype=np.float32)
+            if self._previous is not None:
+                extra[int(self._previous)] = 1.0
+                extra[4] = float(frame.collided)
+            parts.append(extra)
+        if self.egomap is not None:
+            parts.append(self._map_features)
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
     def render(self):
         if self.last_frame is None:

@@ -413,9 +413,10 @@ def run_phases_present(run_dir: str | Path) -> list[int]:
 
 
 def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, episodes: int | None = 1,
-                  steps: int | None = None) -> Table:
-    """Evaluate every phase checkpoint of a run on its spec's ``eval`` scenes, write the outputs
-    into ``<run>/eval/``, and return the Table-1 layout's paper columns and a few more.
+                  steps: int | None = None, baselines: Sequence[str] = ("random", "frontier")) -> Table:
+    """Evaluate every phase checkpoint of a run and the ``baselines`` on its spec's ``eval``
+    scenes from the same start poses, write the outputs into ``<run>/eval/``, and return the
+    Table-1 layout's paper columns and a few more, so a user sees at once whether training helped.
 
     One episode per scene by default, so the summary that ends ``semx train`` costs about as
     much as the quickstart's training; ``episodes=None`` takes ``eval.episodes``, and
@@ -431,7 +432,8 @@ def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, ep
     if not phases:
         raise CheckpointError(f"{run_dir}: no phase checkpoints to evaluate (checkpoints/phase-<k>.pt)")
     t0 = time.perf_counter()
-    result = evaluate(spec, run_dir=run_dir, phases=phases, progress=progress, episodes=episodes, steps=steps)
+    result = evaluate(spec, run_dir=run_dir, phases=phases, baselines=baselines, progress=progress,
+                      episodes=episodes, steps=steps)
     out = write_outputs(run_dir / EVAL_DIR, result, merge=False)
     t1 = out["tables"][0]
     p = result.plan
@@ -440,4 +442,5 @@ def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, ep
     return t1.subset(SUMMARY_COLUMNS, title="Evaluation summary (Table 1 layout)")
 
 
-SUMMARY_COLUMNS = ("label", "max_pl", "tdo_total", "tcs_total", "mc", "coverage", "collisions", "vlm_queries")
+SUMMARY_COLUMNS = ("label", "max_pl", "tdo_total", "tcs_total", "mc", "coverage", "unique_instances", "collisions",
+                   "vlm_queries")

@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from semx.protocols import CameraIntrinsics, Pose
+from semx.protocols import CameraIntrinsics, Frame, Pose
 
 
 @dataclass
@@ -149,3 +150,110 @@ def free_and_hit_points(
         [rays.origin[0] + r * np.cos(b), rays.origin[1] + r * np.sin(b)], axis=1
     ) if len(b) else np.zeros((0, 2))
     return free, hits
+
+
+#: cell states of :class:`OccupancyMap`
+UNKNOWN, FREE, OCCUPIED = 0, 1, 2
+
+
+def dilate(mask: np.ndarray, eight: bool = True) -> np.ndarray:
+    """``mask`` grown by one cell (4- or 8-connected)."""
+    out = mask.copy()
+    out[1:, :] |= mask[:-1, :]
+    out[:-1, :] |= mask[1:, :]
+    out[:, 1:] |= mask[:, :-1]
+    out[:, :-1] |= mask[:, 1:]
+    if eight:
+        out[1:, 1:] |= mask[:-1, :-1]
+        out[:-1, :-1] |= mask[1:, 1:]
+        out[1:, :-1] |= mask[:-1, 1:]
+        out[:-1, 1:] |= mask[1:, :-1]
+    return out
+
+
+class OccupancyMap:
+    """A square occupancy grid in world coordinates, built from what the agent has seen.
+
+    ``params`` is anything with ``cell_m``, ``extent_m`` (side of the square, centred on
+    ``centre``) and ``max_range_m`` (depth used for mapping), e.g. the frontier baseline's params."""
+
+    def __init__(self, centre: tuple[float, float], params: Any):
+        self.p = params
+        n = int(math.ceil(params.extent_m / params.cell_m))
+        self.n = n
+        self.origin = (centre[0] - n * params.cell_m / 2, centre[1] - n * params.cell_m / 2)
+        self.state = np.zeros((n, n), dtype=np.uint8)  # UNKNOWN / FREE (passable) / OCCUPIED
+        self.seen = np.zeros((n, n), dtype=bool)  # floor actually seen (what coverage counts)
+        self.ignored = np.zeros((n, n), dtype=bool)  # frontier cells given up on
+
+    def cell(self, x: float, y: float) -> tuple[int, int]:
+        return (
+            int(math.floor((y - self.origin[1]) / self.p.cell_m)),
+            int(math.floor((x - self.origin[0]) / self.p.cell_m)),
+        )
+
+    def centre(self, rc: tuple[int, int]) -> tuple[float, float]:
+        return (
+            self.origin[0] + (rc[1] + 0.5) * self.p.cell_m,
+            self.origin[1] + (rc[0] + 0.5) * self.p.cell_m,
+        )
+
+    def _cells(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not len(pts):
+            return np.zeros(0, int), np.zeros(0, int)
+        rows = np.floor((pts[:, 1] - self.origin[1]) / self.p.cell_m).astype(int)
+        cols = np.floor((pts[:, 0] - self.origin[0]) / self.p.cell_m).astype(int)
+        ok = (rows >= 0) & (rows < self.n) & (cols >= 0) & (cols < self.n)
+        return rows[ok], cols[ok]
+
+    def integrate(self, frame: Frame, camera: CameraIntrinsics) -> None:
+        rays = column_rays(frame.depth, frame.pose, camera)
+        free, hits = free_and_hit_points(rays, self.p.max_range_m, step=self.p.cell_m * 0.5)
+        r, c = self._cells(seen_floor_points(rays, self.p.max_range_m, step=self.p.cell_m * 0.5))
+        self.seen[r, c] = True
+        r, c = self._cells(free)
+        # free space never erases an obstacle seen before: occupied cells are sticky
+        known_occ = self.state[r, c] == OCCUPIED
+        self.state[r[~known_occ], c[~known_occ]] = FREE
+        r, c = self._cells(hits)
+        self.state[r, c] = OCCUPIED
+        ar, ac = self.cell(frame.pose.x, frame.pose.y)
+        if 0 <= ar < self.n and 0 <= ac < self.n:
+            self.state[ar, ac] = FREE  # the agent stands there
+
+    def mark_blocked(self, x: float, y: float) -> None:
+        r, c = self.cell(x, y)
+        if 0 <= r < self.n and 0 <= c < self.n:
+            self.state[r, c] = OCCUPIED
+
+    def frontiers(self, min_cells: int) -> np.ndarray:
+        """Seen floor cells with an unseen 4-neighbour, in regions of at least ``min_cells`` cells.
+
+        "Unseen" includes the blind zone at the agent's feet that the rays pass over: floor
+        only counts as explored once it was in view, as the coverage metric counts it.
+        """
+        free = self.seen & (self.state == FREE)
+        unknown = ~self.seen & (self.state != OCCUPIED)
+        front = free & dilate(unknown, eight=False) & ~self.ignored
+        if min_cells <= 1 or not front.any():
+            return front
+        keep = np.zeros_like(front)
+        seen = np.zeros_like(front)
+        for r0, c0 in zip(*np.nonzero(front)):
+            if seen[r0, c0]:
+                continue
+            stack, comp = [(r0, c0)], []
+            seen[r0, c0] = True
+            while stack:
+                r, c = stack.pop()
+                comp.append((r, c))
+                for dr in (-1, 0, 1):
+                    for dc in (-1, 0, 1):
+                        rr, cc = r + dr, c + dc
+                        if 0 <= rr < self.n and 0 <= cc < self.n and front[rr, cc] and not seen[rr, cc]:
+                            seen[rr, cc] = True
+                            stack.append((rr, cc))
+            if len(comp) >= min_cells:
+                rs, cs = zip(*comp)
+                keep[list(rs), list(cs)] = True
+        return keep

@@ -74,6 +74,7 @@ class EpisodeRecord:
     wall_s: float = 0.0
     steps_per_s: float = 0.0
     phase: int | None = None  # 1-based phase index for agent rows, None for baselines
+    actions: list[int] = field(default_factory=lambda: [0, 0, 0, 0])  # steps per Action, in Action order
     trace: list[tuple[float, float, float]] = field(default_factory=list)
     detect_steps: list[tuple[int, int]] = field(default_factory=list)  # (trace index, count)
     query_steps: list[int] = field(default_factory=list)
@@ -178,6 +179,9 @@ class EpisodeMeter:
         if isinstance(pose, Pose):
             pose = (pose.x, pose.y, pose.yaw)
         r.trace.append((float(pose[0]), float(pose[1]), float(pose[2])))
+        taken = action if action is not None else info.get("action")
+        if taken is not None and 0 <= int(taken) < len(r.actions):
+            r.actions[int(taken)] += 1
         if info.get("collided", frame.collided):
             r.collisions += 1
         dets: list[Detection] | None = info.get("detections")

@@ -127,6 +127,13 @@ class EnvSpec(StrictModel):
         "to the depth state vector, so the state shows what the consecutive-query penalty and a "
         "blocked move depend on (the paper's state is the depth vector alone).",
     )
+    observe_map: bool = Field(
+        False,
+        description="Append 17 values from the agent's own map of the episode (built from its depth "
+        "frames and odometry, never ground truth): per 45° sector around the heading, unexplored "
+        "frontier and the nearest remembered obstacle, plus visits to the current cell "
+        "(docs/state.md; beyond the paper).",
+    )
     domain_randomization: DomainRandomizationSpec = Field(
         default_factory=DomainRandomizationSpec, description="Domain randomisation switches."
     )
@@ -228,6 +235,11 @@ class NoiseSpec(StrictModel):
     epsilon_final: float = Field(
         0.05, ge=0.0, le=1.0, description="Random-action probability after `decay_steps` (linear decay)."
     )
+    schedule: Literal["run", "phase"] = Field(
+        "run",
+        description="`run`: sigma and epsilon decay over the run's env steps; `phase`: the decay "
+        "restarts at every curriculum phase, so a later phase explores its new reward too.",
+    )
 
 
 class AgentSpec(StrictModel):
@@ -298,6 +310,10 @@ class PhaseSpec(StrictModel):
     )
     max_steps: int | None = Field(
         None, ge=1, le=1_000_000, description="Episode length in this phase; null uses `env.max_steps`."
+    )
+    collision_penalty: float | None = Field(
+        None, ge=-MAX_WEIGHT, le=0.0,
+        description="R_C in this phase; null uses `reward.collision_penalty`.",
     )
 
 
@@ -466,6 +482,10 @@ class RunSpec(StrictModel):
 
     def phase_max_steps(self, index: int) -> int:
         return self.curriculum[index].max_steps or self.env.max_steps
+
+    def phase_collision_penalty(self, index: int) -> float:
+        p = self.curriculum[index].collision_penalty
+        return self.reward.collision_penalty if p is None else p
 
     def total_steps(self) -> int:
         return sum(p.steps for p in self.curriculum)

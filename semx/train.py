@@ -177,13 +177,16 @@ class Collector:
         eps = self.epsilon(global_step)
         return eps > 0.0 and bool(self.rng.random() < eps)
 
-    def step(self, global_step: int) -> StepResult:
+    def step(self, global_step: int, schedule_step: int | None = None) -> StepResult:
+        """One env step. ``schedule_step`` is where the noise and epsilon schedules stand
+        (default ``global_step``; the step in the phase with ``agent.noise.schedule: phase``)."""
         if self.obs is None:
             self.begin_episode()
-        if global_step < self.learning_starts or self._explore_at_random(global_step):
+        at = global_step if schedule_step is None else schedule_step
+        if global_step < self.learning_starts or self._explore_at_random(at):
             action = self.random_action()
         else:
-            action = self.agent.act(self.obs, self.noise(global_step))
+            action = self.agent.act(self.obs, self.noise(at))
         next_obs, reward, terminated, truncated, info = self.env.step(action)
         terms = _terms_vector(info, self.term_names, float(reward))
         collided = bool(info.get("collided", False))
@@ -334,6 +337,11 @@ class Trainer:
         return min(n, -(-n // shortest) + len(self.spec.curriculum) + 16)
 
     @property
+    def schedule_step(self) -> int:
+        """Where the exploration schedules stand: the run's step, or the phase's (``noise.schedule``)."""
+        return self.phase_step if self.spec.agent.noise.schedule == "phase" else self.global_step
+
+    @property
     def phases(self) -> list[Any]:
         return list(self.spec.curriculum)
 
@@ -350,10 +358,11 @@ class Trainer:
         base = getattr(self.env, "unwrapped", self.env)
         if hasattr(base, "set_phase"):
             base.set_phase(dict(phase.weights), scenes=spec.phase_scenes(index),
-                               max_steps=spec.phase_max_steps(index))
+                           max_steps=spec.phase_max_steps(index),
+                           collision_penalty=spec.phase_collision_penalty(index))
         if fresh and index > 0 and self.layered:
             self.buffer.apply_phase_change(spec.agent.relabel, self.phase_weights(index),
-                                           spec.reward.collision_penalty)
+                                           spec.phase_collision_penalty(index))
         self.collector.phase = index
         self.collector.end_episode()
         for cb in self.callbacks:
@@ -370,12 +379,12 @@ class Trainer:
             budget = self.spec.curriculum[index].steps
             self._start_phase(index, fresh=self.phase_step == 0)
             while self.phase_step < budget:
-                result = self.collector.step(self.global_step)
+                result = self.collector.step(self.global_step, self.schedule_step)
                 self.global_step += 1
                 self.phase_step += 1
                 losses = self.learner.after_env_step(self.global_step)
                 event = StepEvent(self.global_step, index, self.phase_step, budget, result, losses,
-                                  self.collector.noise.sigma(self.global_step))
+                                  self.collector.noise.sigma(self.schedule_step))
                 keep_going = True
                 for cb in self.callbacks:
                     keep_going = (cb.on_step(self, event) is not False) and keep_going

@@ -235,3 +235,27 @@ def test_onehot_critic_learns_a_state_dependent_discrete_choice():
     test_obs = rng.uniform(0, 1, (200, 3)).astype(np.float32)
     chosen = np.array([agent.act(o).argmax() for o in test_obs])
     assert (chosen == best(test_obs)).mean() > 0.8  # measured 0.91; the continuous critic stays at 0.5
+
+
+def test_all_actions_gradient_follows_the_critic_on_the_bandit():
+    """The same bandit: the actor trained on the expected Q of all four actions picks the right
+    one for nearly every state, and its argmax agrees with the critic's."""
+    spaces4 = spaces.Box(0.0, 1.0, (3,), dtype=np.float32), spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+    agent = tiny_agent(*spaces4, critic_action="onehot", actor_gradient="all_actions", gamma=0.0)
+    best = lambda o: np.where(o[:, 0] > 0.5, 2, 0)  # noqa: E731
+    rng = np.random.default_rng(0)
+    for _ in range(1500):
+        agent.update(_bandit_batch(64, rng, best))
+    test_obs = rng.uniform(0, 1, (200, 3)).astype(np.float32)
+    chosen = np.array([agent.act(o).argmax() for o in test_obs])
+    with torch.no_grad():
+        x = torch.as_tensor(test_obs)
+        q = torch.stack([agent.critic(x, torch.eye(4)[k].expand(200, -1)) for k in range(4)], -1)
+    assert (chosen == best(test_obs)).mean() > 0.9
+    assert (chosen == q.argmax(-1).numpy()).mean() > 0.9
+
+
+def test_all_actions_needs_the_onehot_critic():
+    spaces4 = spaces.Box(0.0, 1.0, (3,), dtype=np.float32), spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+    with pytest.raises(ValueError, match="needs critic_action 'onehot'"):
+        tiny_agent(*spaces4, actor_gradient="all_actions")

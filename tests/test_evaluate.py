@@ -182,12 +182,14 @@ def test_baselines_need_no_run(tmp_path: Path, tiny_quickstart):
     assert res.exit_code == 2 and "needs a RUN" in res.output
 
 
-def test_quick_summary_evaluates_every_phase(run_dir: Path):
+def test_quick_summary_evaluates_every_phase_beside_the_baselines(run_dir: Path):
     from semx.evaluate import quick_summary
 
     table = quick_summary(run_dir)
-    assert [r["label"] for r in table.rows] == ["Phase 1 (geometric)", "Phase 2 (object-aware)", "Phase 3 (semantic)"]
+    assert [r["label"] for r in table.rows] == ["Phase 1 (geometric)", "Phase 2 (object-aware)", "Phase 3 (semantic)",
+                                                "random", "frontier"]
     assert table.keys()[:4] == ["label", "max_pl", "tdo_total", "tcs_total"]
+    assert "unique_instances" in table.keys()
 
 
 def test_progress_display_and_figure_scene_checks(run_dir: Path, tmp_path: Path):

@@ -220,7 +220,7 @@ def q(score=None, ok=True, prev=None):
 
 
 def test_consecutive_query_penalty_and_failures():
-    layer = SemanticLayer(SemanticLayer.Params(consecutive_penalty=0.5), PluginContext())
+    layer = SemanticLayer(SemanticLayer.Params(consecutive_penalty=0.5, repeats="pay"), PluginContext())
     assert layer.score(q(0.8, prev=Action.ROTATE_LEFT)).value == 1.0
     assert layer.score(q(0.8, prev=Action.QUERY)).value == pytest.approx(0.5)  # +1 - 0.5
     assert layer.score(q(-0.9, prev=Action.QUERY)).value == pytest.approx(-1.5)
@@ -234,7 +234,7 @@ def test_consecutive_query_penalty_and_failures():
 
 
 def test_consecutive_uses_own_memory_without_previous_action():
-    layer = SemanticLayer(SemanticLayer.Params(consecutive_penalty=0.25, query_cost=0.1), PluginContext())
+    layer = SemanticLayer(SemanticLayer.Params(consecutive_penalty=0.25, query_cost=0.1, repeats="pay"), PluginContext())
     assert layer.score(q(0.5)).value == pytest.approx(0.9)  # first step: no previous query
     assert layer.score(q(0.5)).value == pytest.approx(1 - 0.25 - 0.1)
     layer.score(step(action=Action.ROTATE_RIGHT))

@@ -44,8 +44,11 @@ def test_open_view_with_new_objects_beats_a_wall(room):
     assert "chair" in open_.reason and "table" in open_.reason
 
 
+UNCALIBRATED = dict(raw_low=0.0, center=0.5, raw_high=1.0)  # SC = 2·raw − 1
+
+
 def test_memory_lowers_a_repeated_view_and_reset_clears_it(room):
-    oracle = SceneOracleBackend(SceneOracleBackend.Params(), PluginContext())
+    oracle = SceneOracleBackend(SceneOracleBackend.Params(**UNCALIBRATED, unexplored_cells_cap=1), PluginContext())
     frame = room.render(Pose(0, 0, math.pi), CAM)
     first, second = ask(oracle, frame).score, ask(oracle, frame).score
     assert second < first  # no new classes, nothing unexplored
@@ -53,7 +56,7 @@ def test_memory_lowers_a_repeated_view_and_reset_clears_it(room):
     assert first - second == pytest.approx(2 * (0.4 + 0.3) / 1.0)
     oracle.reset(0)
     assert ask(oracle, frame).score == first
-    other = SceneOracleBackend(SceneOracleBackend.Params(), PluginContext(seed=99))
+    other = SceneOracleBackend(SceneOracleBackend.Params(**UNCALIBRATED, unexplored_cells_cap=1), PluginContext(seed=99))
     assert ask(other, frame).score == first  # deterministic, seed-free
 
 

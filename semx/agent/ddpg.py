@@ -21,6 +21,8 @@ from semx.agent.buffer import Batch
 
 #: what the critic sees of an action (see :meth:`DDPG._critic_input`)
 CRITIC_ACTIONS = ("continuous", "onehot")
+#: how the actor's loss reaches it under ``critic_action: onehot`` (see :meth:`DDPG._actor_q`)
+ACTOR_GRADIENTS = ("straight_through", "all_actions")
 #: softmax temperature of the straight-through gradient for ``critic_action: onehot``; the actor's
 #: outputs lie in [-1, 1], so 0.5 keeps the softmax far from flat and far from saturated
 ONEHOT_TEMPERATURE = 0.5
@@ -106,6 +108,7 @@ class DDPG:
         tau: float = 0.005,
         action_l2: float = 0.0,
         critic_action: str = "continuous",
+        actor_gradient: str = "straight_through",
         device: str | torch.device = "cpu",
     ):
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
@@ -116,6 +119,11 @@ class DDPG:
         if critic_action not in CRITIC_ACTIONS:
             raise ValueError(f"critic_action must be one of {', '.join(CRITIC_ACTIONS)}, not {critic_action!r}")
         self.critic_action = critic_action
+        if actor_gradient not in ACTOR_GRADIENTS:
+            raise ValueError(f"actor_gradient must be one of {', '.join(ACTOR_GRADIENTS)}, not {actor_gradient!r}")
+        if actor_gradient == "all_actions" and critic_action != "onehot":
+            raise ValueError("actor_gradient 'all_actions' needs critic_action 'onehot'")
+        self.actor_gradient = actor_gradient
         self.device = torch.device(device)
         self.actor = Actor(obs_dim, act_dim, actor_hidden, self.low, self.high).to(self.device)
         self.critic = Critic(obs_dim, act_dim, critic_hidden).to(self.device)
@@ -149,6 +157,7 @@ class DDPG:
             tau=agent.tau,
             action_l2=getattr(agent, "action_l2", 0.0),
             critic_action=getattr(agent, "critic_action", "continuous"),
+            actor_gradient=getattr(agent, "actor_gradient", "straight_through"),
             device=dev,
         )
 
@@ -188,7 +197,7 @@ class DDPG:
         self.critic_opt.step()
 
         action, pre = self.actor.forward_with_preactivation(batch.obs)
-        actor_loss = -self.critic(batch.obs, self._critic_input(action, straight_through=True)).mean()
+        actor_loss = -self._actor_q(batch.obs, action).mean()
         if self.action_l2 > 0.0:
             actor_loss = actor_loss + self.action_l2 * pre.pow(2).mean()
         self.actor_opt.zero_grad()
@@ -204,6 +213,23 @@ class DDPG:
             "q_mean": float(q.mean().item()),
             "preact_abs": float(pre.detach().abs().mean().item()),
         }
+
+    def _actor_q(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """What the actor maximises.
+
+        ``continuous``: ``Q(s, μ(s))``. ``onehot`` with ``actor_gradient: straight_through``: the
+        Q of the argmax, its gradient through a softmax of ``μ(s)``. ``all_actions``: the expected
+        Q under that softmax, ``Σ_k softmax(μ(s)/T)_k · Q(s, e_k)``, with the four Q values of the
+        critic held fixed; its gradient moves probability, and so the argmax, towards the action
+        the critic rates best, where a straight-through gradient only sees the critic's slope at
+        the one action taken.
+        """
+        if self.actor_gradient == "all_actions":
+            with torch.no_grad():
+                eye = torch.eye(self.act_dim, device=obs.device, dtype=obs.dtype)
+                q_all = torch.stack([self.critic(obs, eye[k].expand(len(obs), -1)) for k in range(self.act_dim)], -1)
+            return (torch.softmax(action / ONEHOT_TEMPERATURE, dim=-1) * q_all).sum(-1)
+        return self.critic(obs, self._critic_input(action, straight_through=True))
 
     def _critic_input(self, action: torch.Tensor, straight_through: bool = False) -> torch.Tensor:
         """What the critic sees of an action vector.

@@ -14,13 +14,18 @@ and ``r_sem = level(SC) - consecutive_penalty·[previous action was a query] - q
   pays the consecutive penalty and the query cost, since the agent chose the action.
 * A query without a VLM result (the query target is the detector or nothing) is scored like a
   failed query but not counted as a failure.
+* A repeated view cannot earn (``repeats: no_gain``, beyond the paper): a query whose view (the
+  agent's floor cell of ``view_cell_m`` and heading bin of ``view_deg``) was already queried this
+  episode scores ``min(level, 0)``. A deterministic VLM (temperature 0, or a cache) would
+  otherwise pay the same +1 for the same good view every time the agent comes back to ask.
 * "Consecutive" uses ``step.previous_action`` when the host gives it, otherwise the layer's own
   memory of the last step it scored (cleared by ``reset``).
 """
 
 from __future__ import annotations
 
-from typing import ClassVar
+import math
+from typing import ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -51,6 +56,13 @@ class SemanticLayer:
         query_cost: float = Field(
             0.0, ge=0.0, le=100.0, description="Subtracted on every query (0: only the paper's terms)."
         )
+        repeats: Literal["no_gain", "pay"] = Field(
+            "no_gain",
+            description="A query of a view already queried this episode: `no_gain` scores min(level, 0) "
+            "(cannot be farmed); `pay` scores it like any other (the paper is silent).",
+        )
+        view_cell_m: float = Field(0.5, gt=0.0, le=10.0, description="Floor cell that identifies a view, metres.")
+        view_deg: float = Field(30.0, gt=0.0, le=360.0, description="Heading bin that identifies a view, degrees.")
 
         @model_validator(mode="after")
         def _order(self) -> "SemanticLayer.Params":
@@ -69,6 +81,14 @@ class SemanticLayer:
         self._queries = 0
         self._failed = 0
         self._consecutive = 0
+        self._views: set[tuple[int, int, int]] = set()
+
+    def _view(self, step: StepContext) -> tuple[int, int, int]:
+        pose = step.frame.pose
+        p = self.params
+        yaw_bins = max(1, int(round(360.0 / p.view_deg)))
+        yaw = int(round(math.degrees(pose.yaw) / p.view_deg)) % yaw_bins
+        return (int(math.floor(pose.x / p.view_cell_m)), int(math.floor(pose.y / p.view_cell_m)), yaw)
 
     def score(self, step: StepContext) -> LayerOutput:
         prev = step.previous_action if step.previous_action is not None else self._last
@@ -81,8 +101,14 @@ class SemanticLayer:
         value = -self.params.query_cost - (self.params.consecutive_penalty if consecutive else 0.0)
         metrics = {"query": 1.0, "consecutive": float(consecutive), "failed": 0.0}
         vlm = step.vlm
+        view = self._view(step)
+        repeat = view in self._views
+        self._views.add(view)
+        metrics["repeat"] = float(repeat)
         if vlm is not None and vlm.ok and vlm.score is not None:
             level = discretise(float(vlm.score), self.params.low, self.params.high)
+            if repeat and self.params.repeats == "no_gain":
+                level = min(level, 0.0)
             value += level
             metrics.update(score=float(vlm.score), level=level)
         elif vlm is not None:

@@ -1,0 +1,329 @@
+"""Does training work? Train a spec for several seeds, evaluate every phase beside the baselines.
+
+For each seed the spec is trained into ``<out>/seed-<s>`` with ``semx train`` (seeds run
+side by side, ``--jobs``; a seed whose run folder exists is resumed, or skipped when all its
+phases are trained). Every phase checkpoint of every seed, and the ``random`` and ``frontier``
+baselines, are then evaluated on the same scenes from the same start poses
+(``derive(eval_seed, "eval", scene, episode)``). One table follows: for each policy the mean over
+seeds of the per-episode means, with a 95 % Student-t interval over seeds (baselines do not
+depend on the training seed; their interval is over episodes). Then one PASS/FAIL line per
+target, the summary last.
+
+    python benchmarks/learning.py                                    # the quickstart, 3 seeds, test
+    python benchmarks/learning.py examples/explore-cpu.yaml --targets explore-cpu
+    python benchmarks/learning.py --scenes val --set agent.critic_action=onehot --out /tmp/b1
+
+Choose settings with ``--scenes val``; report with ``--scenes test``. ``--json`` writes the
+table and the target results to a file. Evaluations are cached per seed in
+``<out>/seed-<s>/bench-eval-<protocol>.jsonl``, so a re-run only evaluates what changed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+ACTION_NAMES = ("left", "fwd", "right", "query")
+BASELINE_NAMES = ("random", "frontier")
+
+
+def _phase_checkpoints(run_dir: Path) -> list[int]:
+    from semx import checkpoint as ckpt
+
+    return sorted(ckpt.phase_checkpoints(run_dir / "checkpoints"))
+
+
+def _train_command(args: argparse.Namespace, seed: int, run_dir: Path) -> list[str] | None:
+    """The ``semx train`` command that brings ``run_dir`` to the end of its curriculum, or None."""
+    from semx.spec import load_spec
+
+    exe = [sys.executable, "-m", "semx.cli"]
+    if run_dir.is_dir() and (run_dir / "spec.yaml").is_file():
+        n = len(load_spec(run_dir / "spec.yaml").curriculum)
+        if len(_phase_checkpoints(run_dir)) >= n:
+            return None
+        return exe + ["train", "--resume", str(run_dir), "--quiet"]
+    sets = [f"seed={seed}", *args.set]
+    cmd = exe + ["train", str(args.spec), "--name", run_dir.name, "--output-dir", str(run_dir.parent), "--quiet"]
+    for s in sets:
+        cmd += ["--set", s]
+    return cmd
+
+
+def train_all(args: argparse.Namespace, out: Path, seeds: list[int]) -> None:
+    """Train (or resume) every seed, ``args.jobs`` at a time, each on one torch thread."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    pending = []
+    for s in seeds:
+        cmd = _train_command(args, s, out / f"seed-{s}")
+        if cmd is None:
+            print(f"seed {s}: all phases trained, skipping", flush=True)
+        else:
+            pending.append((s, cmd))
+    running: list[tuple[int, subprocess.Popen, float, Any]] = []
+    failed = []
+    while pending or running:
+        while pending and len(running) < args.jobs:
+            s, cmd = pending.pop(0)
+            log = open(out / f"train-seed-{s}.log", "a", encoding="utf-8")
+            print(f"seed {s}: {' '.join(cmd[2:])}", flush=True)
+            running.append((s, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env),
+                            time.perf_counter(), log))
+        time.sleep(1.0)
+        for item in list(running):
+            s, proc, t0, log = item
+            if proc.poll() is not None:
+                running.remove(item)
+                log.close()
+                took = time.perf_counter() - t0
+                if proc.returncode != 0:
+                    failed.append(s)
+                    print(f"seed {s}: training failed (exit {proc.returncode}); see {out}/train-seed-{s}.log",
+                          flush=True)
+                else:
+                    print(f"seed {s}: trained in {took:.0f} s", flush=True)
+    if failed:
+        raise SystemExit(f"training failed for seeds {failed}")
+
+
+def _protocol_key(args: argparse.Namespace) -> str:
+    text = json.dumps({"scenes": args.scenes, "episodes": args.episodes, "steps": args.steps,
+                       "seed": args.eval_seed}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:10]
+
+
+def _evaluate_job(job: dict[str, Any]) -> list[dict[str, Any]]:
+    """One evaluation (a run's phases, or the baselines) in a worker process; cached as JSONL."""
+    import torch
+
+    torch.set_num_threads(1)
+    from semx.evaluate import evaluate
+    from semx.spec import load_spec
+
+    cache = Path(job["cache"])
+    if cache.is_file():
+        return [json.loads(line) for line in cache.read_text(encoding="utf-8").splitlines() if line.strip()]
+    spec = load_spec(job["spec"])
+    run_dir = job.get("run_dir")
+    phases = _phase_checkpoints(Path(run_dir)) if run_dir else []
+    result = evaluate(spec, run_dir=run_dir, phases=phases, baselines=job.get("baselines", ()),
+                      scenes=job["scenes"], episodes=job["episodes"], steps=job["steps"], seed=job["seed"])
+    rows = [r.to_json(with_trace=False) for r in result.records]
+    tmp = cache.with_suffix(".tmp")
+    tmp.write_text("".join(json.dumps(r) + "\n" for r in rows), encoding="utf-8")
+    tmp.replace(cache)
+    return rows
+
+
+def evaluate_all(args: argparse.Namespace, out: Path, seeds: list[int]) -> dict[str, dict[int, list[dict]]]:
+    """``{policy label: {seed: [episode records]}}``; baselines under seed -1."""
+    key = _protocol_key(args)
+    common = {"scenes": args.scenes, "episodes": args.episodes, "steps": args.steps, "seed": args.eval_seed}
+    jobs = []
+    for s in seeds:
+        run_dir = out / f"seed-{s}"
+        jobs.append({**common, "spec": str(run_dir / "spec.yaml"), "run_dir": str(run_dir),
+                     "cache": str(run_dir / f"bench-eval-{key}.jsonl"), "owner": s})
+    if not args.no_baselines:
+        jobs.append({**common, "spec": str(out / f"seed-{seeds[0]}" / "spec.yaml"), "baselines": list(BASELINE_NAMES),
+                     "cache": str(out / f"bench-baselines-{key}.jsonl"), "owner": -1})
+    t0 = time.perf_counter()
+    print(f"evaluating {len(jobs)} jobs ({args.jobs} at a time) on {args.scenes}: "
+          f"{args.episodes} episode(s) × {args.steps} steps per scene", flush=True)
+    by_label: dict[str, dict[int, list[dict]]] = {}
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        for job, rows in zip(jobs, pool.map(_evaluate_job, jobs)):
+            for r in rows:
+                label = r["label"] if job["owner"] == -1 else f"Phase {r['phase']}"
+                by_label.setdefault(label, {}).setdefault(job["owner"], []).append(r)
+    print(f"evaluated in {time.perf_counter() - t0:.0f} s", flush=True)
+    return by_label
+
+
+# --------------------------------------------------------------------------------------------
+# Aggregation and targets
+# --------------------------------------------------------------------------------------------
+
+MEASURES = {
+    "max_pl": "Max PL (m)",
+    "coverage": "coverage",
+    "unique_instances": "instances/ep",
+    "unique_classes": "classes/ep",
+    "tdo": "TDO",
+    "tcs": "TCS",
+    "collisions": "collisions/ep",
+    "vlm_query_rate": "query rate",
+}
+
+
+def _per_episode(rows: list[dict], key: str) -> list[float]:
+    if key == "max_pl":  # Max PL per scene (the paper's), then one value per scene
+        best: dict[str, float] = {}
+        for r in rows:
+            best[r["scene_id"]] = max(best.get(r["scene_id"], 0.0), r["path_length_m"])
+        return list(best.values())
+    if key in ("tdo", "tcs"):  # Table 1's totals: sum over scenes of the per-scene episode mean
+        per: dict[str, list[float]] = {}
+        for r in rows:
+            per.setdefault(r["scene_id"], []).append(r[key])
+        return [sum(sum(v) / len(v) for v in per.values())]
+    return [float(r[key]) for r in rows]
+
+
+def _actions(rows: list[dict]) -> list[float]:
+    tot = [0, 0, 0, 0]
+    for r in rows:
+        for i, n in enumerate(r.get("actions", [0, 0, 0, 0])):
+            tot[i] += n
+    s = sum(tot) or 1
+    return [t / s for t in tot]
+
+
+def summarise(by_label: dict[str, dict[int, list[dict]]]) -> dict[str, dict[str, Any]]:
+    """Mean and 95 % interval of each measure: over seeds for phases, over episodes for baselines."""
+    from semx.metrics import estimate
+
+    out: dict[str, dict[str, Any]] = {}
+    for label, per_seed in by_label.items():
+        row: dict[str, Any] = {"seeds": sorted(per_seed)}
+        for key in MEASURES:
+            if list(per_seed) == [-1]:  # a baseline: one evaluation, interval over scenes/episodes
+                vals = _per_episode(per_seed[-1], key)
+                e = estimate(vals) if key not in ("tdo", "tcs") else estimate(vals)
+            else:
+                e = estimate(sum(v) / len(v) for v in (_per_episode(rows, key) for rows in per_seed.values()))
+            row[key] = {"mean": e.mean, "ci95": e.ci95, "n": e.n}
+        acts = [_actions(rows) for rows in per_seed.values()]
+        row["actions"] = [sum(a[i] for a in acts) / len(acts) for i in range(4)]
+        out[label] = row
+    return out
+
+
+def _fmt(v: dict[str, float], pct: bool = False, digits: int = 2) -> str:
+    m, c = v["mean"], v["ci95"]
+    if m is None or (isinstance(m, float) and math.isnan(m)):
+        return "–"
+    if pct:
+        m, c, digits = 100 * m, 100 * c, 1
+    big = abs(m) >= 1000
+    d = 0 if big else digits
+    if c is None or math.isnan(c):
+        return f"{m:,.{d}f}" + (" %" if pct else "")
+    return f"{m:,.{d}f} ± {c:,.{d}f}" + (" %" if pct else "")
+
+
+def print_table(summary: dict[str, dict[str, Any]]) -> None:
+    labels = sorted((k for k in summary if k.startswith("Phase")), key=lambda k: int(k.split()[1]))
+    labels += [k for k in BASELINE_NAMES if k in summary]
+    head = ["policy", *MEASURES.values(), "actions L/F/R/Q %"]
+    rows = []
+    for label in labels:
+        r = summary[label]
+        cells = [label]
+        for key in MEASURES:
+            cells.append(_fmt(r[key], pct=key in ("coverage", "vlm_query_rate")))
+        cells.append("/".join(f"{100 * a:.0f}" for a in r["actions"]))
+        rows.append(cells)
+    widths = [max(len(str(x)) for x in col) for col in zip(head, *rows)]
+    print("| " + " | ".join(h.ljust(w) for h, w in zip(head, widths)) + " |")
+    print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
+    for cells in rows:
+        print("| " + " | ".join(str(c).ljust(w) for c, w in zip(cells, widths)) + " |")
+
+
+def targets(summary: dict[str, dict[str, Any]], which: str) -> list[tuple[str, bool, str]]:
+    """``(name, passed, measured)`` for the issue's targets (means compared)."""
+    def m(label: str, key: str) -> float:
+        return float(summary[label][key]["mean"])
+
+    phases = sorted((k for k in summary if k.startswith("Phase")), key=lambda k: int(k.split()[1]))
+    last = phases[-1]
+    out: list[tuple[str, bool, str]] = []
+    if which == "quickstart" and "random" in summary:
+        p1 = phases[0]
+        cov, rcov = m(p1, "coverage"), m("random", "coverage")
+        out.append(("Phase 1 coverage ≥ random + 10 points", cov >= rcov + 0.10,
+                    f"{100 * cov:.1f} % vs {100 * rcov:.1f} % + 10"))
+        pl, rpl = m(p1, "max_pl"), m("random", "max_pl")
+        out.append(("Phase 1 Max PL ≥ random's", pl >= rpl, f"{pl:.2f} m vs {rpl:.2f} m"))
+        rc = m("random", "collisions")
+        for p in phases:
+            c = m(p, "collisions")
+            out.append((f"{p} collisions/ep ≤ random's", c <= rc, f"{c:.1f} vs {rc:.1f}"))
+        ui, ri, p1i = m(last, "unique_instances"), m("random", "unique_instances"), m(p1, "unique_instances")
+        out.append((f"{last} unique instances ≥ 1.15 × random's", ui >= 1.15 * ri,
+                    f"{ui:.2f} vs 1.15 × {ri:.2f} = {1.15 * ri:.2f}"))
+        out.append((f"{last} unique instances ≥ Phase 1's", ui >= p1i, f"{ui:.2f} vs {p1i:.2f}"))
+        q = m(last, "vlm_query_rate")
+        out.append((f"{last} queries on 2–30 % of steps", 0.02 <= q <= 0.30, f"{100 * q:.1f} %"))
+    if which == "explore-cpu" and "frontier" in summary:
+        cov, fcov = m(last, "coverage"), m("frontier", "coverage")
+        out.append((f"{last} coverage within 5 points of frontier", cov >= fcov - 0.05,
+                    f"{100 * cov:.1f} % vs {100 * fcov:.1f} % − 5"))
+        ui, fi = m(last, "unique_instances"), m("frontier", "unique_instances")
+        out.append((f"{last} unique instances ≥ frontier's", ui >= fi, f"{ui:.2f} vs {fi:.2f}"))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("spec", nargs="?", default="examples/quickstart.yaml", help="run spec to train")
+    ap.add_argument("--seeds", type=int, default=3, help="number of seeds (0, 1, ...)")
+    ap.add_argument("--first-seed", type=int, default=0, help="first seed")
+    ap.add_argument("--scenes", default="test", help="evaluation scenes (choose settings on val)")
+    ap.add_argument("--episodes", type=int, default=1, help="episodes per scene")
+    ap.add_argument("--steps", type=int, default=100, help="steps per evaluation episode")
+    ap.add_argument("--eval-seed", type=int, default=1000, help="seed of the evaluation start poses")
+    ap.add_argument("--jobs", type=int, default=2, help="trainings / evaluations run side by side")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="spec override (repeatable)")
+    ap.add_argument("--out", default=None, help="folder for the runs (default: runs/bench-learning-<spec>)")
+    ap.add_argument("--targets", choices=("auto", "quickstart", "explore-cpu", "none"), default="auto",
+                    help="which targets to check (auto: by the spec's file name)")
+    ap.add_argument("--no-baselines", action="store_true", help="skip the random and frontier rows")
+    ap.add_argument("--json", default=None, help="also write the summary and targets to this JSON file")
+    args = ap.parse_args()
+    args.spec = Path(args.spec)
+    if not args.spec.is_file():
+        raise SystemExit(f"{args.spec}: no such spec file")
+    out = Path(args.out or f"runs/bench-learning-{args.spec.stem}")
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    which = args.targets
+    if which == "auto":
+        which = "explore-cpu" if "explore" in args.spec.stem else "quickstart"
+
+    t0 = time.perf_counter()
+    print(f"learning benchmark: {args.spec} × seeds {seeds} {' '.join('--set ' + s for s in args.set)}; "
+          f"{platform.machine()}, {os.cpu_count()} cores; runs in {out}", flush=True)
+    train_all(args, out, seeds)
+    by_label = evaluate_all(args, out, seeds)
+    summary = summarise(by_label)
+    print()
+    print(f"{args.scenes} scenes, {args.episodes} episode(s) × {args.steps} steps, eval seed {args.eval_seed}; "
+          f"phases: mean ± 95 % interval over {len(seeds)} seeds; baselines: ± over scenes")
+    print_table(summary)
+    results = targets(summary, which)
+    print()
+    for name, ok, measured in results:
+        print(f"{'PASS' if ok else 'FAIL'}  {name}: {measured}")
+    passed = sum(ok for _, ok, _ in results)
+    print(f"summary: {passed}/{len(results)} targets passed ({which}), {time.perf_counter() - t0:.0f} s in all")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
+                                               "summary": summary,
+                                               "targets": [{"name": n, "pass": ok, "measured": m}
+                                                           for n, ok, m in results]}, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
