@@ -104,10 +104,10 @@ def test_spec_defaults_round_trips():
     assert spec_from_mapping(yaml.safe_load(result.stdout)) == RunSpec()
 
 
-def test_ablate_says_not_available_yet(tmp_path):
+def test_ablate_missing_grid_exits_2(tmp_path):
     result = invoke("ablate", str(tmp_path / "grid.yaml"))
-    assert result.exit_code == 1
-    assert "not available yet" in result.stderr
+    assert result.exit_code == 2
+    assert result.stderr.strip() == f"{tmp_path / 'grid.yaml'}: no such file"
 
 
 def test_console_script_runs_as_a_module():

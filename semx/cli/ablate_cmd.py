@@ -1,18 +1,132 @@
-"""``semx ablate``."""
+"""``semx ablate``: run an ablation grid (the paper's Table 3) on local processes or Ray."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any, List, Optional
 
 import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from semx.cli._common import app, handles_errors, not_available
+from semx.cli._common import app, console, err_console, handles_errors
+
+
+class GridProgressDisplay:
+    """One bar over the grid's trials: done, running, failed and queued, with an ETA."""
+
+    def __init__(self) -> None:
+        self.progress = Progress(
+            TextColumn("[bold]trials"), BarColumn(), MofNCompleteColumn(),
+            TextColumn("{task.fields[counts]}"), TimeElapsedColumn(), TextColumn("ETA {task.fields[eta]}"),
+            console=console, transient=False,
+        )
+        self.task: Any = None
+
+    def __call__(self, p: Any) -> None:
+        counts = f"done {p.done} · running {p.running} · failed {p.failed} · queued {p.queued}"
+        if p.cached:
+            counts += f" ({p.cached} from earlier runs)"
+        eta = "–" if p.eta_s is None else _clock(p.eta_s)
+        if self.task is None:
+            self.progress.start()
+            self.task = self.progress.add_task("grid", total=p.total, completed=0, counts="", eta="")
+        self.progress.update(self.task, completed=p.done + p.failed, counts=counts, eta=eta)
+        if " failed: " in p.event:
+            self.progress.console.print(f"[red]{p.event}[/red]", soft_wrap=True, highlight=False)
+
+    def stop(self) -> None:
+        if self.task is not None:
+            self.progress.stop()
+
+
+def _clock(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+def _print_plan(result: Any) -> None:
+    from rich.table import Table as RichTable
+
+    console.print(f"{result.grid.source}: {len(result.cells)} cells, {result.trials} trials; "
+                  f"output: {result.output}", soft_wrap=True, highlight=False)
+    t = RichTable()
+    for col in ("ID", "Input Shape", "Reward Type", "Cell", "Seeds", "Status", "Info"):
+        t.add_column(col, overflow="fold", no_wrap=col == "ID")
+    for cell in result.cells:
+        states = [result.statuses[tr.key] for tr in cell.trials]
+        summary = ", ".join(f"{states.count(s)} {s}" for s in ("completed", "failed", "partial", "new")
+                            if states.count(s))
+        t.add_row(str(cell.id), str(cell.input_shape), cell.reward_type, cell.label,
+                  ",".join(str(tr.seed) for tr in cell.trials), summary, cell.info)
+    console.print(t)
 
 
 @app.command("ablate")
 @handles_errors
 def ablate(
-    grid: Path = typer.Argument(..., help="Ablation grid (YAML): a base spec and the axes to vary."),
+    grid: Path = typer.Argument(..., help="Ablation grid (YAML): a base spec, axes to vary, seeds, eval scenes."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="List the cells, their trials and what is already done; train nothing."),
+    executor: str = typer.Option("local", "--executor", "-e", metavar="local|ray",
+                                 help="Where trials run: `local` worker processes, or `ray` tasks."),
+    workers: Optional[int] = typer.Option(
+        None, "--workers", "-w", min=1,
+        help="Trials at a time. local: worker processes (default: CPU cores ÷ --threads); "
+        "ray: trials in flight (default: as many as the cluster's CPUs allow).",
+    ),
+    threads: int = typer.Option(
+        1, "--threads", min=1,
+        help="Torch/OpenCV threads per trial, and CPUs Ray reserves per trial (the spec's "
+        "agent.torch_threads wins where set). 1 suits the small DDPG nets and one env per trial.",
+    ),
+    gpus_per_trial: float = typer.Option(0.0, "--gpus-per-trial", min=0.0,
+                                         help="GPUs Ray reserves per trial (ray only; pair with agent.device: cuda)."),
+    address: Optional[str] = typer.Option(
+        None, "--address",
+        help="ray: join this cluster (`auto`: the one running on this machine; `ray://HOST:10001`: "
+        "Ray Client) instead of starting a local one for the run.",
+    ),
+    max_failures: int = typer.Option(
+        1, "--max-failures", min=0,
+        help="Retries of a trial that crashed or whose worker died (a spec error is not retried).",
+    ),
+    output_dir: Optional[Path] = typer.Option(
+        None, "--output-dir", "-o", help="Grid output folder. Default: the grid's `output_dir`, else ablations/<grid name>."
+    ),
+    set_: Optional[List[str]] = typer.Option(
+        None, "--set", metavar="KEY=VALUE",
+        help="Set a field in every cell, e.g. --set curriculum.0.steps=500 (repeatable; changes the trial keys).",
+    ),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress display; print only the table."),
 ) -> None:
-    """Run an ablation grid (the paper's Table 3) and tabulate it."""
-    not_available("ablate", "the ablation grid runner lands with the executors")
+    """Run an ablation grid (the paper's Table 3): train every cell and seed, then tabulate and plot."""
+    from semx.ablation import run_ablation
+    from semx.tables import to_rich
+
+    display = None if quiet or dry_run else GridProgressDisplay()
+    try:
+        result = run_ablation(grid, overrides=set_ or (), output_dir=output_dir, executor=executor,
+                              workers=workers, threads=threads, gpus_per_trial=gpus_per_trial, address=address,
+                              max_failures=max_failures, dry_run=dry_run, progress=display)
+    except KeyboardInterrupt:
+        err_console.print("interrupted; finished trials are kept, run the same command again to go on",
+                          soft_wrap=True, highlight=False)
+        raise typer.Exit(130) from None
+    finally:
+        if display is not None:
+            display.stop()
+    if dry_run:
+        _print_plan(result)
+        return
+    console.print(to_rich(result.table))
+    console.print(f"trained {result.trained} trial(s), {result.cached} already done, in {result.wall_s:.0f} s; "
+                  f"output: {result.output}", soft_wrap=True)
+    console.print("files: " + ", ".join(p.name for p in result.files), soft_wrap=True)
+    failed = result.failed
+    for cell, seed, key, error in failed:
+        err_console.print(f"failed: cell {cell.id} ({cell.label}) seed {seed}: {error}  "
+                          f"[{result.output / 'runs' / key / 'error.txt'}]", soft_wrap=True, markup=False,
+                          highlight=False)
+    if failed:
+        err_console.print(f"{len(failed)} trial(s) failed; run the same command again to retry them",
+                          soft_wrap=True, highlight=False)
+        raise typer.Exit(1)
