@@ -9,7 +9,7 @@
 # only on those calls, and evaluation counts only its detections (TDO), which is how the paper's
 # TDO/TDC ratio stays near 2 across its rows (docs/metrics.md). Values the paper does not state
 # (steps, seeds, the accuracy weight, which scenes are "few") are assumptions, listed with their
-# reasons in docs/defaults.md. The output goes to ablations/paper-table3/ (docs/ablation.md).
+# reasons in docs/defaults.md. The output goes to runs/ablations/paper-table3/ (docs/ablation.md).
 name: paper-table3
 base: quickstart.yaml            # the quickstart: rooms at 128x96, its agent and noise
 set:

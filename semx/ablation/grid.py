@@ -51,7 +51,7 @@ class GridFile(StrictModel):
 
     name: str | None = Field(
         None, pattern=r"^[A-Za-z0-9_.\-]+$",
-        description="Grid name; the default output folder is `ablations/<name>` (else the file's stem).",
+        description="Grid name; the default output folder is `runs/ablations/<name>` (else the file's stem).",
     )
     base: Any = Field(
         ..., description="Base run spec: a YAML file (relative to the grid file) or an inline mapping."
@@ -79,7 +79,7 @@ class GridFile(StrictModel):
     )
     output_dir: str | None = Field(
         None, min_length=1, description="Output folder, relative to the current directory; "
-        "default `ablations/<name>`.",
+        "default `runs/ablations/<name>`.",
     )
 
     @field_validator("base")
@@ -147,7 +147,7 @@ class Grid:
     overrides: dict[str, Any] = field(default_factory=dict)  # --set: after the axes, so they win
 
     def default_output_dir(self) -> Path:
-        return Path(self.output_dir) if self.output_dir else Path("ablations") / self.name
+        return Path(self.output_dir) if self.output_dir else Path("runs") / "ablations" / self.name
 
 
 @dataclass(frozen=True)

@@ -90,7 +90,7 @@ def ablate(
         help="Retries of a trial that crashed or whose worker died (a spec error is not retried).",
     ),
     output_dir: Optional[Path] = typer.Option(
-        None, "--output-dir", "-o", help="Grid output folder. Default: the grid's `output_dir`, else ablations/<grid name>."
+        None, "--output-dir", "-o", help="Grid output folder. Default: the grid's `output_dir`, else runs/ablations/<grid name>."
     ),
     set_: Optional[List[str]] = typer.Option(
         None, "--set", metavar="KEY=VALUE",
