@@ -18,7 +18,7 @@ from typing import Any, Iterable, Mapping
 
 from pydantic import BaseModel, ValidationError
 
-from semx.errors import PluginError, PluginNotFoundError, SpecError, did_you_mean
+from semx.errors import PluginError, PluginNotFoundError, SpecError, did_you_mean, shorten
 from semx.protocols import ENTRY_POINT_GROUPS, PROTOCOLS, PluginContext
 
 KINDS = tuple(ENTRY_POINT_GROUPS)
@@ -66,6 +66,7 @@ class PluginStatus:
     info: PluginInfo
     ok: bool
     error: str = ""
+    note: str = ""  # ok, but the instance could not be built here (required params, a missing key)
 
 
 def _required_members(protocol: type) -> list[str]:
@@ -104,6 +105,29 @@ def protocol_problems(kind: str, obj: Any) -> list[str]:
             problems.append(f"lacks {'method' if wants_method else 'attribute'} `{name}`")
         elif wants_method and not callable(getattr(obj, name)):
             problems.append(f"`{name}` is not callable")
+    if not is_class:
+        problems += _attribute_problems(kind, obj)
+    return problems
+
+
+#: what ``RewardLayer.requires`` may hold
+LAYER_REQUIREMENTS = frozenset({"detections", "vlm"})
+
+
+def _attribute_problems(kind: str, obj: Any) -> list[str]:
+    """The values of a built instance's protocol attributes (only those it has)."""
+    problems = []
+    strings = {"scene": ("renderer",), "vlm_backend": ("backend_name", "model")}.get(kind, ())
+    for name in strings:
+        if hasattr(obj, name) and not isinstance(getattr(obj, name), str):
+            problems.append(f"`{name}` is {type(getattr(obj, name)).__name__}, not a string")
+    if kind == "reward_layer" and hasattr(obj, "requires"):
+        req = obj.requires
+        if not isinstance(req, (set, frozenset)) or not all(isinstance(r, str) for r in req):
+            problems.append(f"`requires` is {type(req).__name__}, not a set of strings")
+        elif not req <= LAYER_REQUIREMENTS:
+            problems.append(f"`requires` names {', '.join(sorted(req - LAYER_REQUIREMENTS))}; a layer may "
+                            f"require only {', '.join(sorted(LAYER_REQUIREMENTS))}")
     return problems
 
 
@@ -119,6 +143,7 @@ class Registry:
         self._eps: dict[tuple[str, str, str], metadata.EntryPoint] = {}
         self._loaded: dict[tuple[str, str], Any] = {}
         self._extra: dict[tuple[str, str], Any] = {}
+        self._selector_memo: dict[str, str | None] = {}  # resolved scene selectors, see spec_plugin_problems
         groups = {g: k for k, g in ENTRY_POINT_GROUPS.items()}
         eps = entry_points if entry_points is not None else self._all_entry_points()
         seen: set[tuple[str, str, str]] = set()
@@ -277,16 +302,57 @@ class Registry:
             )
         return obj
 
-    def check(self, kind: str | None = None) -> list[PluginStatus]:
-        """Load every plugin (of one kind, or all) and report each one's status."""
+    def check(self, kind: str | None = None, build: bool = True) -> list[PluginStatus]:
+        """Load every plugin (of one kind, or all) and report each one's status.
+
+        With ``build``, each is also built with its default params and the instance checked
+        against its protocol. A plugin that cannot be built here for a reason it states itself
+        (a :class:`~semx.errors.SemxError`: a missing API key or weights file) or whose params
+        have required fields is ok with a note; one that raises anything else, or builds an
+        instance that breaks its protocol, is broken.
+        """
         out = []
         for info in self.available(kind):
             try:
-                self.load(info.kind, info.name)
-                out.append(PluginStatus(info, True))
+                factory = self.load(info.kind, info.name)
             except PluginError as err:
                 out.append(PluginStatus(info, False, str(err)))
+                continue
+            if not build:
+                out.append(PluginStatus(info, True))
+                continue
+            out.append(self._check_instance(info, factory))
         return out
+
+    def _check_instance(self, info: PluginInfo, factory: Any) -> PluginStatus:
+        from semx.errors import SemxError
+
+        try:
+            params = factory.Params()
+        except ValidationError as err:
+            from semx.spec import problems_from_validation
+
+            first = problems_from_validation(err, "", prefix="params")[0]
+            return PluginStatus(info, True, note=shorten(f"not built: its default {first.path} is refused: "
+                                                         f"{first.message}", 160))
+        except Exception as err:  # noqa: BLE001
+            return PluginStatus(info, False, f"plugin {info.origin}: its default params fail: "
+                                             f"{type(err).__name__}: {err}")
+        try:
+            obj = factory(params, check_context())
+        except SemxError as err:
+            return PluginStatus(info, True, note=shorten(f"not built here: {err}", 160))
+        except Exception as err:  # noqa: BLE001 - a plugin bug, reported as such
+            return PluginStatus(info, False, f"plugin {info.origin} failed to start with its default "
+                                             f"params: {type(err).__name__}: {err}")
+        try:
+            problems = protocol_problems(info.kind, obj)
+        finally:
+            close_quietly(obj)
+        if problems:
+            return PluginStatus(info, False, f"plugin {info.origin} built an object that does not honour "
+                                             f"the {info.kind} protocol: " + "; ".join(problems))
+        return PluginStatus(info, True)
 
     def _check_kind(self, kind: str) -> None:
         if kind not in self._infos:
@@ -297,10 +363,151 @@ def _qualname(obj: Any) -> str:
     return f"{getattr(obj, '__module__', '?')}:{getattr(obj, '__qualname__', repr(obj))}"
 
 
-def spec_plugin_problems(spec: Any, registry: Registry, source: str = "<spec>") -> list:
-    """Load every plugin a :class:`~semx.spec.RunSpec` names and validate its params.
+def check_context(spec: Any = None, kind: str = "scene") -> PluginContext:
+    """A :class:`PluginContext` like the env's, for building a plugin only to check it."""
+    from semx.protocols import CameraIntrinsics
 
-    Returns a list of :class:`~semx.errors.Problem`; empty when all is well.
+    if spec is None:
+        return PluginContext(camera=CameraIntrinsics(width=64, height=48, fov_deg=90.0))
+    e = spec.env
+    camera = CameraIntrinsics(width=e.width, height=e.height, fov_deg=e.fov_deg, height_m=e.camera_height_m)
+    extras: dict[str, Any] = {}
+    if kind == "scene":
+        extras = {"step_size_m": e.step_size_m, "rotation_deg": e.rotation_deg, "renderer": e.renderer,
+                  "domain_randomization": e.domain_randomization.model_dump()}
+    return PluginContext(seed=int(spec.seed), camera=camera, extras=extras)
+
+
+def close_quietly(obj: Any) -> None:
+    """``obj.close()`` when it has one; a failure to close a checked instance is not its problem."""
+    close = getattr(obj, "close", None)
+    if callable(close):
+        try:
+            close()
+        except Exception:  # noqa: BLE001
+            pass
+
+
+def _selectors(spec: Any) -> list[tuple[str, Any]]:
+    out = [("scene.scenes", spec.scene.scenes)]
+    out += [(f"curriculum[{i}].scenes", p.scenes) for i, p in enumerate(spec.curriculum) if p.scenes is not None]
+    out.append(("eval.scenes", spec.eval.scenes))
+    return out
+
+
+def _scene_problems(spec: Any, registry: Registry, source: str) -> list:
+    """Build the scene plugin and resolve every scene selector of the spec with it.
+
+    Results are kept on the registry, so checking many specs with one scene (an ablation grid)
+    builds it once."""
+    import json
+
+    from semx.errors import Problem, SemxError
+
+    memo = registry._selector_memo
+    scene_key = json.dumps([spec.scene.plugin, spec.scene.params, spec.env.model_dump(mode="json")],
+                           sort_keys=True, default=str)
+    pending = [(path, sel) for path, sel in _selectors(spec)
+               if json.dumps([scene_key, sel]) not in memo]
+    if pending:
+        try:
+            scene = registry.create("scene", spec.scene.plugin, spec.scene.params, check_context(spec),
+                                    source=source, path="scene.params")
+        except SpecError as err:
+            return list(err.problems)
+        except PluginError as err:
+            return [Problem(source, "scene.plugin", str(err))]
+        try:
+            for path, sel in pending:
+                try:
+                    scene.resolve(sel)
+                    memo[json.dumps([scene_key, sel])] = None
+                except SemxError as err:
+                    memo[json.dumps([scene_key, sel])] = str(err)
+                except Exception as err:  # noqa: BLE001 - a scene plugin bug
+                    memo[json.dumps([scene_key, sel])] = (
+                        f"scene plugin {spec.scene.plugin!r} raised in resolve(): {type(err).__name__}: {err}")
+        finally:
+            close_quietly(scene)
+    problems = []
+    for path, sel in _selectors(spec):
+        message = memo.get(json.dumps([scene_key, sel]))
+        if message:
+            problems.append(Problem(source, path, message))
+    return problems
+
+
+def _needs(spec: Any, layers: Mapping[str, Any]) -> set[str]:
+    """What the layers weighted non-zero in some phase require (as the env decides it)."""
+    need: set[str] = set()
+    for phase in spec.curriculum:
+        for name, layer in layers.items():
+            if float(phase.weights.get(name, 0.0)) != 0.0:
+                need |= set(getattr(layer, "requires", frozenset()))
+    return need
+
+
+def _declares_identity(registry: Registry, vlm: Any) -> bool:
+    """Whether the VLM backend declares ``backend_name`` and ``model`` without being built, so
+    that a replay cache never builds it (the rule of :func:`semx.vlm.build_backend`)."""
+    try:
+        factory = registry.load("vlm_backend", vlm.plugin)
+        params = registry.validate_params("vlm_backend", vlm.plugin, vlm.params, path="vlm.params")
+    except (SpecError, PluginError):
+        return False
+    model = getattr(params, "model", None)
+    if model is None:
+        model = getattr(factory, "model", None)
+    return isinstance(getattr(factory, "backend_name", None), str) and isinstance(model, str)
+
+
+def _instance_problems(spec: Any, registry: Registry, source: str) -> list:
+    """Build the reward layers, and the detector and VLM backend where a phase needs them, with
+    the spec's params, as ``semx train`` would; each failure names its field."""
+    from semx.errors import Problem
+
+    problems: list[Problem] = []
+    built: list[Any] = []
+    layers: dict[str, Any] = {}
+
+    def build(kind: str, name: str, params: Any, path: str, field: str) -> Any:
+        try:
+            obj = registry.create(kind, name, params, check_context(spec, kind), source=source, path=f"{path}.params")
+        except SpecError as err:
+            problems.extend(err.problems)
+            return None
+        except PluginError as err:
+            problems.append(Problem(source, f"{path}.{field}", str(err)))
+            return None
+        built.append(obj)
+        return obj
+
+    try:
+        for i, layer in enumerate(spec.reward.layers):
+            obj = build("reward_layer", layer.plugin_name, layer.params, f"reward.layers[{i}]",
+                        "plugin" if layer.plugin else "name")
+            if obj is not None:
+                layers[layer.name] = obj
+        need = _needs(spec, layers)
+        if spec.env.query_target == "detector" or "detections" in need:
+            build("detector", spec.detector.plugin, spec.detector.params, "detector", "plugin")
+        if spec.env.query_target == "vlm" and "vlm" in need:
+            if not (spec.vlm.cache.mode == "replay" and _declares_identity(registry, spec.vlm)):
+                build("vlm_backend", spec.vlm.plugin, spec.vlm.params, "vlm", "plugin")
+    finally:
+        for obj in built:
+            close_quietly(obj)
+    return problems
+
+
+def spec_plugin_problems(spec: Any, registry: Registry, source: str = "<spec>", *, build: bool = False) -> list:
+    """Load every plugin a :class:`~semx.spec.RunSpec` names and validate its params; build its
+    scene plugin and resolve every scene selector (``scene.scenes``, each phase's ``scenes``,
+    ``eval.scenes``) with it.
+
+    With ``build`` (``semx validate``), also build the reward layers, and the detector and VLM
+    backend when a phase needs them, with the spec's params, and check each instance against
+    its protocol. Returns a list of :class:`~semx.errors.Problem`; empty when all is well.
     """
     from semx.errors import Problem
 
@@ -320,4 +527,9 @@ def spec_plugin_problems(spec: Any, registry: Registry, source: str = "<spec>") 
             problems.extend(err.problems)
         except PluginError as err:
             problems.append(Problem(source, f"{path}.{field}", str(err)))
+    if problems:
+        return problems
+    problems = _scene_problems(spec, registry, source)
+    if build and not problems:
+        problems = _instance_problems(spec, registry, source)
     return problems

@@ -155,3 +155,256 @@ def test_wide_tables_are_transposed_to_fit_the_terminal(monkeypatch):
         assert max(len(line) for line in text.splitlines()) <= width
         assert ("Measure 7 (m)" in text.splitlines()[-2]) is transposed  # measures down the side
         assert "1234.57" in text  # no number broken across lines
+
+
+# --------------------------------------------------------------------------------------------
+# Bad input is one bounded line per problem, exit 2, no run folder (issue 13)
+# --------------------------------------------------------------------------------------------
+
+
+def test_validate_ok_line_is_bounded_and_fast(tmp_path):
+    import time
+
+    phases = [{"name": f"{i:03d}" + "p" * 96, "steps": 1} for i in range(1000)]
+    path = tmp_path / "long.yaml"
+    path.write_text(yaml.safe_dump({"reward": {"layers": []}, "curriculum": phases}))
+    t0 = time.perf_counter()
+    result = invoke("validate", "--no-plugins", str(path))
+    assert result.exit_code == 0, result.output
+    assert time.perf_counter() - t0 < 5
+    out = result.stdout.strip()
+    assert out.startswith(f"ok {path}: 1000 phases: 000pppp") and out.endswith(", ... and 990 more")
+    assert len(out) < 1000 and out.count("\n") == 0
+
+
+def test_validate_ok_line_is_not_rich_markup(tmp_path):
+    path = tmp_path / "markup.yaml"
+    path.write_text(yaml.safe_dump({"reward": {"layers": []}, "curriculum": [{"name": "[red]x[/red]", "steps": 1}]}))
+    result = invoke("validate", "--no-plugins", str(path))
+    assert result.exit_code == 0 and "[red]x[/red] (1 steps)" in result.stdout
+
+
+def test_a_huge_name_is_not_echoed(tmp_path):
+    path = tmp_path / "huge.yaml"
+    path.write_text(yaml.safe_dump({"scene": {"plugin": "x" * 900_000}, "detector": {"plugin": "y" * 1000}}))
+    result = invoke("validate", str(path))
+    assert result.exit_code == 2
+    assert len(result.stderr) < 2000 and len(result.stderr.splitlines()) == 2
+    assert f"{path}: scene.plugin: " in result.stderr
+
+
+def test_a_huge_list_prints_a_bounded_number_of_lines(tmp_path):
+    path = tmp_path / "list.yaml"
+    path.write_text("curriculum: [" + ", ".join(["1"] * 999) + "]\n")
+    result = invoke("validate", "--no-plugins", str(path))
+    assert result.exit_code == 2
+    lines = result.stderr.splitlines()
+    assert len(lines) == 51 and lines[-1] == f"{path}: ... and 949 more problems"
+    assert all(line.startswith(f"{path}: ") for line in lines)
+    path.write_text("curriculum: [" + ", ".join(["1"] * 200_000) + "]\n")
+    result = invoke("validate", "--no-plugins", str(path))
+    assert result.exit_code == 2 and len(result.stderr.splitlines()) == 1
+    assert "more than 20000 values" in result.stderr
+
+
+def test_validate_resolves_scene_selectors(tmp_path):
+    path = tmp_path / "scenes.yaml"
+    path.write_text(yaml.safe_dump({
+        "scene": {"scenes": "kitchen-7"},
+        "curriculum": [{"name": "a", "steps": 5, "weights": {"geometric": 1.0}, "scenes": ["train", "bedroom-30", "attic"]}],
+        "eval": {"scenes": "kitchn-*"},
+    }))
+    result = invoke("validate", str(path))
+    assert result.exit_code == 2
+    lines = result.stderr.splitlines()
+    assert lines[0].startswith(f"{path}: scene.scenes: unknown scene 'kitchen-7' (did you mean 'kitchen-07'?)")
+    assert lines[1].startswith(f"{path}: curriculum[0].scenes: unknown scene 'attic'")
+    assert lines[2].startswith(f"{path}: eval.scenes: scene glob 'kitchn-*' matches no scene")
+    assert len(lines) == 3
+
+
+def test_train_refuses_a_bad_scene_selector_before_any_folder(tmp_path):
+    path = tmp_path / "train.yaml"
+    path.write_text(yaml.safe_dump({"output_dir": str(tmp_path / "runs"), "scene": {"scenes": "kitchen-7"}}))
+    result = invoke("train", str(path))
+    assert result.exit_code == 2
+    assert result.stderr.startswith(f"{path}: scene.scenes: unknown scene 'kitchen-7'")
+    assert not (tmp_path / "runs").exists()
+
+
+def test_a_file_name_too_long_is_one_line(tmp_path):
+    long = tmp_path / ("a" * 300 + ".yaml")
+    for args in (("validate", str(long)), ("train", str(long)), ("report", str(long)), ("eval", str(long))):
+        result = invoke(*args)
+        assert result.exit_code == 2, (args, result.output)
+        (line,) = result.stderr.splitlines()
+        assert "file name too long" in line and len(line) < 500, line
+        assert "Usage" not in result.output and "Traceback" not in result.output
+
+
+def test_an_unreadable_folder_or_file_is_one_line(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    path = tmp_path / "locked" / "spec.yaml"
+    path.parent.mkdir()
+    path.write_text("seed: 1\n")
+
+    def denied(self, *a, **k):
+        raise PermissionError(13, "Permission denied", str(self))
+
+    monkeypatch.setattr(Path, "exists", denied)  # what a folder without search permission does
+    result = invoke("validate", str(path))
+    assert (result.exit_code, result.stderr) == (2, f"{path}: cannot read: Permission denied\n")
+    monkeypatch.undo()
+    import builtins
+
+    real_open = builtins.open
+    monkeypatch.setattr(builtins, "open", lambda f, *a, **k: denied(Path(f)) if str(f) == str(path) else real_open(f, *a, **k))
+    result = invoke("validate", str(path))
+    assert (result.exit_code, result.stderr) == (2, f"{path}: cannot read: Permission denied\n")
+
+
+def test_an_os_error_about_a_path_is_exit_2(monkeypatch):
+    from semx.cli._common import handles_errors
+
+    demo = typer.Typer()
+
+    @demo.command()
+    @handles_errors
+    def locked() -> None:
+        """Fail like a folder without permission would."""
+        raise PermissionError(13, "Permission denied", "/some/run")
+
+    monkeypatch.delenv("SEMX_DEBUG", raising=False)
+    result = runner.invoke(demo, [])
+    assert (result.exit_code, result.stderr) == (2, "/some/run: Permission denied\n")
+
+
+def test_an_output_dir_that_is_a_file(tmp_path):
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("x")
+    path = tmp_path / "od.yaml"
+    path.write_text(yaml.safe_dump({"output_dir": str(blocker)}))
+    result = invoke("validate", str(path))
+    assert (result.exit_code, result.stderr) == (2, f"{path}: output_dir: '{blocker}' is a file, not a folder\n")
+    result = invoke("train", str(path))
+    assert (result.exit_code, result.stderr) == (2, f"{path}: output_dir: '{blocker}' is a file, not a folder\n")
+    path.write_text(yaml.safe_dump({"output_dir": str(blocker / "runs")}))
+    result = invoke("train", str(path))
+    assert result.exit_code == 2 and f"{path}: output_dir: '{blocker / 'runs'}' is inside " in result.stderr
+    result = invoke("train", str(tmp_path / "od.yaml"), "--output-dir", str(blocker))
+    assert (result.exit_code, result.stderr) == (2, f"--output-dir: '{blocker}' is a file, not a folder\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["not-a-folder", "od.yaml"]
+
+
+def test_a_spec_file_name_with_a_space_gets_a_valid_run_name(tmp_path, monkeypatch):
+    import semx.train
+
+    class Stop(Exception):
+        pass
+
+    seen = {}
+
+    def trainer(spec, run_dir):
+        seen["run_dir"] = run_dir
+        from semx.errors import SemxError
+
+        raise SemxError("stopped here by the test")
+
+    monkeypatch.setattr(semx.train, "Trainer", trainer)
+    path = tmp_path / "my run (copy).yaml"
+    path.write_text(yaml.safe_dump({"output_dir": str(tmp_path / "runs")}))
+    result = invoke("train", str(path))
+    assert result.stderr == "stopped here by the test\n"
+    from pathlib import Path
+
+    name = Path(seen["run_dir"]).name
+    assert name.startswith("my-run-copy-") and "--name" not in result.output
+
+
+def test_default_run_name():
+    from semx.cli._common import default_run_name
+
+    assert default_run_name("given", "a b.yaml") == "given"
+    assert default_run_name(None, "/x/a b.yaml").startswith("a-b-")
+    assert default_run_name(None, "/x/" + "é" * 10 + ".yaml").startswith("spec-")
+    assert len(default_run_name(None, "z" * 250 + ".yaml")) < 100
+
+
+def test_plugin_tables_keep_the_entry_point_group(monkeypatch):
+    import semx.cli.plugins_cmd as plugins_cmd
+    from semx.registry import Registry
+
+    class Broken:
+        """A reward layer whose instance has no `score`."""
+
+        Params = type("Params", (__import__("pydantic").BaseModel,), {})
+        requires = frozenset()
+
+        def __init__(self, params, ctx):
+            self.score = "not a method"
+
+        def reset(self):
+            pass
+
+        def score(self, step):  # noqa: F811 - shadowed by the instance attribute on purpose
+            pass
+
+    class WithBroken(Registry):
+        def __init__(self):
+            super().__init__()
+            self.register("reward_layer", "half-built", Broken)
+
+    monkeypatch.setattr(plugins_cmd, "Registry", WithBroken)
+    monkeypatch.setenv("COLUMNS", "400")
+    result = invoke("plugins", "check", "--kind", "reward_layer")
+    assert result.exit_code == 1
+    assert "[semx.reward_layers] half-built" in result.stdout
+    assert "`score` is not callable" in result.stdout
+    result = invoke("plugins", "list", "--kind", "reward_layer")
+    assert result.exit_code == 0 and "half-built" in result.stdout
+
+
+def test_validate_builds_plugins_and_names_the_field(tmp_path, monkeypatch):
+    import semx.cli.validate_cmd as validate_cmd
+    from pydantic import BaseModel
+
+    from semx.protocols import LayerOutput
+    from semx.registry import Registry
+
+    class OddParams(BaseModel):
+        model_config = {"extra": "forbid"}
+        requires: str = "vlm"
+
+    class Odd:
+        """Its class honours the protocol; what it builds declares `requires` as a string."""
+
+        Params = OddParams
+        requires = frozenset()
+
+        def __init__(self, params, ctx):
+            self.requires = params.requires
+
+        def reset(self):
+            pass
+
+        def score(self, step):
+            return LayerOutput(0.0)
+
+    class WithOdd(Registry):
+        def __init__(self):
+            super().__init__()
+            self.register("reward_layer", "odd", Odd)
+
+    monkeypatch.setattr(validate_cmd, "Registry", WithOdd)
+    path = tmp_path / "odd.yaml"
+    path.write_text(yaml.safe_dump({"reward": {"layers": [{"name": "o", "plugin": "odd"}]},
+                                    "curriculum": [{"name": "a", "steps": 5, "weights": {"o": 1.0}}]}))
+    result = invoke("validate", str(path))
+    assert result.exit_code == 2
+    (line,) = result.stderr.splitlines()
+    assert line.startswith(f"{path}: reward.layers[0].plugin: plugin <in-process> - [semx.reward_layers] odd = ")
+    assert "does not honour the reward_layer protocol: `requires` is str, not a set of strings" in line
+    path.write_text(yaml.safe_dump({"reward": {"layers": [{"name": "o", "plugin": "odd", "params": {"requires": "gps"}}]},
+                                    "curriculum": [{"name": "a", "steps": 5, "weights": {"o": 1.0}}]}))
+    assert "`requires` is str" in invoke("validate", str(path)).stderr

@@ -113,3 +113,134 @@ def test_no_install_hint_for_a_plugin_that_does_not_ship_here():
     with pytest.raises(PluginNotFoundError) as info:
         Registry(entry_points=[]).load("detector", "grounding-dino")
     assert "pip install" not in str(info.value)
+
+
+# --------------------------------------------------------------------------------------------
+# Built instances are checked too (issue 13)
+# --------------------------------------------------------------------------------------------
+
+
+class _ScoreIsNotAMethod(_GoodLayer):
+    def __init__(self, params, ctx):
+        self.score = 3
+
+
+class _RequiresAString(_GoodLayer):
+    def __init__(self, params, ctx):
+        self.requires = "vlm"
+
+
+class _RaisesOnBuild(_GoodLayer):
+    def __init__(self, params, ctx):
+        raise ZeroDivisionError("bug in the plugin")
+
+
+class _NeedsAKey(_GoodLayer):
+    def __init__(self, params, ctx):
+        from semx.errors import PluginError
+
+        raise PluginError("set MY_KEY")
+
+
+class _RequiredParams(BaseModel):
+    path: str
+
+
+class _NeedsParams(_GoodLayer):
+    Params = _RequiredParams
+
+
+def _registry(**plugins):
+    reg = Registry(entry_points=[])
+    for name, factory in plugins.items():
+        reg.register("reward_layer", name.replace("_", "-"), factory)
+    return reg
+
+
+def test_check_builds_each_plugin_and_checks_the_instance():
+    reg = _registry(good=_GoodLayer, not_a_method=_ScoreIsNotAMethod, string_requires=_RequiresAString,
+                    raises=_RaisesOnBuild, needs_key=_NeedsAKey, needs_params=_NeedsParams)
+    status = {s.info.name: s for s in reg.check()}
+    assert status["good"].ok and not status["good"].note
+    assert not status["not-a-method"].ok and "`score` is not callable" in status["not-a-method"].error
+    assert not status["string-requires"].ok and "`requires` is str, not a set of strings" in status["string-requires"].error
+    assert not status["raises"].ok and "failed to start with its default params: ZeroDivisionError" in status["raises"].error
+    assert status["needs-key"].ok and status["needs-key"].note == "not built here: set MY_KEY"
+    assert status["needs-params"].ok and "params.path" in status["needs-params"].note
+    assert all(s.ok for s in reg.check(build=False))  # the classes alone honour the protocol
+
+
+def test_instance_attribute_values_are_checked():
+    layer = _GoodLayer(_GoodParams(), None)
+    assert protocol_problems("reward_layer", layer) == []
+    layer.requires = frozenset({"vlm", "gps"})
+    assert protocol_problems("reward_layer", layer) == [
+        "`requires` names gps; a layer may require only detections, vlm"]
+    backend = type("B", (), {"Params": _GoodParams, "backend_name": 1, "model": "m", "reset": lambda s, seed: None,
+                             "query": lambda s, r: None, "stats": lambda s: {}})()
+    assert protocol_problems("vlm_backend", backend) == ["`backend_name` is int, not a string"]
+
+
+def test_create_refuses_an_instance_that_breaks_its_protocol():
+    reg = _registry(not_a_method=_ScoreIsNotAMethod)
+    reg.load("reward_layer", "not-a-method")  # the class passes
+    with pytest.raises(PluginError, match="built an object that does not honour .*`score` is not callable"):
+        reg.create("reward_layer", "not-a-method", {})
+
+
+def _spec(**parts):
+    from semx.spec import spec_from_mapping
+
+    return spec_from_mapping({"scene": {"plugin": "test-boxes", "params": {"renderer": "tiny"}},
+                              "env": {"width": 64, "height": 48, "state_size": 16}, **parts})
+
+
+def test_spec_plugin_problems_resolves_every_scene_selector():
+    from semx.registry import spec_plugin_problems
+
+    spec = _spec(scene={"plugin": "test-boxes", "scenes": "bxes-*"},
+                 curriculum=[{"name": "a", "steps": 5, "weights": {"geometric": 1.0}, "scenes": "train"},
+                             {"name": "b", "steps": 5, "weights": {"geometric": 1.0}, "scenes": ["nope"]}],
+                 eval={"scenes": "test"})
+    problems = spec_plugin_problems(spec, Registry(), source="s.yaml")
+    assert [(p.source, p.path) for p in problems] == [("s.yaml", "scene.scenes"), ("s.yaml", "curriculum[1].scenes")]
+    assert "matches no scene" in problems[0].message and "unknown scene 'nope'" in problems[1].message
+
+
+def test_selectors_of_many_specs_build_the_scene_once(monkeypatch):
+    from semx.registry import spec_plugin_problems
+
+    reg = Registry()
+    built = []
+    real_create = reg.create
+    monkeypatch.setattr(reg, "create", lambda kind, *a, **k: built.append(kind) or real_create(kind, *a, **k))
+    for seed in range(5):
+        assert spec_plugin_problems(_spec(seed=seed), reg) == []
+    assert built == ["scene"]
+
+
+def test_validate_build_names_the_field_of_a_failing_instance(monkeypatch):
+    from semx.registry import spec_plugin_problems
+
+    reg = Registry()
+    reg.register("reward_layer", "raises", _RaisesOnBuild)
+    spec = _spec(reward={"layers": [{"name": "geometric"}, {"name": "r", "plugin": "raises"}]},
+                 curriculum=[{"name": "a", "steps": 5, "weights": {"geometric": 1.0}}])
+    assert spec_plugin_problems(spec, reg, source="s.yaml") == []  # params and class are fine
+    (problem,) = spec_plugin_problems(spec, reg, source="s.yaml", build=True)
+    assert (problem.source, problem.path) == ("s.yaml", "reward.layers[1].plugin")
+    assert "failed to start: ZeroDivisionError: bug in the plugin" in problem.message
+
+
+def test_validate_build_needs_the_vlm_key_only_where_train_would(monkeypatch):
+    from semx.registry import spec_plugin_problems
+
+    monkeypatch.delenv("NO_SUCH_KEY_VAR", raising=False)
+    semantic = [{"name": "s", "steps": 5, "weights": {"semantic": 1.0}}]
+    vlm = {"plugin": "openai", "params": {"api_key_env": "NO_SUCH_KEY_VAR"}}
+    (problem,) = spec_plugin_problems(_spec(vlm=vlm, curriculum=semantic), Registry(), source="s.yaml", build=True)
+    assert problem.path == "vlm.plugin" and "'NO_SUCH_KEY_VAR' is not set" in problem.message
+    replay = dict(vlm, cache={"mode": "replay", "path": "/nonexistent/cache.sqlite"})
+    assert spec_plugin_problems(_spec(vlm=replay, curriculum=semantic), Registry(), build=True) == []
+    geometric = [{"name": "g", "steps": 5, "weights": {"geometric": 1.0}}]
+    assert spec_plugin_problems(_spec(vlm=vlm, curriculum=geometric), Registry(), build=True) == []

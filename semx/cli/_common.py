@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import functools
 import os
 import sys
@@ -10,7 +11,7 @@ from typing import Any, Callable, TypeVar
 import typer
 from rich.console import Console
 
-from semx.errors import SemxError
+from semx.errors import MAX_MESSAGE_CHARS, MAX_PATH_CHARS, MAX_PROBLEM_LINES, SemxError, shorten
 
 app = typer.Typer(
     name="semx",
@@ -29,9 +30,26 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 
 def report_error(err: SemxError) -> None:
-    """Print one line per problem to stderr, without markup or traceback."""
-    for line in err.lines():
-        print(line, file=sys.stderr)
+    """Print one line per problem to stderr, without markup or traceback; bounded: at most
+    MAX_PROBLEM_LINES lines (then how many more), each cut to MAX_MESSAGE_CHARS and a bit."""
+    lines = err.lines()
+    for line in lines[: MAX_PROBLEM_LINES + 1]:
+        print(shorten(" ".join(line.splitlines()), MAX_MESSAGE_CHARS + 2 * MAX_PATH_CHARS), file=sys.stderr)
+    if len(lines) > MAX_PROBLEM_LINES + 1:
+        print(f"... and {len(lines) - MAX_PROBLEM_LINES - 1} more lines", file=sys.stderr)
+
+
+#: OS errors about a path the user gave, reported as ``path: reason`` with exit code 2 (others,
+#: such as a folder that turned into a file mid-run, stay unexpected failures, exit code 1)
+_PATH_ERRNOS = frozenset({errno.ENAMETOOLONG, errno.EACCES, errno.EPERM, errno.ELOOP})
+
+
+def path_error(err: OSError) -> SemxError | None:
+    """A :class:`SemxError` ``path: reason`` for an OS error about a user's path, else None."""
+    if err.errno not in _PATH_ERRNOS or err.filename is None:
+        return None
+    reason = "file name too long" if err.errno == errno.ENAMETOOLONG else (err.strerror or str(err))
+    return SemxError(f"{shorten(os.fsdecode(err.filename), MAX_PATH_CHARS, middle=True)}: {reason}")
 
 
 DEBUG_ENV = "SEMX_DEBUG"
@@ -58,17 +76,65 @@ def handles_errors(fn: F) -> F:
         except SemxError as err:
             report_error(err)
             raise typer.Exit(err.exit_code) from None
+        except OSError as err:
+            bad_path = path_error(err)
+            if bad_path is None or os.environ.get(DEBUG_ENV):
+                raise_unexpected(err)
+            report_error(bad_path)
+            raise typer.Exit(bad_path.exit_code) from None
         except Exception as err:  # noqa: BLE001 - the last resort, see the docstring
-            if _is_cli_control(err) or os.environ.get(DEBUG_ENV):
-                raise
-            message = str(err).splitlines()[0] if str(err) else ""
-            print(f"error: {type(err).__name__}: {message}", file=sys.stderr)
-            print(f"(unexpected; run again with {DEBUG_ENV}=1 for the traceback)", file=sys.stderr)
-            raise typer.Exit(1) from None
+            raise_unexpected(err)
 
     return wrapper  # type: ignore[return-value]
+
+
+def raise_unexpected(err: Exception) -> None:
+    """Re-raise ``err`` (CLI control, or SEMX_DEBUG set), else print one line and exit 1."""
+    if _is_cli_control(err) or os.environ.get(DEBUG_ENV):
+        raise err
+    message = str(err).splitlines()[0] if str(err) else ""
+    print(f"error: {type(err).__name__}: {shorten(message, MAX_MESSAGE_CHARS)}", file=sys.stderr)
+    print(f"(unexpected; run again with {DEBUG_ENV}=1 for the traceback)", file=sys.stderr)
+    raise typer.Exit(1) from None
 
 
 def not_available(command: str, what: str) -> None:
     print(f"semx {command}: not available yet ({what}).", file=sys.stderr)
     raise typer.Exit(1)
+
+
+def check_output_dir(path: str | os.PathLike, source: str, field: str) -> None:
+    """Refuse an output folder that cannot be one (a file, or below a file; a name too long;
+    a folder that cannot be searched), as ``source: field: message``. Writes nothing."""
+    from pathlib import Path
+
+    from semx.errors import Problem, SpecError
+
+    target = Path(path)
+    shown = shorten(str(path), MAX_PATH_CHARS, middle=True)
+    try:
+        current = target
+        while not current.exists():
+            if current.parent == current:
+                return
+            current = current.parent
+        if not current.is_dir():
+            what = "is a file" if current == target else f"is inside {shorten(str(current), MAX_PATH_CHARS, middle=True)!r}, a file"
+            raise SpecError([Problem(source, field, f"{shown!r} {what}, not a folder")])
+    except OSError as err:
+        reason = "file name too long" if err.errno == errno.ENAMETOOLONG else (err.strerror or str(err))
+        raise SpecError([Problem(source, field, f"{shown!r}: {reason}")]) from None
+
+
+def default_run_name(spec_name: str | None, source: str | None) -> str:
+    """The run name when no ``--name`` is given: the spec's ``name``, else the spec file's stem
+    made safe for a folder name (``my run.yaml`` -> ``my-run-<time>``), then the time."""
+    import re
+    import time
+    from pathlib import Path
+
+    if spec_name:
+        return spec_name
+    stem = Path(source).stem if source else "quickstart"
+    stem = re.sub(r"[^A-Za-z0-9_.\-]+", "-", stem).strip("-.")[:80] or "spec"
+    return f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}"

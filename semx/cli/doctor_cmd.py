@@ -8,6 +8,7 @@ import typer
 from rich.table import Table
 
 from semx.cli._common import app, console, handles_errors
+from semx.cli.plugins_cmd import print_broken, status_cells
 from semx.registry import Registry
 
 
@@ -43,8 +44,8 @@ def doctor(
     console.print(table)
     if plugins:
         ptable = Table("kind", "name", "distribution", "status", title="plugins")
-        for status in Registry().check():
-            info = status.info
-            ptable.add_row(info.kind, info.name, f"{info.dist} {info.version}",
-                           "[green]ok[/green]" if status.ok else f"[red]{status.error}[/red]")
+        statuses = Registry().check()
+        for status in statuses:
+            ptable.add_row(*status_cells(status))
         console.print(ptable)
+        print_broken(statuses)

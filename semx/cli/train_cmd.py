@@ -11,7 +11,7 @@ from typing import Any, List, Optional
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from semx.cli._common import app, console, err_console, handles_errors
+from semx.cli._common import app, check_output_dir, console, default_run_name, err_console, handles_errors
 from semx.errors import SemxError, SpecError
 
 
@@ -140,7 +140,8 @@ def train(
         raise SpecError(problems)
 
     if resume is None:
-        run_name = name or RunFolder.default_name(run_spec, str(spec) if spec else None)
+        run_name = name or default_run_name(run_spec.name, str(spec) if spec else None)
+        check_output_dir(*((output_dir, "--output-dir", "") if output_dir else (run_spec.output_dir, source, "output_dir")))
         run = RunFolder.new(run_spec, run_name, output_dir)
     # builds the env: a bad scene or plugin fails here, before any folder is written
     trainer = Trainer(run_spec, run_dir=str(run.path))
