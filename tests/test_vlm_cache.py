@@ -212,3 +212,61 @@ def test_replay_builds_no_backend_and_needs_no_key(tmp_path, monkeypatch):
         assert rep.backend_name == "openai" and rep.model == "gpt-4o" and rep.inner.built is None
         assert protocol_problems("vlm_backend", rep) == []
         rep.close()
+
+
+# --------------------------------------------------------------------------------------------
+# Secrets in replies, and what counts as a live call (issue 13)
+# --------------------------------------------------------------------------------------------
+
+
+def test_a_key_echoed_in_a_good_reply_never_reaches_the_file(tmp_path, monkeypatch):
+    import json
+
+    key = "sk-M0123456789abcdef1e5b"
+    monkeypatch.setenv("SEMX_TEST_KEY", key)
+    reasons = [f"key {key}", "masked sk-M****1e5b", f"tail {key[-10:]}"]
+    path = tmp_path / "cache.sqlite"
+    with ChatServer([{"content": json.dumps({"score": 0.2, "reason": r})} for r in reasons]) as srv:
+        cache = CachedBackend(live(srv), path, mode="record")
+        results = run(cache, images(3))
+        cache.close()
+    assert all(r.ok and "***" in r.reason for r in results)
+    raw = path.read_bytes() + b"".join(p.read_bytes() for p in tmp_path.glob("cache.sqlite*"))
+    for secret in (key, "sk-M****1e5b", key[-10:], key[:10]):
+        assert secret.encode() not in raw
+        assert all(secret not in r.reason for r in results)
+
+
+def test_a_third_party_backend_is_scrubbed_by_the_cache(tmp_path, monkeypatch):
+    from semx.protocols import VlmResult
+
+    monkeypatch.setenv("OTHER_API_TOKEN", "tok-abcdefghijklmnop")
+
+    class Chatty:
+        backend_name, model = "chatty", "m"
+
+        def reset(self, seed):
+            pass
+
+        def query(self, request):
+            return VlmResult(ok=True, score=0.1, reason="I saw tok-abcdefghijklmnop on a note")
+
+        def stats(self):
+            return {}
+
+    cache = CachedBackend(Chatty(), tmp_path / "c.sqlite", mode="record")
+    first, again = run(cache, images(1) * 2)
+    assert first.reason == again.reason == "I saw *** on a note" and again.cached
+    row = sqlite3.connect(tmp_path / "c.sqlite").execute("SELECT reason FROM answers").fetchone()
+    assert row == ("I saw *** on a note",)
+
+
+def test_calls_refused_by_the_budget_are_not_live(tmp_path):
+    with ChatServer([{"content": '{"score": 0.1, "reason": "x"}'}]) as srv:
+        cache = CachedBackend(live(srv, max_queries=2), tmp_path / "c.sqlite", mode="record")
+        results = run(cache, images(5))
+        s = cache.stats()
+        assert [r.ok for r in results] == [True, True, False, False, False]
+        assert srv.count == 2
+        assert s["live_calls"] == 2 and s["live/failures_budget"] == 3 and s["failures"] == 3
+        cache.close()

@@ -224,3 +224,46 @@ def test_parse_reply_unit():
     for bad in ['{"score": NaN}', '[0.5]', '{"score": true}', "0.5"]:
         with pytest.raises(ReplyError):
             parse_reply(bad)
+
+
+# --------------------------------------------------------------------------------------------
+# A key echoed in a successful reply (issue 13)
+# --------------------------------------------------------------------------------------------
+
+
+def masked(key):
+    return f"{key[:4]}****{key[-4:]}"
+
+
+@pytest.mark.parametrize("reason", [
+    f"the key is {KEY}, a doorway ahead",
+    f"auth {masked(KEY)} ok; a doorway ahead",
+    f"half of it: {KEY[-12:]}; a doorway ahead",
+    "Bearer abcdefghijklmnop; a doorway ahead",
+    "someone's sk-proj-AbCdEfGhIjKlMnOp; a doorway ahead",
+])
+def test_a_key_echoed_in_a_good_reply_is_scrubbed(reason):
+    import json
+
+    with ChatServer([{"content": json.dumps({"score": 0.5, "reason": reason})}]) as srv:
+        r = ask(backend(srv))
+    assert r.ok and r.score == pytest.approx(0.5)
+    assert "a doorway ahead" in r.reason and "***" in r.reason
+    assert KEY not in r.reason and masked(KEY) not in r.reason and KEY[-8:] not in r.reason
+    assert "abcdefghijklmnop" not in r.reason and "AbCdEfGhIjKlMnOp" not in r.reason
+
+
+def test_a_masked_key_in_a_failure_is_scrubbed():
+    with ChatServer([{"status": 401, "json": {"error": {"message": f"Incorrect API key provided: {masked(KEY)}"}}}]) as srv:
+        r = ask(backend(srv))
+    assert r.error == "http_401" and masked(KEY) not in r.reason and "***" in r.reason
+
+
+def test_params_are_strict_and_bounded():
+    from pydantic import ValidationError
+
+    for bad in ({"price_input_per_mtok": float("inf")}, {"max_usd": float("nan")}, {"max_queries": True},
+                {"timeout_s": "30"}, {"max_retries": 2.0}, {"price_output_per_mtok": 1e9}):
+        with pytest.raises(ValidationError):
+            OpenAIBackend.Params(**bad)
+    assert OpenAIBackend.Params(timeout_s=5).timeout_s == 5.0  # a float field takes an int

@@ -131,6 +131,8 @@ class CachedBackend:
         self._lock = threading.Lock()
         self._c = {"queries": 0.0, "hits": 0.0, "misses": 0.0, "replay_misses": 0.0, "live_calls": 0.0,
                    "stored": 0.0, "failures": 0.0, "cache_errors": 0.0, "store_failures": 0.0}
+        key_env = getattr(getattr(backend, "params", None), "api_key_env", None)
+        self._key_env: list[str] = [key_env] if isinstance(key_env, str) else []
 
     def __repr__(self) -> str:
         return f"CachedBackend({self.inner!r}, path={str(self.path)!r}, mode={self.mode!r})"
@@ -185,7 +187,11 @@ class CachedBackend:
             return VlmResult(ok=False, error="cache", reason=f"cache read failed: {type(err).__name__}: {err}"[:300])
         if row is not None:
             self._c["hits"] += 1
-            return VlmResult(ok=True, score=float(row[0]), reason=str(row[1]), cached=True)
+            from semx.vlm import scrub_secrets
+
+            # a file recorded before replies were scrubbed may still hold a key
+            return VlmResult(ok=True, score=float(row[0]), reason=scrub_secrets(str(row[1]), self._key_env),
+                             cached=True)
         self._c["misses"] += 1
         if self.mode == "replay":
             self._c["replay_misses"] += 1
@@ -194,14 +200,18 @@ class CachedBackend:
         return self._live(request, (key, psha, isha))
 
     def _live(self, request: VlmRequest, key: tuple[str, str, str] | None) -> VlmResult:
-        self._c["live_calls"] += 1
+        from semx.vlm import internal_failure, scrub_result
+
         try:
             result = self.inner.query(request)
         except Exception as err:  # noqa: BLE001 - a backend that raises is a counted failure
+            self._c["live_calls"] += 1
             self._c["failures"] += 1
-            from semx.vlm import internal_failure
-
-            return internal_failure(err)
+            return internal_failure(err, self._key_env[0] if self._key_env else None)
+        if result.error != "budget":  # refused by the backend's own budget, nothing was sent
+            self._c["live_calls"] += 1
+        # any backend's reply can echo a key: scrubbed before it is stored or returned
+        result = scrub_result(result, self._key_env)
         if not result.ok:
             self._c["failures"] += 1
             return result

@@ -37,6 +37,9 @@ from semx.errors import PluginError
 from semx.protocols import PluginContext, VlmRequest, VlmResult
 from semx.vlm.prompt import DEFAULT_PROMPT
 
+#: a successful reply's ``reason`` is cut to this many characters
+MAX_REASON_CHARS = 1000
+
 _FENCE = re.compile(r"^```(?:json|JSON)?\s*\n?(.*?)\n?\s*```$", re.DOTALL)
 
 
@@ -113,7 +116,8 @@ class OpenAIBackend:
     """Chat Completions VLM backend with its own retries, accounting and budget."""
 
     class Params(BaseModel):
-        model_config = ConfigDict(extra="forbid")
+        # strict numbers as in the run spec: no booleans or strings for numbers, no NaN or infinity
+        model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
         model: str = Field("gpt-4o", min_length=1, description="Model name sent to the server.")
         base_url: str | None = Field(
@@ -146,10 +150,10 @@ class OpenAIBackend:
         json_mode: bool = Field(
             False, description='Send response_format={"type": "json_object"} (if the server supports it).'
         )
-        price_input_per_mtok: float = Field(2.5, ge=0.0, description="USD per 1M prompt tokens (gpt-4o list price).")
-        price_output_per_mtok: float = Field(10.0, ge=0.0, description="USD per 1M completion tokens (gpt-4o list price).")
-        max_queries: int | None = Field(None, ge=0, description="Budget: live queries per run; null: no limit.")
-        max_usd: float | None = Field(None, ge=0.0, description="Budget: USD per run; null: no limit.")
+        price_input_per_mtok: float = Field(2.5, ge=0.0, le=10_000.0, description="USD per 1M prompt tokens (gpt-4o list price).")
+        price_output_per_mtok: float = Field(10.0, ge=0.0, le=10_000.0, description="USD per 1M completion tokens (gpt-4o list price).")
+        max_queries: int | None = Field(None, ge=0, le=1_000_000_000, description="Budget: live queries per run; null: no limit.")
+        max_usd: float | None = Field(None, ge=0.0, le=1_000_000.0, description="Budget: USD per run; null: no limit.")
 
     backend_name = "openai"
 
@@ -220,10 +224,10 @@ class OpenAIBackend:
 
     # internals -----------------------------------------------------------------------------
 
-    def _scrub(self, text: str) -> str:
-        for word in self._scrub_words:
-            text = text.replace(word, "***")
-        return text[:300]
+    def _scrub(self, text: str, limit: int = 300) -> str:
+        from semx.vlm import scrub_text
+
+        return scrub_text(text, self._scrub_words)[:limit]
 
     def _fail(self, kind: str, message: str, latency: float, retries: int = 0,
               pt: int = 0, ct: int = 0, cost: float = 0.0) -> VlmResult:
@@ -318,7 +322,9 @@ class OpenAIBackend:
         except ReplyError as err:
             return self._fail(err.kind, str(err), latency, attempt, pt, ct, cost)
         self._c["ok"] += 1
-        return VlmResult(ok=True, score=score, reason=reason, latency_s=latency, prompt_tokens=pt,
+        # a reply can echo the key (or a masked form of it): scrub it like a failure's message
+        return VlmResult(ok=True, score=score, reason=self._scrub(reason, MAX_REASON_CHARS), latency_s=latency,
+                         prompt_tokens=pt,
                          completion_tokens=ct, cost_usd=cost, retries=attempt)
 
     def _account_latency(self, latency: float) -> None:
