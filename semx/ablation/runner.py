@@ -245,7 +245,7 @@ class _Tracker:
     def finished(self, job: Job, record: dict[str, Any]) -> None:
         self.running -= 1
         t = self.starts.pop(job.key, None)
-        if t is not None:
+        if t is not None and record["status"] == "completed":  # a quick failure says nothing of the rest
             self.durations.append(time.perf_counter() - t)
         if record["status"] == "completed":
             self.done += 1

@@ -2,13 +2,25 @@
 
 from __future__ import annotations
 
+import signal
+import time
 from pathlib import Path
 from typing import Any, List, Optional
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeElapsedColumn
+from rich.text import Text
 
 from semx.cli._common import app, console, err_console, handles_errors
+
+
+class _EtaColumn(ProgressColumn):
+    """The time left, counting down between the grid's events (a trial starting or ending)."""
+
+    def render(self, task: Any) -> Text:
+        deadline = task.fields.get("deadline")
+        left = "–" if deadline is None else _clock(max(0.0, deadline - time.monotonic()))
+        return Text(f"ETA {left}")
 
 
 class GridProgressDisplay:
@@ -17,7 +29,7 @@ class GridProgressDisplay:
     def __init__(self) -> None:
         self.progress = Progress(
             TextColumn("[bold]trials"), BarColumn(), MofNCompleteColumn(),
-            TextColumn("{task.fields[counts]}"), TimeElapsedColumn(), TextColumn("ETA {task.fields[eta]}"),
+            TextColumn("{task.fields[counts]}"), TimeElapsedColumn(), _EtaColumn(),
             console=console, transient=False,
         )
         self.task: Any = None
@@ -26,17 +38,25 @@ class GridProgressDisplay:
         counts = f"done {p.done} · running {p.running} · failed {p.failed} · queued {p.queued}"
         if p.cached:
             counts += f" ({p.cached} from earlier runs)"
-        eta = "–" if p.eta_s is None else _clock(p.eta_s)
+        deadline = None if p.eta_s is None else time.monotonic() + p.eta_s
         if self.task is None:
             self.progress.start()
-            self.task = self.progress.add_task("grid", total=p.total, completed=0, counts="", eta="")
-        self.progress.update(self.task, completed=p.done + p.failed, counts=counts, eta=eta)
+            self.task = self.progress.add_task("grid", total=p.total, completed=0, counts="", deadline=None)
+        self.progress.update(self.task, completed=p.done + p.failed, counts=counts, deadline=deadline)
         if " failed: " in p.event:
-            self.progress.console.print(f"[red]{p.event}[/red]", soft_wrap=True, highlight=False)
+            self.progress.console.print(Text(p.event, style="red"), soft_wrap=True)
 
     def stop(self) -> None:
         if self.task is not None:
             self.progress.stop()
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C: stop the trials still running, keep the finished ones."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise _Terminated()
 
 
 def _clock(seconds: float) -> str:
@@ -103,15 +123,19 @@ def ablate(
     from semx.tables import to_rich
 
     display = None if quiet or dry_run else GridProgressDisplay()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         result = run_ablation(grid, overrides=set_ or (), output_dir=output_dir, executor=executor,
                               workers=workers, threads=threads, gpus_per_trial=gpus_per_trial, address=address,
                               max_failures=max_failures, dry_run=dry_run, progress=display)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:
+        if display is not None:
+            display.stop()
         err_console.print("interrupted; finished trials are kept, run the same command again to go on",
                           soft_wrap=True, highlight=False)
-        raise typer.Exit(130) from None
+        raise typer.Exit(143 if isinstance(err, _Terminated) else 130) from None
     finally:
+        signal.signal(signal.SIGTERM, previous)
         if display is not None:
             display.stop()
     if dry_run:
