@@ -426,8 +426,11 @@ def expand(grid: Grid) -> list[Cell]:
         common["eval"] = _merge(common.get("eval") or {}, grid.eval)
     if problems:
         raise SpecError(problems)
-    base_seed = int(common.get("seed") or 0) if isinstance(common.get("seed"), int) else 0
+    first = grid.overrides.get("seed", common.get("seed"))  # `--set seed=N` moves the first seed
+    base_seed = first if isinstance(first, int) and not isinstance(first, bool) else 0
     seeds = _seeds(grid, base_seed)
+    if "seed" in grid.overrides and not isinstance(grid.seeds, int):
+        raise SpecError([Problem("--set", "seed", "the grid lists its seeds; change `seeds` in the grid instead")])
     cells: list[Cell] = []
     reported: set[tuple[str, str]] = set()
     owner: dict[str, int] = {}
