@@ -111,7 +111,12 @@ def _query(score: float, pose: Pose, prev=Action.ROTATE_LEFT):
 
 
 def test_a_repeated_view_cannot_earn_but_a_new_view_can():
-    layer = SemanticLayer(SemanticLayer.Params())
+    cell_only = SemanticLayer(SemanticLayer.Params())  # default: the floor cell is the view
+    spot = Pose(1.0, 1.0, 0.0)
+    assert cell_only.score(_query(0.9, spot)).value == 1.0
+    assert cell_only.score(_query(0.9, Pose(1.0, 1.0, math.radians(90)))).value == 0.0  # turned on the spot
+    assert cell_only.score(_query(0.9, Pose(3.0, 1.0, 0.0))).value == 1.0  # moved
+    layer = SemanticLayer(SemanticLayer.Params(view_deg=30.0))
     here = Pose(1.0, 1.0, 0.0)
     assert layer.score(_query(0.9, here)).value == 1.0
     again = layer.score(_query(0.9, here))

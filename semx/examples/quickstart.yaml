@@ -3,8 +3,9 @@
 # `semx train` with no spec runs this file (a copy ships inside the package). It trains on the
 # built-in pybullet `rooms` at a low resolution, with the oracle detector and the scene-oracle
 # VLM (no network, no API key), for 10 000 env steps in all: a few minutes on 2 CPU cores.
-# examples/paper.yaml is the same method at the paper's size. Two settings differ from the
-# paper's, for the reasons given where they are set.
+# examples/paper.yaml is the same method at the paper's size, and examples/explore-cpu.yaml this
+# one trained longer. The settings marked "beyond the paper" differ from the paper's so that the
+# trained agent explores; docs/training.md gives the measured before/after row of each.
 seed: 0
 scene:
   plugin: rooms
@@ -15,16 +16,21 @@ env:
   state_size: 128
   max_steps: 100
   renderer: auto
-  # the last action and its collision join the depth state: a query or a blocked move leaves
-  # the depth unchanged, and a memoryless policy would repeat it forever (docs/state.md)
+  # beyond the paper: the last action and its collision join the depth state: a query or a
+  # blocked move leaves the depth unchanged, and a memoryless policy would repeat it forever
   observe_last_action: true
+  # beyond the paper: the agent's own map of the episode, built from its depth and odometry
+  # only (frontier and remembered obstacles per 45° sector, visits; docs/state.md); without it
+  # the deterministic policy cannot tell where it has been and loops
+  observe_map: true
 reward:
   collision_penalty: -1.0
   layers:
     # ORB finds about 40 keypoints in a 128x96 frame (500 at 640x480): normalising by 40 keeps a
     # wholly new view's term near 1, on the scale of R_C, as max_features does at full size
     - {name: geometric, params: {normalizer: 40}}
-    - {name: objects}
+    # beyond the paper: new object instances, not classes (one turn fills a class memory)
+    - {name: objects, params: {count: instances}}
     - {name: semantic}
 detector:
   plugin: oracle-seg
@@ -49,9 +55,13 @@ curriculum:
   - name: object-aware
     weights: {geometric: 0.25, objects: 0.75}
     steps: 3000
+    # beyond the paper (R_C unstated): with alpha at 0.25 a collision at -1 costs four times a
+    # good geometric step and the agent learns to stand still; -0.5 keeps it moving
+    collision_penalty: -0.5
   - name: semantic
     weights: {geometric: 0.25, objects: 0.75, semantic: 2.0}
     steps: 3000
+    collision_penalty: -0.5
 train:
   checkpoint_every: 1000
   keep_checkpoints: 2

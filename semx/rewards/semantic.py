@@ -15,9 +15,11 @@ and ``r_sem = level(SC) - consecutive_penalty·[previous action was a query] - q
 * A query without a VLM result (the query target is the detector or nothing) is scored like a
   failed query but not counted as a failure.
 * A repeated view cannot earn (``repeats: no_gain``, beyond the paper): a query whose view (the
-  agent's floor cell of ``view_cell_m`` and heading bin of ``view_deg``) was already queried this
-  episode scores ``min(level, 0)``. A deterministic VLM (temperature 0, or a cache) would
-  otherwise pay the same +1 for the same good view every time the agent comes back to ask.
+  agent's floor cell of ``view_cell_m`` and heading bin of ``view_deg``; by default the cell
+  alone) was already queried this episode scores ``min(level, 0)``. A deterministic VLM
+  (temperature 0, or a cache) would otherwise pay the same +1 for the same good view every time
+  the agent comes back to ask, and turning on the spot to ask about each heading would pay
+  more than going somewhere new.
 * "Consecutive" uses ``step.previous_action`` when the host gives it, otherwise the layer's own
   memory of the last step it scored (cleared by ``reset``).
 """
@@ -62,7 +64,11 @@ class SemanticLayer:
             "(cannot be farmed); `pay` scores it like any other (the paper is silent).",
         )
         view_cell_m: float = Field(0.5, gt=0.0, le=10.0, description="Floor cell that identifies a view, metres.")
-        view_deg: float = Field(30.0, gt=0.0, le=360.0, description="Heading bin that identifies a view, degrees.")
+        view_deg: float = Field(
+            360.0, gt=0.0, le=360.0,
+            description="Heading bin that identifies a view, degrees (360: the cell alone, so turning on the "
+            "spot and asking again is a repeat).",
+        )
 
         @model_validator(mode="after")
         def _order(self) -> "SemanticLayer.Params":
