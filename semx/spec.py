@@ -767,14 +767,23 @@ class _Builder:
         if kind in ("int", "float") and len(ev.value) > MAX_NUMBER_CHARS:
             raise YamlRefused(self.here(), f"a number of {len(ev.value)} characters is not accepted "
                                            f"(at most {MAX_NUMBER_CHARS})", _line(ev))
+        if kind in ("int", "float"):
+            digits = ev.value.lstrip("+-").replace("_", "")
+            if ":" in ev.value:  # YAML 1.1 base 60: `1:30` is 90
+                raise YamlRefused(self.here(), f"{_shorten(ev.value, 40)!r} reads as a YAML 1.1 base-60 number; "
+                                               "write the number, or quote it to make it a string", _line(ev))
+            if kind == "int" and len(digits) > 1 and digits[0] == "0" and digits[1].isdigit():
+                raise YamlRefused(self.here(), f"{_shorten(ev.value, 40)!r} is octal in YAML 1.1 and decimal in "
+                                               "YAML 1.2; write it without the leading zero", _line(ev))
         if kind == "null":
             value: Any = None
         elif kind == "bool":
             value = self.loader.construct_yaml_bool(node)
-        elif kind == "int":
-            value = self.loader.construct_yaml_int(node)
-        elif kind == "float":
-            value = self.loader.construct_yaml_float(node)
+        elif kind in ("int", "float"):
+            try:
+                value = (self.loader.construct_yaml_int if kind == "int" else self.loader.construct_yaml_float)(node)
+            except (ValueError, OverflowError):  # `0x_`: the resolver's pattern, not a number
+                raise YamlRefused(self.here(), f"{_shorten(ev.value, 40)!r} is not a valid number", _line(ev)) from None
             if value != value:
                 raise YamlRefused(self.here(), "NaN is never a valid value", _line(ev))
         elif kind == "timestamp":

@@ -168,10 +168,10 @@ def test_validate_ok_line_is_bounded_and_fast(tmp_path):
     phases = [{"name": f"{i:03d}" + "p" * 96, "steps": 1} for i in range(1000)]
     path = tmp_path / "long.yaml"
     path.write_text(yaml.safe_dump({"reward": {"layers": []}, "curriculum": phases}))
-    t0 = time.perf_counter()
+    t0 = time.process_time()  # CPU time, so that a busy machine does not fail it
     result = invoke("validate", "--no-plugins", str(path))
     assert result.exit_code == 0, result.output
-    assert time.perf_counter() - t0 < 5
+    assert time.process_time() - t0 < 5
     out = result.stdout.strip()
     assert out.startswith(f"ok {path}: 1000 phases: 000pppp") and out.endswith(", ... and 990 more")
     assert len(out) < 1000 and out.count("\n") == 0

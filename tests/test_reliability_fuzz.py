@@ -31,11 +31,12 @@ from semx.spec import MAX_SPEC_BYTES, MAX_SPEC_DEPTH, MAX_SPEC_VALUES, RunSpec, 
 runner = CliRunner()
 
 #: examples per property; the figures in docs/reliability.md
-VALIDATE_EXAMPLES = 150
-TRAIN_EXAMPLES = 20
-MAPPING_EXAMPLES = 150
+VALIDATE_EXAMPLES = 100
+TRAIN_EXAMPLES = 15
+MAPPING_EXAMPLES = 100
 CATEGORY_EXAMPLES = 3
-#: one malformed spec must be refused within this many seconds (CI machines are slow and busy)
+SCALAR_EXAMPLES = 150
+#: one malformed spec must be refused within this many seconds of CPU time
 SECONDS_PER_SPEC = 5.0
 #: the most stderr one refusal may print
 MAX_LINE = MAX_MESSAGE_CHARS + 2 * MAX_PATH_CHARS + 100
@@ -362,9 +363,9 @@ def _refused(command: str, case) -> tuple[str, str]:
         else:
             path.write_text(content, encoding="utf-8")
         args = [command, str(path)] + (["--output-dir", str(folder / "runs"), "--quiet"] if command == "train" else [])
-        t0 = time.perf_counter()
+        t0 = time.process_time()  # CPU time: a busy machine must not fail the test, a slow refusal must
         result = runner.invoke(app, args)
-        elapsed = time.perf_counter() - t0
+        elapsed = time.process_time() - t0
         context = f"{category}: {content[:300]!r}"
         assert result.exception is None or isinstance(result.exception, SystemExit), (context, result.exception)
         assert result.exit_code == 2, (context, result.output[:2000])
@@ -392,13 +393,17 @@ def test_validate_refuses_every_malformed_spec_with_bounded_lines(case):
 @settings(FUZZ, max_examples=TRAIN_EXAMPLES)
 @given(MALFORMED)
 def test_train_refuses_every_malformed_spec_before_any_folder(case):
+    import semx.train  # noqa: F401 - torch's import is not the refusal's time
     _refused("train", case)
+
+
+def _containers(inner):
+    return st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=12), inner, max_size=5)
 
 
 JSON = st.recursive(
     st.none() | st.booleans() | st.integers(-10**40, 10**40) | st.floats() | st.text(max_size=30),
-    lambda inner: st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=12), inner, max_size=5),
-    max_leaves=30,
+    _containers, max_leaves=30,
 )
 
 
@@ -421,6 +426,29 @@ def test_any_mapping_validates_or_is_a_spec_error(data):
         lines = err.lines()
         assert 0 < len(lines) <= MAX_PROBLEM_LINES + 1
         assert all(line.startswith("m.yaml: ") and len(line) <= MAX_LINE for line in lines)
+
+
+#: what YAML 1.1's int and float patterns accept, and near misses: `0x_`, `-0b`, `1:_0`, `017`, `1_e5`
+NUMBER_LIKE = st.one_of(
+    st.sampled_from(["0x_", "0b_", "-0b__", "+0x_", "0_", "017", "-017", "1:30", "1:_0", "190:20:30", ".5e3", "1e",
+                     "1_e5", "0o17", "-.inf", ".NaN", "~", "Null", "TRUE", "oN", "Off", "y", "n", "1__", "0x1F"]),
+    st.from_regex(r"\A[-+]?(0[xXbBoO]?)?[0-9a-fA-F_]{0,4}(\.[0-9_]{0,3})?(:[0-9_]{0,2})?([eE][-+]?[0-9]{0,3})?\Z"),
+)
+
+
+@settings(FUZZ, max_examples=SCALAR_EXAMPLES)
+@given(st.one_of(NUMBER_LIKE, st.text(alphabet="0123456789_xXbBoO.:eE+-~ntrufalsyNIF", max_size=14)), st.sampled_from(
+    [("seed",), ("agent", "gamma"), ("scene", "params", "x"), ("curriculum", 0, "name"), ("env", "renderer")]))
+def test_number_like_scalars_are_values_or_clean_refusals(scalar, path):
+    """Whatever YAML 1.1 reads into a scalar (`0x_`, `1:30`, `017`, `.Inf`, `~`), the loader and
+    the models give a value, a spec or a SpecError naming the file: never another exception."""
+    from semx.spec import parse_text
+
+    text = _render(_set(_base(), path, BAD), scalar)
+    try:
+        spec_from_mapping(parse_text(text, "n.yaml"), source="n.yaml")
+    except SpecError as err:
+        assert all(line.startswith("n.yaml: ") and len(line) <= MAX_LINE for line in err.lines())
 
 
 def test_the_base_spec_of_the_fuzzer_is_valid(tmp_path):

@@ -294,6 +294,10 @@ def test_duplicate_keys_name_both_lines(tmp_path):
     ("seed: 1\n---\nseed: 2\n", "", "a spec file holds one YAML document"),
     ("base: &b {seed: 1}\n<<: *b\n", "", "merge keys (<<) are not supported"),
     ("scene: {params: {[a]: 1}}\n", "scene.params", "a key must be a plain string"),
+    ("seed: 0x_\n", "seed", "'0x_' is not a valid number"),
+    ("scene: {params: {n: -0b_}}\n", "scene.params.n", "'-0b_' is not a valid number"),
+    ("seed: 017\n", "seed", "'017' is octal in YAML 1.1 and decimal in YAML 1.2"),
+    ("env: {max_steps: 1:30}\n", "env.max_steps", "'1:30' reads as a YAML 1.1 base-60 number"),
 ])
 def test_only_plain_json_values_are_read(tmp_path, text, where, words):
     path, err = problem_lines(tmp_path, text)
@@ -322,9 +326,9 @@ def test_non_json_yaml_never_builds_python_objects(tmp_path, monkeypatch):
 def test_deep_and_self_referencing_yaml_is_refused_fast(tmp_path, text, words):
     import time
 
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     _, err = problem_lines(tmp_path, text)
-    assert time.perf_counter() - t0 < 2.0
+    assert time.process_time() - t0 < 2.0
     assert any(words in line for line in err.lines()), err.lines()
 
 
@@ -334,9 +338,9 @@ def test_an_alias_bomb_is_refused_without_expanding_it(tmp_path):
     lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x]"]
     lines += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 10)]
     text = "\n".join(lines) + "\nscene: {params: {bomb: *a9}}\n"  # 9**10 values if expanded
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     path, err = problem_lines(tmp_path, text)
-    assert time.perf_counter() - t0 < 2.0
+    assert time.process_time() - t0 < 2.0
     (line,) = err.lines()
     assert line.startswith(f"{path}: a4[1]: more than 20000 values (aliases counted at their expanded size)")
 
