@@ -45,6 +45,9 @@ agent:
   buffer_size: 20000
   learning_starts: 300
   action_l2: 0.01            # keeps the actor's tanh out of saturation (docs/training.md)
+  # beyond the paper (gamma unstated): 0.9 rather than 0.99, so that waiting costs something; with
+  # 0.99 and time-limit bootstrapping a no-op (a query in phases 1-2) is nearly free (docs/training.md)
+  gamma: 0.9
   updates_per_step: 1.0
   noise: {kind: gaussian, sigma: 0.3, sigma_final: 0.1, decay_steps: 3000}
   torch_threads: 1
