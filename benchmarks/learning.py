@@ -198,8 +198,7 @@ def summarise(by_label: dict[str, dict[int, list[dict]]]) -> dict[str, dict[str,
         row: dict[str, Any] = {"seeds": sorted(per_seed)}
         for key in MEASURES:
             if list(per_seed) == [-1]:  # a baseline: one evaluation, interval over scenes/episodes
-                vals = _per_episode(per_seed[-1], key)
-                e = estimate(vals) if key not in ("tdo", "tcs") else estimate(vals)
+                e = estimate(_per_episode(per_seed[-1], key))
             else:
                 e = estimate(sum(v) / len(v) for v in (_per_episode(rows, key) for rows in per_seed.values()))
             row[key] = {"mean": e.mean, "ci95": e.ci95, "n": e.n}

@@ -1,0 +1,64 @@
+"""benchmarks/learning.py's aggregation and targets, on hand-made episode records."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def bench():
+    spec = importlib.util.spec_from_file_location("bench_learning", ROOT / "benchmarks" / "learning.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def rec(scene, *, pl=1.0, cov=0.5, inst=10, coll=2, q=0.0, actions=(25, 25, 25, 25), phase=None, tdo=100):
+    return {"scene_id": scene, "path_length_m": pl, "coverage": cov, "unique_instances": inst,
+            "unique_classes": inst - 1, "tdo": tdo, "tcs": tdo / 2, "collisions": coll,
+            "vlm_query_rate": q, "actions": list(actions), "phase": phase, "label": "x"}
+
+
+def test_phases_average_over_seeds_and_max_pl_is_per_scene(bench):
+    by = {
+        "Phase 1": {0: [rec("a", pl=2.0), rec("a", pl=4.0), rec("b", pl=1.0)],  # Max PL: (4 + 1) / 2
+                    1: [rec("a", pl=1.0), rec("b", pl=1.0)]},
+        "random": {-1: [rec("a", cov=0.4), rec("b", cov=0.6)]},
+    }
+    s = bench.summarise(by)
+    assert s["Phase 1"]["max_pl"]["mean"] == pytest.approx((2.5 + 1.0) / 2)
+    assert s["Phase 1"]["max_pl"]["n"] == 2  # one value per seed
+    assert s["Phase 1"]["tdo"]["mean"] == pytest.approx(200.0)  # Table 1: summed over scenes
+    assert s["random"]["coverage"]["mean"] == pytest.approx(0.5) and s["random"]["coverage"]["n"] == 2
+    assert s["random"]["actions"] == pytest.approx([0.25] * 4)
+
+
+def _summary(p1_cov, p1_pl, p1_coll, p3_inst, p3_q, r_cov=0.5, r_pl=3.0, r_coll=10.0, r_inst=10.0):
+    m = lambda v: {"mean": v, "ci95": 0.0, "n": 3}  # noqa: E731
+    row = lambda cov, pl, coll, inst, q: {"coverage": m(cov), "max_pl": m(pl), "collisions": m(coll),  # noqa: E731
+                                          "unique_instances": m(inst), "vlm_query_rate": m(q)}
+    return {"Phase 1": row(p1_cov, p1_pl, p1_coll, 10.0, 0.0), "Phase 2": row(0.5, 1.0, 1.0, 10.0, 0.0),
+            "Phase 3": row(0.6, 3.0, 1.0, p3_inst, p3_q), "random": row(r_cov, r_pl, r_coll, r_inst, 0.25),
+            "frontier": row(0.7, 5.0, 0.5, 13.0, 0.0)}
+
+
+def test_quickstart_targets_pass_and_fail_where_they_should(bench):
+    good = bench.targets(_summary(0.61, 3.5, 5.0, 11.6, 0.10), "quickstart")
+    assert len(good) == 8 and all(ok for _, ok, _ in good)
+    bad = dict((n, ok) for n, ok, _ in bench.targets(_summary(0.59, 2.0, 12.0, 11.4, 0.40), "quickstart"))
+    assert not bad["Phase 1 coverage ≥ random + 10 points"]
+    assert not bad["Phase 1 Max PL ≥ random's"]
+    assert not bad["Phase 1 collisions/ep ≤ random's"]
+    assert not bad["Phase 3 unique instances ≥ 1.15 × random's"]
+    assert not bad["Phase 3 queries on 2–30 % of steps"]
+    assert bad["Phase 3 unique instances ≥ Phase 1's"]
+
+
+def test_explore_targets_compare_phase3_with_frontier(bench):
+    res = dict((n, ok) for n, ok, _ in bench.targets(_summary(0.6, 3.5, 5.0, 13.0, 0.1), "explore-cpu"))
+    assert res == {"Phase 3 coverage within 5 points of frontier": False, "Phase 3 unique instances ≥ frontier's": True}
