@@ -147,6 +147,18 @@ def test_oracle_calibration_maps_low_center_high_to_minus_one_zero_plus_one():
 # -- the env and the trainer ------------------------------------------------------------------
 
 
+def OnStep(fn):
+    """A training callback that calls ``fn(event)`` after every step."""
+    from semx.train import Callback
+
+    class _OnStep(Callback):
+        def on_step(self, trainer, event):
+            fn(event)
+            return True
+
+    return _OnStep()
+
+
 def test_a_query_keeps_the_detections_of_the_frame_it_shows(tiny_spec_dict):
     """A noisy detector run again on the unchanged frame would pay the objects layer for asking."""
     tiny_spec_dict["reward"] = {"layers": [{"name": "objects", "params": {"count": "instances"}}]}
@@ -172,18 +184,11 @@ def test_phase_collision_penalty_reaches_the_env_and_the_relabelled_buffer(tiny_
     assert [spec.phase_collision_penalty(i) for i in range(3)] == [-1.0, -0.25, -0.25]
     seen: dict[int, set[float]] = {}
 
-    class Watch:
-        def on_train_start(self, t): ...
-        def on_phase_start(self, t, i): ...
-        def on_phase_end(self, t, i): ...
-        def on_train_end(self, t, r): ...
+    def watch(event):
+        if event.result.collided:
+            seen.setdefault(event.phase_index, set()).add(event.result.reward)
 
-        def on_step(self, t, event):
-            if event.result.collided:
-                seen.setdefault(event.phase_index, set()).add(event.result.reward)
-            return True
-
-    trainer = Trainer(spec, callbacks=[Watch()])
+    trainer = Trainer(spec, callbacks=[OnStep(watch)])
     try:
         trainer.run()
         n = trainer.buffer.size
@@ -206,18 +211,11 @@ def test_phase_schedule_restarts_exploration_noise(tiny_quickstart, tmp_path):
                                                                "agent.noise.decay_steps=20"])
         got = sigmas.setdefault(schedule, [])
 
-        class Watch:
-            def on_train_start(self, t): ...
-            def on_phase_start(self, t, i): ...
-            def on_phase_end(self, t, i): ...
-            def on_train_end(self, t, r): ...
+        def watch(event, got=got):
+            if event.phase_step == 1:
+                got.append((event.phase_index, event.noise_scale))
 
-            def on_step(self, t, event):
-                if event.phase_step == 1:
-                    got.append((event.phase_index, event.noise_scale))
-                return True
-
-        trainer = Trainer(spec, callbacks=[Watch()])
+        trainer = Trainer(spec, callbacks=[OnStep(watch)])
         try:
             trainer.run()
         finally:
