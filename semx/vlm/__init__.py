@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import re
+import threading
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
@@ -83,6 +84,72 @@ def internal_failure(err: BaseException, key_env: Any = None) -> VlmResult:
     """
     names = [key_env] if isinstance(key_env, str) else []
     return VlmResult(ok=False, error="internal", reason=scrub_secrets(f"{type(err).__name__}: {err}", names)[:300])
+
+
+# --------------------------------------------------------------------------------------------
+# Stopping a run while a request waits (Ctrl-C must not wait up to timeout_s)
+# --------------------------------------------------------------------------------------------
+
+_CANCEL = threading.Event()
+
+#: how often a waiting request looks whether the run is stopping, seconds
+CANCEL_POLL_S = 0.05
+
+
+class RequestCancelled(Exception):
+    """:func:`cancel_requests` was called while :func:`call_interruptibly` waited."""
+
+
+def cancel_requests() -> None:
+    """Make every request waiting in :func:`call_interruptibly` (and every later one) give up at
+    once. ``semx train``'s signal handler calls it on the first Ctrl-C or SIGTERM."""
+    _CANCEL.set()
+
+
+def clear_cancel() -> None:
+    """Let requests wait again (a new run in the same process)."""
+    _CANCEL.clear()
+
+
+def cancelled() -> bool:
+    return _CANCEL.is_set()
+
+
+def wait_or_cancelled(seconds: float) -> bool:
+    """Sleep ``seconds`` (a retry's backoff); True at once when the run is stopping."""
+    return _CANCEL.wait(max(0.0, float(seconds)))
+
+
+def call_interruptibly(fn: Callable[[], Any]) -> Any:
+    """``fn()`` run in a worker thread while this thread waits for it or for :func:`cancel_requests`.
+
+    Returns what ``fn`` returns or raises what it raises; raises :class:`RequestCancelled` when
+    the run is stopping (before ``fn`` starts, or within :data:`CANCEL_POLL_S` of the call). The
+    abandoned worker (a daemon thread) ends with its own timeout; its outcome is dropped.
+    A blocking socket read in the main thread cannot be interrupted portably by a signal
+    handler that returns, and raising from the handler would cross the HTTP client's own
+    ``except Exception`` (the client turns it into a connection error); a thread avoids both.
+    """
+    if _CANCEL.is_set():
+        raise RequestCancelled("the run is stopping; the request was not sent")
+    done = threading.Event()
+    box: dict[str, Any] = {}
+
+    def work() -> None:
+        try:
+            box["value"] = fn()
+        except BaseException as err:  # noqa: BLE001 - handed to the waiting thread
+            box["error"] = err
+        finally:
+            done.set()
+
+    threading.Thread(target=work, name="semx-vlm-request", daemon=True).start()
+    while not done.wait(CANCEL_POLL_S):
+        if _CANCEL.is_set():
+            raise RequestCancelled("the run is stopping; the reply was not waited for")
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
 
 
 class UnbuiltBackend:

@@ -268,6 +268,10 @@ class OpenAIBackend:
         )
         if p.json_mode:
             kwargs["response_format"] = {"type": "json_object"}
+        from semx.vlm import RequestCancelled, call_interruptibly, cancelled, wait_or_cancelled
+
+        if cancelled():  # the run is stopping: nothing is sent, nothing counts against the budget
+            return self._fail("interrupted", "not sent: the run is stopping", 0.0)
         self._c["live_queries"] += 1
         self.last_retry_waits = []
         start = time.monotonic()
@@ -276,8 +280,12 @@ class OpenAIBackend:
             self._c["requests"] += 1
             kind, message, wait_hint = "", "", None
             try:
-                resp = self._client.chat.completions.create(**kwargs)
+                # in a worker thread, so that a Ctrl-C does not wait for a stalled server
+                resp = call_interruptibly(lambda: self._client.chat.completions.create(**kwargs))
                 break
+            except RequestCancelled:
+                # sent, reply abandoned: a live query (it may be billed; its cost is unknown, 0 here)
+                return self._done_failure("interrupted", "stopped while waiting for the reply", start, attempt)
             except openai.APITimeoutError:
                 kind, message = "timeout", f"no reply within {p.timeout_s} s"
             except openai.APIConnectionError as err:
@@ -299,7 +307,8 @@ class OpenAIBackend:
             self._c["retry_wait_s"] += wait
             self._c["retries"] += 1
             attempt += 1
-            time.sleep(wait)
+            if wait_or_cancelled(wait):
+                return self._done_failure(kind, f"{message}; no retry: the run is stopping", start, attempt)
         latency = time.monotonic() - start
         self._account_latency(latency)
         usage = getattr(resp, "usage", None)
