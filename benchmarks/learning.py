@@ -294,6 +294,15 @@ def main() -> None:
     args.spec = Path(args.spec)
     if not args.spec.is_file():
         raise SystemExit(f"{args.spec}: no such spec file")
+    from semx.errors import SemxError
+    from semx.spec import load_spec
+
+    try:  # a bad spec or --set fails here, in one line per problem, not inside a training log
+        load_spec(args.spec, [f"seed={args.first_seed}", *args.set])
+    except SemxError as err:
+        lines = err.lines() if hasattr(err, "lines") else [str(err)]
+        print("\n".join(lines), file=sys.stderr)
+        raise SystemExit(2) from None
     out = Path(args.out or f"runs/bench-learning-{args.spec.stem}")
     out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
