@@ -7,10 +7,12 @@ curriculum phase changes the weights (:func:`combine` is the one formula both us
 
 from __future__ import annotations
 
+import math
 from typing import Mapping
 
 import numpy as np
 
+from semx.errors import PluginError, SemxError
 from semx.protocols import RewardLayer, StepContext
 
 
@@ -43,8 +45,11 @@ class RewardStack:
         layers: Mapping[str, RewardLayer],
         weights: Mapping[str, float] | None = None,
         collision_penalty: float = -1.0,
+        origins: Mapping[str, str] | None = None,
     ):
         self.layers = dict(layers)
+        #: ``{layer name: plugin origin}`` for error messages (the host fills it; default: the name)
+        self.origins: dict[str, str] = dict(origins or {})
         self.collision_penalty = float(collision_penalty)
         self.weights: dict[str, float] = {}
         self.set_weights(weights or {})
@@ -71,22 +76,43 @@ class RewardStack:
     def weight_vector(self) -> np.ndarray:
         return np.array([self.weights[n] for n in self.layers], dtype=np.float32)
 
+    def _plugin_error(self, name: str, method: str, err: BaseException | None, what: str = "") -> PluginError:
+        origin = self.origins.get(name, name)
+        detail = what or f"raised in {method}(): {type(err).__name__}: {str(err).splitlines()[0][:300] if str(err) else ''}"
+        return PluginError(f"reward layer {name!r} (plugin {origin}) {detail}", kind="reward_layer",
+                           name=name, origin=origin)
+
     def reset(self) -> None:
-        for layer in self.layers.values():
-            layer.reset()
+        for name, layer in self.layers.items():
+            try:
+                layer.reset()
+            except SemxError:
+                raise
+            except Exception as err:  # noqa: BLE001 - a plugin bug, reported as one line naming it
+                raise self._plugin_error(name, "reset", err) from err
 
     def score(self, step: StepContext) -> tuple[float, dict[str, float], dict[str, float]]:
         """``(reward, raw terms by layer, metrics by "layer/metric")`` for one step.
 
         Every layer scores every step, even on a collision or at weight 0, so its per-episode
-        memory (seen keypoints, seen classes) stays true to what the agent saw.
+        memory (seen keypoints, seen classes) stays true to what the agent saw. A layer that
+        raises, or returns a value that is not a finite number, is a
+        :class:`~semx.errors.PluginError` naming the layer and its plugin.
         """
         terms: dict[str, float] = {}
         metrics: dict[str, float] = {}
         for name, layer in self.layers.items():
-            out = layer.score(step)
-            terms[name] = float(out.value)
-            for key, value in out.metrics.items():
-                metrics[f"{name}/{key}"] = float(value)
+            try:
+                out = layer.score(step)
+                value = float(out.value)
+                items = [(f"{name}/{key}", float(v)) for key, v in dict(out.metrics).items()]
+            except SemxError:
+                raise
+            except Exception as err:  # noqa: BLE001 - a plugin bug, reported as one line naming it
+                raise self._plugin_error(name, "score", err) from err
+            if not math.isfinite(value):
+                raise self._plugin_error(name, "score", None, f"returned a reward term of {value} from score()")
+            terms[name] = value
+            metrics.update(items)
         reward = combine(terms, self.weights, step.frame.collided, self.collision_penalty)
         return reward, terms, metrics
