@@ -133,6 +133,8 @@ class ExploreEnv(gym.Env):
         self._vlm_state: Any = None  # a checkpoint's backend state, applied when the backend is built
         self._prompt: str | None = None
         self.vlm_internal_errors = 0
+        #: frames repaired by :meth:`_checked_frame`, by kind (also in each step's ``info["sanitised"]``)
+        self.sanitised: dict[str, int] = {}
 
         self.observe_last_action = e.observe_last_action
         self.egomap = None
@@ -178,7 +180,13 @@ class ExploreEnv(gym.Env):
                                              path=f"reward.layers[{i}].params")
             for i, layer in enumerate(s.reward.layers)
         }
-        return RewardStack(layers, collision_penalty=s.reward.collision_penalty)
+        origins = {}
+        for layer in s.reward.layers:
+            try:
+                origins[layer.name] = self.registry.info("reward_layer", layer.plugin_name).origin
+            except SemxError:
+                origins[layer.name] = layer.plugin_name
+        return RewardStack(layers, collision_penalty=s.reward.collision_penalty, origins=origins)
 
     @property
     def reward_names(self) -> list[str]:
@@ -233,6 +241,54 @@ class ExploreEnv(gym.Env):
                 f"detector plugin {origin} raised in {method}(): {type(err).__name__}: {str(err)[:300]}",
                 kind="detector", name=name, origin=origin,
             ) from err
+
+    def _scene_origin(self) -> str:
+        name = self.spec_run.scene.plugin
+        try:
+            return self.registry.info("scene", name).origin
+        except SemxError:
+            return name
+
+    def _checked_frame(self, frame: Any, method: str) -> tuple[Frame, dict[str, int]]:
+        """A scene's frame, refused when its images are unusable, repaired where it can be.
+
+        Refused (:class:`~semx.errors.PluginError` naming the scene plugin): not a Frame, a depth
+        that is not a non-empty H×W array, an RGB image of another size. Repaired and counted
+        (the returned dict, added to :attr:`sanitised`): NaN or infinite depth values (+inf is
+        "nothing in range", ``depth_max_m``; NaN and -inf are unknown and become 0, an obstacle
+        at the camera, so the state never shows free space that was not measured), and a
+        segmentation that is missing, empty or of another shape (all background, -1).
+        """
+        def refuse(what: str) -> PluginError:
+            origin = self._scene_origin()
+            return PluginError(f"scene plugin {origin} returned an unusable frame from {method}(): {what}",
+                               kind="scene", name=self.spec_run.scene.plugin, origin=origin)
+
+        if not isinstance(frame, Frame):
+            raise refuse(f"{type(frame).__name__}, not a Frame")
+        depth = frame.depth
+        if not isinstance(depth, np.ndarray) or depth.ndim != 2 or depth.size == 0:
+            raise refuse(f"depth of shape {getattr(depth, 'shape', None)}, expected a non-empty H×W array")
+        rgb = frame.rgb
+        if not isinstance(rgb, np.ndarray) or rgb.shape[:2] != depth.shape:
+            raise refuse(f"rgb of shape {getattr(rgb, 'shape', None)} for a depth of {depth.shape}")
+        fixed: dict[str, int] = {}
+        changes: dict[str, Any] = {}
+        finite = np.isfinite(depth)
+        if not finite.all():
+            fixed["depth_nonfinite_frames"] = 1
+            fixed["depth_nonfinite_pixels"] = int(depth.size - np.count_nonzero(finite))
+            clean = np.where(np.isposinf(depth), self.depth_max_m, depth)
+            changes["depth"] = np.where(np.isfinite(clean), clean, 0.0).astype(np.float32)
+        seg = frame.seg
+        if not isinstance(seg, np.ndarray) or seg.shape != depth.shape:
+            fixed["seg_replaced"] = 1
+            changes["seg"] = np.full(depth.shape, -1, dtype=np.int32)
+        if not fixed:
+            return frame, fixed
+        for key, n in fixed.items():
+            self.sanitised[key] = self.sanitised.get(key, 0) + n
+        return dataclasses.replace(frame, **changes), fixed
 
     def _ensure_vlm(self) -> Any:
         if self.vlm is None:
@@ -321,7 +377,7 @@ class ExploreEnv(gym.Env):
         episode_seed = int(self.np_random.integers(0, 2**31 - 1))
         self._episode_seed = episode_seed
         self.scene.load(scene_id)
-        frame = self.scene.reset(episode_seed)
+        frame, fixed = self._checked_frame(self.scene.reset(episode_seed), "reset")
         self.stack.reset()
         if self.detector is not None:
             self._detector_call("reset", derive(episode_seed, "detector"))
@@ -335,6 +391,8 @@ class ExploreEnv(gym.Env):
         self._previous = None
         info = {"scene_id": scene_id, "pose": (frame.pose.x, frame.pose.y, frame.pose.yaw),
                 "episode_seed": episode_seed, "renderer": self.renderer}
+        if fixed:
+            info["sanitised"] = fixed
         return self._obs(frame), info
 
     def _to_action(self, action: Any) -> Action:
@@ -355,12 +413,15 @@ class ExploreEnv(gym.Env):
         if self.last_frame is None:
             raise SemxError("env: call reset() before step()")
         a = self._to_action(action)
+        fixed: dict[str, int] = {}
         if a == Action.QUERY:
             frame = dataclasses.replace(self.last_frame, collided=False)
         else:
-            frame = self.scene.step(a)
+            frame, fixed = self._checked_frame(self.scene.step(a), "step")
         self.t += 1
         info: dict[str, Any] = {"action": int(a), "action_name": a.label, "collided": bool(frame.collided)}
+        if fixed:
+            info["sanitised"] = fixed
 
         detections: list[Detection] | None = None
         detector_called = False
