@@ -158,6 +158,9 @@ class BulletScene(abc.ABC):
         self.pose = self._sample_pose(rng)
         return self.world.frame(self.pose, False, self.scene_id)
 
+    #: start poses that needed the systematic search after 200 random draws (counted, not an error)
+    start_pose_fallbacks = 0
+
     def _sample_pose(self, rng: np.random.Generator) -> Pose:
         cells = self._reach_cells
         for _ in range(200):
@@ -166,8 +169,15 @@ class BulletScene(abc.ABC):
             y = (r + rng.random()) * GRID_RES
             if not blocked(self._boxes, x, y, self.radius):
                 return Pose(float(x), float(y), float(rng.uniform(-math.pi, math.pi)))
-        r, c = cells[0]
-        return Pose((c + 0.5) * GRID_RES, (r + 0.5) * GRID_RES, 0.0)
+        # every reachable cell's centre, in order: a pose that is free for the body, or an error
+        # (never a start inside an obstacle, which would collide on every move)
+        for r, c in cells:
+            x, y = (c + 0.5) * GRID_RES, (r + 0.5) * GRID_RES
+            if not blocked(self._boxes, x, y, self.radius):
+                self.start_pose_fallbacks += 1
+                return Pose(float(x), float(y), 0.0)
+        raise SemxError(f"scene {self.scene_id!r} has no free floor for the agent's start "
+                        f"(radius {self.radius:g} m): every reachable cell is blocked")
 
     def step(self, action: Action) -> Frame:
         if self.scene_id is None:
