@@ -28,6 +28,25 @@ ACTOR_GRADIENTS = ("straight_through", "all_actions")
 ONEHOT_TEMPERATURE = 0.5
 
 
+class NonFiniteLoss(FloatingPointError):
+    """A loss or its gradient is NaN or infinite; raised before the optimiser step would use it."""
+
+    def __init__(self, which: str, value: float):
+        self.which, self.value = which, value
+        super().__init__(f"the {which} loss is {value} (or its gradient is not finite)")
+
+
+def _guard_finite(which: str, loss: torch.Tensor, net: nn.Module) -> None:
+    """Raise :class:`NonFiniteLoss` unless ``loss`` and every gradient of ``net`` are finite
+    (a finite loss can still overflow a gradient, and Adam would then write NaN weights)."""
+    grads = [p.grad for p in net.parameters() if p.grad is not None]
+    finite = bool(torch.isfinite(loss))
+    if finite and grads:
+        finite = bool(torch.isfinite(torch.stack([g.abs().max() for g in grads]).max()))
+    if not finite:
+        raise NonFiniteLoss(which, float(loss.detach()))
+
+
 def mlp(sizes: Sequence[int]) -> nn.Sequential:
     """Linear layers with ReLU between them (none after the last)."""
     layers: list[nn.Module] = []
@@ -194,6 +213,7 @@ class DDPG:
         critic_loss = F.mse_loss(q, target)
         self.critic_opt.zero_grad()
         critic_loss.backward()
+        _guard_finite("critic", critic_loss, self.critic)  # before the step: nothing has changed yet
         self.critic_opt.step()
 
         action, pre = self.actor.forward_with_preactivation(batch.obs)
@@ -202,6 +222,7 @@ class DDPG:
             actor_loss = actor_loss + self.action_l2 * pre.pow(2).mean()
         self.actor_opt.zero_grad()
         actor_loss.backward()
+        _guard_finite("actor", actor_loss, self.actor)
         self.actor_opt.step()
 
         polyak(self.actor_target, self.actor, self.tau)
