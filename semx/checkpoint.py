@@ -66,9 +66,32 @@ def load(path: str | Path) -> dict[str, Any]:
         data = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises many kinds for a truncated or foreign file
         raise CheckpointError(f"{path}: unreadable checkpoint ({type(err).__name__}: {err})") from None
-    if not isinstance(data, dict) or "header" not in data:
+    if not isinstance(data, dict) or not isinstance(data.get("header"), dict):
         raise CheckpointError(f"{path}: not a semx checkpoint")
+    fmt = data["header"].get("format")
+    if fmt != FORMAT_VERSION:
+        raise CheckpointError(f"{path}: checkpoint format {fmt!r}, this semx reads format {FORMAT_VERSION}")
+    for key in ("obs_shape", "action_shape", "term_names"):
+        if not isinstance(data["header"].get(key), list):
+            raise CheckpointError(f"{path}: not a semx checkpoint (its header has no {key})")
     return data
+
+
+_TEMP_RE = re.compile(r"^\.(?:step|phase)-\d+\.pt\.tmp-\d+$")
+
+
+def remove_stale_temp_files(folder: str | Path) -> list[Path]:
+    """Delete the temp files of checkpoint writes that were killed (``kill -9`` mid-write):
+    never a checkpoint, only the partial data of one that was never renamed into place."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    removed = []
+    for path in folder.iterdir():
+        if _TEMP_RE.match(path.name):
+            path.unlink(missing_ok=True)
+            removed.append(path)
+    return removed
 
 
 def check_fits(data: dict[str, Any], obs_shape: tuple[int, ...], action_shape: tuple[int, ...], source: str = "") -> None:
