@@ -47,7 +47,15 @@ def save_atomic(payload: dict[str, Any], path: str | Path) -> Path:
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         with open(tmp, "wb") as fh:
-            torch.save(payload, fh)
+            out = _RecordingWriter(fh)
+            try:
+                torch.save(payload, out)
+            except RuntimeError:
+                # torch's zip writer reports a failed write (a full disk) as a RuntimeError about
+                # a file position; the OSError underneath is the real reason
+                if out.error is not None:
+                    raise out.error from None
+                raise
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -55,6 +63,31 @@ def save_atomic(payload: dict[str, Any], path: str | Path) -> Path:
         if tmp.exists():
             tmp.unlink()
     return path
+
+
+class _RecordingWriter:
+    """A binary file for ``torch.save`` that keeps the first OSError its writes raised."""
+
+    def __init__(self, fh: Any):
+        self.fh, self.error = fh, None
+        self.name = getattr(fh, "name", "")
+
+    def write(self, data: Any) -> int:
+        try:
+            return self.fh.write(data)
+        except OSError as err:
+            self.error = self.error or err
+            raise
+
+    def flush(self) -> None:
+        try:
+            self.fh.flush()
+        except OSError as err:
+            self.error = self.error or err
+            raise
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.fh, name)
 
 
 def load(path: str | Path) -> dict[str, Any]:
