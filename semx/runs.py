@@ -16,6 +16,7 @@ like one, :data:`semx.spec.SECRET_PARAM_NAMES`; keys come from environment varia
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import platform
@@ -99,10 +100,40 @@ def plugin_versions(spec: RunSpec) -> dict[str, str]:
     return out
 
 
+class DiskError(RunError):
+    """The run folder cannot be written (full, read-only, gone): what was being written, why,
+    and which checkpoint is the last one kept."""
+
+    exit_code = 1
+
+
+#: errnos of a disk that refuses writes: full, read-only, over quota, a file over its size limit
+DISK_ERRNOS = frozenset({errno.ENOSPC, errno.EROFS, errno.EDQUOT, errno.EFBIG, errno.EACCES, errno.EPERM, errno.EIO})
+
+
+def disk_reason(err: OSError) -> str:
+    return {errno.ENOSPC: "the disk is full", errno.EROFS: "the file system is read-only",
+            errno.EDQUOT: "the disk quota is used up", errno.EFBIG: "the file size limit is reached",
+            errno.EIO: "an I/O error"}.get(err.errno or 0, err.strerror or str(err))
+
+
 def _write_json_atomic(path: Path, data: Any) -> None:
+    text = json.dumps(data, indent=2, sort_keys=False) + "\n"
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        if err.errno != errno.ENOSPC or not path.is_file():
+            raise
+        # a full disk has no room for a second copy; the file is rewritten in place, in the
+        # blocks its old content frees (a crash now could tear it: only done when nothing else can)
+        with open(path, "r+", encoding="utf-8") as fh:
+            fh.truncate(0)
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
 
 
 class RunFolder:
@@ -215,8 +246,31 @@ class CheckpointCallback(Callback):
         head = ckpt.header(trainer.spec, env.observation_space.shape, env.action_space.shape, trainer.term_names)
         return {"header": head, **trainer.state_dict(include_buffer=include_buffer)}
 
-    def save(self, trainer: Trainer) -> Path:
-        path = self.manager.save_step(self._payload(trainer, self.save_buffer), trainer.global_step)
+    #: True while a checkpoint is being written (a second Ctrl-C then skips writing another)
+    writing = False
+
+    def _guarded(self, write: Any, what: str) -> Path:
+        self.writing = True  # left True when a StopNow (a BaseException) cuts the write short
+        try:
+            path = write()
+        except OSError as err:
+            self.writing = False
+            if err.errno not in DISK_ERRNOS:
+                raise
+            kept = ckpt.step_checkpoints(self.run.checkpoints)
+            last = f"the last one kept is {kept[-1].name}" if kept else "no step checkpoint was written before"
+            raise DiskError(f"{self.run.checkpoints}: cannot write {what}: {disk_reason(err)} "
+                            f"({err.strerror or err}); {last}") from None
+        except Exception:
+            self.writing = False
+            raise
+        self.writing = False
+        return path
+
+    def save(self, trainer: Trainer, include_buffer: bool | None = None) -> Path:
+        buffer = self.save_buffer if include_buffer is None else include_buffer
+        path = self._guarded(lambda: self.manager.save_step(self._payload(trainer, buffer), trainer.global_step),
+                             f"the step-{trainer.global_step} checkpoint")
         self.last_saved = trainer.global_step
         self.saved.append(path)
         return path
@@ -230,13 +284,38 @@ class CheckpointCallback(Callback):
     def on_phase_end(self, trainer: Trainer, phase_index: int) -> None:
         payload = self._payload(trainer, include_buffer=False)
         payload["phase"] = {"number": phase_index + 1, "name": trainer.spec.curriculum[phase_index].name}
-        self.saved.append(self.manager.save_phase(payload, phase_index + 1))
+        self.saved.append(self._guarded(lambda: self.manager.save_phase(payload, phase_index + 1),
+                                        f"the phase-{phase_index + 1} checkpoint"))
         if self.last_saved != trainer.global_step:
             self.save(trainer)
 
     def on_train_end(self, trainer: Trainer, result: TrainResult) -> None:
         if self.last_saved != trainer.global_step:
             self.save(trainer)
+
+
+def layer_scalars(layers: dict[str, dict[str, float]]) -> dict[str, float]:
+    """TensorBoard tags of an episode's layer metrics: ``layers/<layer>/<metric>/sum`` and ``/mean``."""
+    return {f"layers/{key}/{kind}": float(value) for key, stat in layers.items() for kind, value in stat.items()}
+
+
+def health(trainer: Any) -> dict[str, Any]:
+    """The run totals of VLM failures and repaired observations (:attr:`semx.train.Collector.health`)."""
+    found = getattr(getattr(trainer, "collector", None), "health", None)
+    return {k: (dict(v) if isinstance(v, dict) else v) for k, v in dict(found or {}).items()}
+
+
+def health_scalars(trainer: Any) -> dict[str, float]:
+    """``vlm/results_*`` and ``obs/*`` counters for a scalars record (run totals)."""
+    h = health(trainer)
+    if not h:
+        return {}
+    out = {"vlm/results_queries": float(h["vlm_queries"]), "vlm/results_failed": float(h["vlm_failures"]),
+           "vlm/internal_errors": float(h["vlm_internal_errors"]),
+           **{f"vlm/results_failed_{k}": float(v) for k, v in sorted(h["vlm_errors"].items())}}
+    for key in ("depth_nonfinite_frames", "depth_nonfinite_pixels", "seg_replaced"):
+        out[f"obs/{key}"] = float(h.get(key, 0))
+    return out
 
 
 class MetricsLogger(Callback):
@@ -258,8 +337,14 @@ class MetricsLogger(Callback):
         self.queries = self.collisions = 0
 
     def _record(self, record: dict[str, Any]) -> None:
-        self.file.write(json.dumps(record) + "\n")
-        self.file.flush()
+        try:
+            self.file.write(json.dumps(record) + "\n")
+            self.file.flush()
+        except OSError as err:
+            if err.errno not in DISK_ERRNOS:
+                raise
+            raise DiskError(f"{self.run.metrics_path}: cannot write: {disk_reason(err)} "
+                            f"({err.strerror or err})") from None
 
     def _scalars(self, step: int, values: dict[str, float]) -> None:
         if self.writer is not None:
@@ -286,11 +371,14 @@ class MetricsLogger(Callback):
         if ep is not None:
             self._record({"type": "episode", "step": step, "phase": ep.phase, "episode": ep.index,
                           "return": ep.reward, "length": ep.length, "collisions": ep.collisions,
-                          "vlm_queries": ep.vlm_queries, "detector_calls": ep.detector_calls,
-                          "terms": ep.terms, "scene": ep.scene})
+                          "vlm_queries": ep.vlm_queries, "vlm_failures": ep.vlm_failures,
+                          "detector_calls": ep.detector_calls, "terms": ep.terms, "scene": ep.scene,
+                          "layers": ep.layers})
             self._scalars(step, {"charts/episodic_return": ep.reward, "charts/episodic_length": ep.length,
                                  "charts/collisions": ep.collisions, "vlm/queries_per_episode": ep.vlm_queries,
-                                 **{f"reward_terms/{k}": v for k, v in ep.terms.items()}})
+                                 "vlm/failures_per_episode": ep.vlm_failures,
+                                 **{f"reward_terms/{k}": v for k, v in ep.terms.items()},
+                                 **layer_scalars(ep.layers)})
         if step % self.log_every == 0:
             now = time.perf_counter()
             n = max(step - self.step0, 1)
@@ -302,6 +390,7 @@ class MetricsLogger(Callback):
                 "vlm/query_rate": self.queries / n,
                 **{f"losses/{k}": sum(v) / len(v) for k, v in self.losses.items()},
                 **{f"vlm/{k}": v for k, v in vlm_stats(trainer).items()},
+                **health_scalars(trainer),
             }
             self._record({"type": "scalars", "step": step, "phase": event.phase_index, **values})
             self._scalars(step, values)
@@ -325,6 +414,155 @@ class MetricsLogger(Callback):
             self.file.close()
 
 
+class VlmHealthWarning(Callback):
+    """Warns when the VLM fails: once during the run when most queries fail, and at the end.
+
+    A failed query earns the semantic layer nothing, so a run whose every query fails (a bad
+    key, a closed port, a backend that raises) would train a semantics-blind agent in silence.
+    ``warn`` prints one line. The counts are the collector's (:attr:`semx.train.Collector.health`).
+    """
+
+    #: the mid-run warning needs this many queries this session, and this failure rate
+    MIN_QUERIES = 10
+    HIGH_RATE = 0.8
+    #: the warning at the end needs this failure rate over the run (or any internal error)
+    END_RATE = 0.5
+
+    def __init__(self, warn: Any):
+        self.warn = warn
+        self.warned = False
+        self.queries = self.failures = 0
+
+    def _kinds(self, trainer: Trainer) -> str:
+        errors = health(trainer).get("vlm_errors", {})
+        return ", ".join(f"{k} {v}" for k, v in sorted(errors.items(), key=lambda kv: -kv[1])[:5])
+
+    def on_step(self, trainer: Trainer, event: StepEvent) -> bool:
+        res = event.result
+        if res.vlm_queried:
+            self.queries += 1
+            self.failures += int(res.vlm_error is not None)
+            if (not self.warned and self.queries >= self.MIN_QUERIES
+                    and self.failures >= self.HIGH_RATE * self.queries):
+                self.warned = True
+                self.warn(f"warning: {self.failures} of the first {self.queries} VLM queries failed "
+                          f"({self._kinds(trainer)}); a failed query earns the semantic layer nothing. "
+                          "Training goes on; check vlm.plugin and vlm.params (key, base_url, server)")
+        return True
+
+    def on_train_end(self, trainer: Trainer, result: TrainResult) -> None:
+        h = health(trainer)
+        n, failed, internal = h.get("vlm_queries", 0), h.get("vlm_failures", 0), h.get("vlm_internal_errors", 0)
+        if n and (failed >= self.END_RATE * n or internal):
+            extra = f", {internal} of them raised inside the backend (vlm_internal_errors)" if internal else ""
+            self.warn(f"warning: {failed} of {n} VLM queries of this run failed ({self._kinds(trainer)}){extra}; "
+                      "counted in metadata.json (vlm_failures) and metrics.jsonl (vlm/results_failed)")
+        bad = h.get("depth_nonfinite_frames", 0)
+        seg = h.get("seg_replaced", 0)
+        if bad or seg:
+            self.warn(f"warning: the scene returned {bad} depth frames with NaN or infinite values "
+                      f"({h.get('depth_nonfinite_pixels', 0)} pixels, repaired) and {seg} frames without a "
+                      "usable segmentation (replaced by background); counted in metadata.json (observations)")
+
+
+def health_metadata(trainer: Any) -> dict[str, Any]:
+    """``vlm_failures``, ``vlm_internal_errors`` and ``observations`` for metadata.json."""
+    h = health(trainer)
+    if not h:
+        return {}
+    return {
+        "vlm_failures": {"queries": h["vlm_queries"], "failed": h["vlm_failures"], "by_error": h["vlm_errors"]},
+        "vlm_internal_errors": h["vlm_internal_errors"],
+        "observations": {k: h.get(k, 0) for k in ("depth_nonfinite_frames", "depth_nonfinite_pixels", "seg_replaced")},
+    }
+
+
+def estimate_checkpoint_bytes(trainer: Any, at_end: bool = False) -> int:
+    """About how large a step checkpoint of ``trainer`` is now (``at_end``: at the end of the run)."""
+    params = sum(p.numel() for net in (trainer.agent.actor, trainer.agent.critic) for p in net.parameters())
+    size = 4 * params * 4 + 64 * 1024  # networks, targets and two Adam moments; headers and RNGs
+    if trainer.spec.train.save_buffer:
+        filled = len(trainer.buffer)
+        if at_end:
+            filled = min(trainer.buffer.capacity, sum(p.steps for p in trainer.spec.curriculum))
+        size += int(filled * trainer.buffer.bytes_per_transition())
+    return int(size)
+
+
+#: free space below this is refused before training, whatever the run's size
+MIN_FREE_BYTES = 1 * 2**20
+
+
+def check_disk_space(folder: str | Path, trainer: Any, source: str = "", warn: Any = None) -> None:
+    """Refuse a run folder on a read-only disk, or one without room for the run's last checkpoint
+    (:class:`RunError`, exit code 2: before anything is trained or written); ``warn`` when there is no room for the checkpoints kept at once."""
+    target = Path(folder)
+    while not target.exists() and target.parent != target:
+        target = target.parent
+    try:
+        st = os.statvfs(target)
+    except OSError:
+        return
+    if st.f_flag & os.ST_RDONLY or not os.access(target, os.W_OK):
+        raise RunError(f"{folder}: cannot write the run folder: "
+                        f"{'the file system is read-only' if st.f_flag & os.ST_RDONLY else 'no write permission'} "
+                        f"({target})")
+    free = st.f_bavail * st.f_frsize
+    last = estimate_checkpoint_bytes(trainer, at_end=True)
+    t = trainer.spec.train
+    mb = lambda n: f"{n / 2**20:.1f} MB"  # noqa: E731
+    if free < last + MIN_FREE_BYTES:
+        raise RunError(f"{folder}: only {mb(free)} free on {target}; this run's last checkpoint needs about "
+                        f"{mb(last)} (free space, or a smaller agent.buffer_size or train.save_buffer: false)")
+    need = (t.keep_checkpoints + 1) * last + len(trainer.spec.curriculum) * estimate_checkpoint_bytes(trainer)
+    if warn is not None and free < need:
+        warn(f"warning: {mb(free)} free on {target}; the checkpoints this run keeps at once need about "
+             f"{mb(need)}; it will stop at the first one that does not fit, keeping the earlier ones")
+
+
+#: the VLM backend's counters at the end of the last session, beside the checkpoints
+VLM_STATE_FILE = "vlm_state.json"
+
+
+def save_vlm_state(run: RunFolder, trainer: Any) -> Path | None:
+    """Write the VLM backend's state (budget, cost, failures) as it is now into the run folder.
+
+    Called whenever a session ends, also when the second Ctrl-C leaves no checkpoint: the
+    requests made since the last checkpoint were sent (and may be billed), so the resume must
+    not forget them (:func:`prepare_resume` merges this file with the checkpoint's state).
+    """
+    base = getattr(trainer.env, "unwrapped", trainer.env)
+    get = getattr(base, "vlm_state_dict", None)
+    if not callable(get) or getattr(base, "vlm", None) is None:
+        return None
+    try:
+        state = get()
+        if not state:
+            return None
+        path = run.path / VLM_STATE_FILE
+        _write_json_atomic(path, {"global_step": int(trainer.global_step), "state": state})
+        return path
+    except (TypeError, ValueError, OSError):  # not JSON, or a disk that is full: the checkpoint's stands
+        return None
+
+
+def merge_counters(saved: Any, later: Any) -> Any:
+    """Counters that only grow, merged: the larger of each number; anything else from ``saved``.
+
+    ``saved`` comes from the checkpoint resumed from, ``later`` from :data:`VLM_STATE_FILE`;
+    each is a count of requests really made up to a point, so the larger is the truer one."""
+    if isinstance(saved, dict) and isinstance(later, dict):
+        out = dict(saved)
+        for key, value in later.items():
+            out[key] = merge_counters(saved[key], value) if key in saved else value
+        return out
+    numbers = (int, float)
+    if isinstance(saved, numbers) and isinstance(later, numbers) and not isinstance(saved, bool) \
+            and not isinstance(later, bool):
+        return max(saved, later)
+    return saved
+
+
 # --------------------------------------------------------------------------------------------
 # Starting and resuming
 # --------------------------------------------------------------------------------------------
@@ -335,11 +573,12 @@ def prepare_resume(run: RunFolder, trainer: Trainer, skipped: list[tuple[Path, s
 
     Damaged newer checkpoints that were passed over are appended to ``skipped`` as ``(path, reason)``.
     """
+    ckpt.remove_stale_temp_files(run.checkpoints)  # a write that kill -9 cut short
     found = ckpt.load_latest(run.checkpoints, skipped)
     if found is None:
         if ckpt.step_checkpoints(run.checkpoints):
             raise ckpt.CheckpointError(f"{run.checkpoints}: no readable checkpoint to resume from")
-        run.truncate_metrics(0)  # stopped before its first checkpoint: start over
+        run.truncate_metrics(-1)  # stopped before its first checkpoint: start over, step-0 records too
         return None
     data, path = found
     env = trainer.env
@@ -347,9 +586,24 @@ def prepare_resume(run: RunFolder, trainer: Trainer, skipped: list[tuple[Path, s
     if list(data["header"]["term_names"]) != list(trainer.term_names):
         raise ckpt.CheckpointError(f"{path}: reward layers {data['header']['term_names']} differ "
                                    f"from the spec's {trainer.term_names}")
-    trainer.load_state_dict(data)
+    later = _read_vlm_state(run)
+    if later is not None and data.get("vlm"):
+        data = {**data, "vlm": merge_counters(data["vlm"], later)}
+    try:
+        trainer.load_state_dict(data)  # all or nothing
+    except ckpt.CheckpointError as err:
+        raise ckpt.CheckpointError(f"{path}: {err}") from None
     run.truncate_metrics(trainer.global_step)
     return path
+
+
+def _read_vlm_state(run: RunFolder) -> dict[str, Any] | None:
+    path = run.path / VLM_STATE_FILE
+    try:
+        state = json.loads(path.read_text(encoding="utf-8")).get("state")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return state if isinstance(state, dict) else None
 
 
 def run_callbacks(run: RunFolder, spec: RunSpec, purge_step: int | None = None) -> list[Callback]:

@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from semx.agent.buffer import ReplayBuffer
-from semx.agent.ddpg import DDPG
+from semx.agent.ddpg import DDPG, NonFiniteLoss
 from semx.agent.noise import GaussianNoise, LinearSchedule, OUNoise, make_noise
 from semx.seeding import derive, generator
 
@@ -50,6 +50,10 @@ class EpisodeStats:
     detector_calls: int
     terminated: bool
     scene: str = ""
+    #: each layer metric of the episode, ``{"<layer>/<metric>": {"sum": s, "mean": m}}``; the mean
+    #: is over the steps that reported the metric (some report only on a query)
+    layers: dict[str, dict[str, float]] = field(default_factory=dict)
+    vlm_failures: int = 0  # queries of the episode whose VlmResult was not ok
 
 
 @dataclass
@@ -60,6 +64,20 @@ class StepResult:
     collided: bool
     vlm_queried: bool
     episode: EpisodeStats | None  # set when this step ended an episode
+    vlm_error: str | None = None  # the failed query's error kind ("internal", "http_401", ...)
+    sanitised: dict[str, int] = field(default_factory=dict)  # what the env repaired this step
+
+
+class StopNow(BaseException):
+    """Raised by a signal handler to stop at once, wherever the run is (a second Ctrl-C).
+
+    A ``BaseException`` like ``KeyboardInterrupt``, so that no ``except Exception`` of a plugin or
+    library swallows it. :attr:`Trainer.between_steps` says whether the state it leaves behind is
+    one a checkpoint may hold."""
+
+    def __init__(self, signum: int):
+        self.signum = int(signum)
+        super().__init__(f"signal {signum}")
 
 
 @dataclass
@@ -85,6 +103,7 @@ class TrainResult:
     interrupted: bool
     episodes: int
     wall_s: float
+    error: str | None = None  # why training stopped by itself (a non-finite loss), else None
 
 
 class Callback:
@@ -112,6 +131,12 @@ def _terms_vector(info: dict[str, Any], names: Sequence[str], reward: float) -> 
     if raw is None:  # a plain gymnasium env: its reward is the one term
         return np.array([reward], dtype=np.float32)
     return np.array([float(raw.get(n, 0.0)) for n in names], dtype=np.float32)
+
+
+def new_health() -> dict[str, Any]:
+    """Zeroed run totals of :attr:`Collector.health`."""
+    return {"vlm_queries": 0, "vlm_failures": 0, "vlm_internal_errors": 0, "vlm_errors": {},
+            "depth_nonfinite_frames": 0, "depth_nonfinite_pixels": 0, "seg_replaced": 0}
 
 
 class Collector:
@@ -146,14 +171,42 @@ class Collector:
         self.episodes = 0  # episodes started
         self.phase = 0
         self.obs: np.ndarray | None = None
+        #: run totals of what went wrong without stopping the run (checkpointed): VLM queries and
+        #: failures by kind (``internal``: the backend raised), observations the env repaired
+        self.health: dict[str, Any] = new_health()
         self._reset_episode_stats()
 
     def _reset_episode_stats(self) -> None:
         self.ep_len = 0
         self.ep_reward = 0.0
         self.ep_terms = np.zeros(len(self.term_names), dtype=np.float64)
-        self.ep_collisions = self.ep_queries = self.ep_detector = 0
+        self.ep_collisions = self.ep_queries = self.ep_detector = self.ep_vlm_failures = 0
         self.ep_scene = ""
+        self.ep_layers: dict[str, list[float]] = {}  # "<layer>/<metric>" -> [sum, steps reporting it]
+
+    def _count_sanitised(self, info: Any) -> dict[str, int]:
+        fixed = info.get("sanitised") if isinstance(info, dict) else None
+        if not fixed:
+            return {}
+        for key, n in dict(fixed).items():
+            self.health[key] = self.health.get(key, 0) + int(n)
+        return dict(fixed)
+
+    def _count_vlm(self, info: dict[str, Any]) -> str | None:
+        """Count the step's VLM result (run totals in :attr:`health`); its error kind, if it failed."""
+        result = info.get("vlm")
+        if result is None:
+            return None
+        self.health["vlm_queries"] += 1
+        if getattr(result, "ok", False):
+            return None
+        kind = str(getattr(result, "error", None) or "unknown")
+        self.health["vlm_failures"] += 1
+        self.ep_vlm_failures += 1
+        self.health["vlm_internal_errors"] += int(kind == "internal")
+        errors = self.health["vlm_errors"]
+        errors[kind] = errors.get(kind, 0) + 1
+        return kind
 
     def begin_episode(self) -> None:
         self.obs, info = self.env.reset(seed=derive(self.seed, "episode", self.episodes))
@@ -161,6 +214,7 @@ class Collector:
         self.noise.reset()
         self._reset_episode_stats()
         self.ep_scene = str(info.get("scene_id", "")) if isinstance(info, dict) else ""
+        self._count_sanitised(info)
 
     def end_episode(self) -> None:
         """Cut the running episode (phase change, stop): its last transition bootstraps."""
@@ -198,6 +252,12 @@ class Collector:
         self.ep_collisions += int(collided)
         self.ep_queries += int(queried)
         self.ep_detector += int(bool(info.get("detector_called", False)))
+        vlm_error = self._count_vlm(info)
+        sanitised = self._count_sanitised(info)
+        for key, value in dict(info.get("reward_metrics") or {}).items():
+            acc = self.ep_layers.setdefault(str(key), [0.0, 0])
+            acc[0] += float(value)
+            acc[1] += 1
         episode = None
         if terminated or truncated:
             episode = EpisodeStats(
@@ -205,19 +265,26 @@ class Collector:
                 terms={n: float(v) for n, v in zip(self.term_names, self.ep_terms)},
                 collisions=self.ep_collisions, vlm_queries=self.ep_queries,
                 detector_calls=self.ep_detector, terminated=bool(terminated), scene=self.ep_scene,
+                layers={k: {"sum": total, "mean": total / n} for k, (total, n) in sorted(self.ep_layers.items())},
+                vlm_failures=self.ep_vlm_failures,
             )
             self.obs = None
         else:
             self.obs = next_obs
-        return StepResult(float(reward), collided, queried, episode)
+        return StepResult(float(reward), collided, queried, episode, vlm_error, sanitised)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"episodes": self.episodes, "rng": self.rng.bit_generator.state, "noise": self.noise.state_dict()}
+        return {"episodes": self.episodes, "rng": self.rng.bit_generator.state, "noise": self.noise.state_dict(),
+                "health": {**self.health, "vlm_errors": dict(self.health["vlm_errors"])}}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.episodes = int(state["episodes"])
         self.rng.bit_generator.state = state["rng"]
         self.noise.load_state_dict(state["noise"])
+        health = new_health()
+        for key, value in dict(state.get("health") or {}).items():  # absent in older checkpoints
+            health[key] = {str(k): int(v) for k, v in dict(value).items()} if key == "vlm_errors" else int(value)
+        self.health = health
         self.obs = None  # an interrupted episode is not resumed: a new one starts
 
 
@@ -327,6 +394,9 @@ class Trainer:
         self.phase_step = 0  # env steps done in that phase
         self.global_step = 0
         self.stopped = False
+        #: True while no step, phase change or relabelling is half done: what a checkpoint written
+        #: after a :class:`StopNow` may hold (the loop sets it; see :meth:`run`)
+        self.between_steps = True
 
     def _final_capacity(self) -> int:
         """Enough final-observation slots for every episode end alive in the ring."""
@@ -374,15 +444,29 @@ class Trainer:
         for cb in self.callbacks:
             cb.on_train_start(self)
         interrupted = False
+        error: str | None = None
         while not self.completed:
             index = self.phase_index
             budget = self.spec.curriculum[index].steps
+            self.between_steps = False  # set_phase and the buffer's relabelling are under way
             self._start_phase(index, fresh=self.phase_step == 0)
+            self.between_steps = True
             while self.phase_step < budget:
+                self.between_steps = False  # a StopNow from here to the flag leaves a torn step
                 result = self.collector.step(self.global_step, self.schedule_step)
                 self.global_step += 1
                 self.phase_step += 1
-                losses = self.learner.after_env_step(self.global_step)
+                try:
+                    losses = self.learner.after_env_step(self.global_step)
+                except NonFiniteLoss as err:
+                    # the guard raised before any optimiser step used the bad loss: the networks,
+                    # the buffer (this step's transition included) and the counters are the last
+                    # good state, and the callbacks' on_train_end writes it as a checkpoint
+                    self.between_steps = True
+                    error = f"{err} at step {self.global_step}"
+                    interrupted = True
+                    break
+                self.between_steps = True
                 event = StepEvent(self.global_step, index, self.phase_step, budget, result, losses,
                                   self.collector.noise.sigma(self.schedule_step))
                 keep_going = True
@@ -393,13 +477,15 @@ class Trainer:
                     break
             if interrupted:
                 break
+            self.between_steps = False
             self.collector.end_episode()
             self.phase_index, self.phase_step = index + 1, 0
+            self.between_steps = True
             for cb in self.callbacks:
                 cb.on_phase_end(self, index)
         self.stopped = interrupted
         result = TrainResult(self.global_step, self.phase_index, self.completed, interrupted,
-                             self.collector.episodes, time.perf_counter() - t0)
+                             self.collector.episodes, time.perf_counter() - t0, error)
         for cb in self.callbacks:
             cb.on_train_end(self, result)
         return result
@@ -435,9 +521,28 @@ class Trainer:
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Load :meth:`state_dict`, all of it or nothing.
+
+        Every tensor is checked against this trainer's own shapes first, and a load that fails
+        part-way puts the state from before back, so a checkpoint of the wrong shape or a damaged
+        one is refused (:class:`~semx.errors.CheckpointError`) and never half-loaded."""
+        from semx.errors import CheckpointError
+
+        try:
+            check_state_shapes(state, self.state_dict(include_buffer=False), self.buffer)
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as err:
+            raise CheckpointError(f"checkpoint does not fit this run: {describe(err)}") from None
+        # a copy: module and optimiser state dicts share their tensors with the live ones
+        before = _cloned(self.state_dict(include_buffer="buffer" in state))
+        try:
+            self._load_state(state)
+        except Exception as err:  # noqa: BLE001 - anything half-loaded is put back, then refused
+            self._load_state(before)
+            raise CheckpointError(f"checkpoint could not be loaded, nothing was kept: {describe(err)}") from None
+
+    def _load_state(self, state: dict[str, Any]) -> None:
         c = state["counters"]
-        self.phase_index, self.phase_step = int(c["phase_index"]), int(c["phase_step"])
-        self.global_step = int(c["global_step"])
+        counters = int(c["phase_index"]), int(c["phase_step"]), int(c["global_step"])
         self.agent.load_state_dict(state["agent"])
         self.collector.load_state_dict(state["collector"])
         self.learner.load_state_dict(state["learner"])
@@ -448,3 +553,66 @@ class Trainer:
         load_vlm = getattr(getattr(self.env, "unwrapped", self.env), "load_vlm_state", None)
         if callable(load_vlm) and state.get("vlm"):
             load_vlm(state["vlm"])
+        self.phase_index, self.phase_step, self.global_step = counters
+
+
+def _cloned(value: Any) -> Any:
+    if isinstance(value, torch.Tensor):
+        return value.detach().clone()
+    if isinstance(value, dict):
+        return {k: _cloned(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_cloned(v) for v in value]
+    if isinstance(value, tuple):
+        return tuple(_cloned(v) for v in value)
+    return value
+
+
+def describe(err: BaseException) -> str:
+    text = str(err).splitlines()[0] if str(err) else ""
+    return f"{type(err).__name__}: {text[:300]}"
+
+
+def check_state_shapes(state: Any, mine: Any, buffer: ReplayBuffer, path: str = "") -> None:
+    """Raise ValueError where ``state`` (a checkpoint) differs from ``mine`` (this trainer's
+    :meth:`Trainer.state_dict`) in its keys, tensor shapes or dtypes; the buffer's arrays are
+    checked against the buffer's own columns (their length is what was filled)."""
+    if path == "":
+        if not isinstance(state, dict):
+            raise ValueError("not a mapping")
+        for key in ("counters", "agent", "collector", "learner", "rng"):
+            if key not in state:
+                raise ValueError(f"no {key!r} section")
+        for key in ("phase_index", "phase_step", "global_step", "episodes"):
+            value = state["counters"][key]
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"counters.{key} is {value!r}, not a count")
+        check_state_shapes(state["agent"], mine["agent"], buffer, "agent")
+        if "buffer" in state:
+            saved = state["buffer"]
+            for name in buffer._ARRAYS:
+                arr, col = saved[name], getattr(buffer, name)
+                if not isinstance(arr, torch.Tensor):
+                    raise ValueError(f"buffer.{name} is not a tensor")
+                if tuple(arr.shape[1:]) != tuple(col.shape[1:]) or arr.shape[0] > col.shape[0]:
+                    raise ValueError(f"buffer.{name} has shape {tuple(arr.shape)}, the buffer holds "
+                                     f"{tuple(col.shape)}")
+            size = saved["size"]
+            if not isinstance(size, int) or not 0 <= size <= buffer.capacity:
+                raise ValueError(f"buffer.size is {size!r}")
+        return
+    if isinstance(mine, torch.Tensor):
+        if not isinstance(state, torch.Tensor):
+            raise ValueError(f"{path} is {type(state).__name__}, not a tensor")
+        if tuple(state.shape) != tuple(mine.shape) or state.dtype != mine.dtype:
+            raise ValueError(f"{path} has shape {tuple(state.shape)} {state.dtype}, this run's is "
+                             f"{tuple(mine.shape)} {mine.dtype}")
+    elif isinstance(mine, dict):
+        if not isinstance(state, dict):
+            raise ValueError(f"{path} is {type(state).__name__}, not a mapping")
+        for key, value in mine.items():
+            if key not in state:
+                if path.endswith("_opt.state") or path.endswith("_opt"):
+                    continue  # an optimiser before its first step has no per-parameter state
+                raise ValueError(f"{path}.{key} is missing")
+            check_state_shapes(state[key], value, buffer, f"{path}.{key}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+import sys
 import time
 from importlib import resources
 from pathlib import Path
@@ -69,23 +70,47 @@ class ProgressDisplay:
 class StopOnSignal:
     """SIGINT/SIGTERM ask the run to stop after the current step (a checkpoint is then written).
 
-    A second signal restores the default handler, so pressing Ctrl-C twice ends at once."""
+    The first signal also makes a VLM request that waits give up at once
+    (:func:`semx.vlm.cancel_requests`), so the step ends within a fraction of a second. Each
+    further signal raises :class:`semx.train.StopNow` wherever the run is, and ``semx train``
+    stops at once (see :func:`_stop_at_once`); while :attr:`muted` (the last small writes) a
+    signal is only counted. A signal that arrives ignored (``SIG_IGN``: a job started in the
+    background of a non-interactive shell inherits SIGINT so) is left ignored, as the shell
+    meant; SIGTERM then stops the run."""
 
     def __init__(self) -> None:
         self.signum: int | None = None
+        self.count = 0
+        self.muted = False
         self.previous: dict[int, Any] = {}
+        self.ignored: list[int] = []
 
     def install(self) -> None:
+        from semx.vlm import clear_cancel
+
+        clear_cancel()
         for sig in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(sig) is signal.SIG_IGN:
+                self.ignored.append(sig)
+                continue
             self.previous[sig] = signal.signal(sig, self._handle)
 
     def restore(self) -> None:
         for sig, handler in self.previous.items():
             signal.signal(sig, handler)
+        self.previous = {}
 
     def _handle(self, signum: int, frame: Any) -> None:
-        self.signum = signum
-        self.restore()
+        from semx.train import StopNow
+        from semx.vlm import cancel_requests
+
+        self.count += 1
+        if self.signum is None:
+            self.signum = signum
+            cancel_requests()
+            return
+        if not self.muted:
+            raise StopNow(signum)
 
     def on_train_start(self, trainer: Any) -> None: ...
     def on_phase_start(self, trainer: Any, phase_index: int) -> None: ...
@@ -94,6 +119,65 @@ class StopOnSignal:
 
     def on_step(self, trainer: Any, event: Any) -> bool:
         return self.signum is None
+
+
+#: a checkpoint up to this size is still written when a second signal stops the run at once
+QUICK_CHECKPOINT_BYTES = 64 * 2**20
+
+
+def _signal_name(signum: int | None) -> str:
+    return "Ctrl-C (SIGINT)" if signum in (None, signal.SIGINT) else signal.Signals(signum).name
+
+
+def _stop_at_once(run: Any, spec: Any, trainer: Any, callbacks: list[Any], stopper: StopOnSignal,
+                  stop: BaseException) -> int:
+    """A second signal: write a checkpoint if one is consistent and quick, mark the run
+    interrupted, keep the VLM counters, print one line; the exit code."""
+    from semx import checkpoint as ckpt
+    from semx.runs import CheckpointCallback, estimate_checkpoint_bytes, health_metadata, save_vlm_state, vlm_stats
+    from semx.train import StopNow
+
+    for cb in callbacks:
+        if isinstance(cb, ProgressDisplay):
+            cb.progress.stop()
+    saver = next(cb for cb in callbacks if isinstance(cb, CheckpointCallback))
+    written, why_not = None, ""
+    if saver.writing:
+        why_not = "the signal came while a checkpoint was being written"
+        saver.writing = False
+    elif not trainer.between_steps:
+        why_not = "the signal came in the middle of a step"
+    elif saver.last_saved == trainer.global_step:
+        written = ckpt.step_checkpoints(run.checkpoints)[-1]
+    elif estimate_checkpoint_bytes(trainer) > QUICK_CHECKPOINT_BYTES:
+        why_not = f"a checkpoint of this run is about {estimate_checkpoint_bytes(trainer) / 2**20:.0f} MB"
+    else:
+        try:
+            written = saver.save(trainer)
+        except StopNow:
+            why_not = "a further signal cut its checkpoint short"
+    stopper.muted = True  # the last writes take milliseconds
+    save_vlm_state(run, trainer)
+    run.write_metadata(spec, trainer, status="interrupted", stopped="at once", global_step=trainer.global_step,
+                       phases_completed=trainer.phase_index,
+                       checkpoint=written.name if written else None, vlm_stats=vlm_stats(trainer),
+                       **health_metadata(trainer))
+    who = _signal_name(getattr(stop, "signum", None))
+    if written is not None:
+        line = (f"stopped at once by a second {who} at step {trainer.global_step}: checkpoint {written.name} "
+                f"written; continue with: semx train --resume {run.path}")
+    else:
+        kept = ckpt.step_checkpoints(run.checkpoints)
+        since = f"{kept[-1].name}, {trainer.global_step - int(kept[-1].stem.split('-')[1])} steps back" if kept else \
+            "the start of the run"
+        line = (f"stopped at once by a second {who} at step {trainer.global_step}: no checkpoint written "
+                f"({why_not}); continue from {since} with: semx train --resume {run.path}")
+    console.print(line, soft_wrap=True, markup=False, highlight=False)
+    return 130 if getattr(stop, "signum", None) in (None, signal.SIGINT) else 143
+
+
+def _warn(text: str) -> None:
+    err_console.print(text, soft_wrap=True, markup=False, highlight=False)
 
 
 @app.command("train")
@@ -120,9 +204,11 @@ def train(
 ) -> None:
     """Train an agent through the spec's curriculum phases, writing a run folder."""
     from semx.registry import Registry, spec_plugin_problems
-    from semx.runs import RunFolder, prepare_resume, run_callbacks, vlm_stats
+    from semx import checkpoint as ckpt
+    from semx.runs import (RunFolder, VlmHealthWarning, check_disk_space, health_metadata, prepare_resume,
+                           run_callbacks, save_vlm_state, vlm_stats)
     from semx.spec import load_spec
-    from semx.train import Trainer
+    from semx.train import StopNow, Trainer
 
     if resume is not None:
         clashes = [o for o, v in (("SPEC", spec), ("--set", set_), ("--name", name)) if v]
@@ -148,6 +234,8 @@ def train(
     resumed_from = None
     running = False  # metadata.json says "running": a crash must not leave it so
     try:
+        # a full or read-only disk is refused now, not at the first checkpoint
+        check_disk_space(run.path, trainer, source, _warn)
         if resume is None:
             run = RunFolder.create(run_spec, run_name, output_dir, checked=True)
         else:
@@ -164,6 +252,7 @@ def train(
         callbacks: list[Any] = run_callbacks(run, run_spec, purge_step=trainer.global_step if resume is not None else None)
         if not quiet:
             callbacks.append(ProgressDisplay(trainer))
+        callbacks.append(VlmHealthWarning(_warn))
         callbacks.append(stopper)
         trainer.callbacks = callbacks
         run.write_metadata(run_spec, trainer, status="running")
@@ -175,25 +264,43 @@ def train(
                               f"{trainer.global_step} in all", soft_wrap=True)
         stopper.install()
         try:
-            result = trainer.run()
+            try:
+                result = trainer.run()
+            except StopNow as stop:  # a second signal: stop at once
+                code = _stop_at_once(run, run_spec, trainer, callbacks, stopper, stop)
+                running = False
+                raise typer.Exit(code) from None
+            stopper.muted = True  # a signal now only waits for the last writes (milliseconds)
+            save_vlm_state(run, trainer)
+            status = "completed" if result.completed else "interrupted"
+            extra: dict[str, Any] = {}
+            if result.error:
+                status, extra = "failed", {"error": "NonFiniteLoss", "message": result.error}
+            run.write_metadata(run_spec, trainer, status=status, global_step=result.global_step,
+                               phases_completed=result.phase_index, episodes=result.episodes,
+                               vlm_stats=vlm_stats(trainer), **health_metadata(trainer), **extra)
+            running = False
         finally:
             stopper.restore()
-        status = "completed" if result.completed else "interrupted"
-        run.write_metadata(run_spec, trainer, status=status, global_step=result.global_step,
-                           phases_completed=result.phase_index, episodes=result.episodes,
-                           vlm_stats=vlm_stats(trainer))
-        running = False
     except BaseException as err:
-        if running:  # died mid-run (a bug, a full disk, a second Ctrl-C): say so, then re-raise
+        if running:  # died mid-run (a bug, a full disk): say so, then re-raise
             try:
+                save_vlm_state(run, trainer)
                 run.write_metadata(run_spec, trainer, status="failed", error=type(err).__name__,
-                                   global_step=trainer.global_step, vlm_stats=vlm_stats(trainer))
+                                   message=str(err)[:500], global_step=trainer.global_step,
+                                   vlm_stats=vlm_stats(trainer), **health_metadata(trainer))
             except Exception:  # noqa: BLE001 - the original error is the one to report
                 pass
         raise
     finally:
         trainer.close()
 
+    if result.error:
+        kept = [p.name for p in ckpt.step_checkpoints(run.checkpoints)]
+        print(f"error: training stopped at step {result.global_step}: {result.error.rsplit(' at step', 1)[0]}; "
+              f"checkpoint {kept[-1] if kept else '(none)'} holds the last good state (before that update); "
+              f"lower the learning rates or check the rewards before resuming", file=sys.stderr)
+        raise typer.Exit(1)
     if result.interrupted:
         console.print(f"stopped at step {result.global_step}; checkpoint written in {run.checkpoints}", soft_wrap=True)
         console.print(f"continue with: semx train --resume {run.path}", soft_wrap=True)
