@@ -50,7 +50,8 @@ def spec(base_url, *, cache=None, penalty=0.0, **params):
         "seed": 3,
         "scene": {"plugin": "test-boxes", "scenes": "train"},
         "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 50, "renderer": "tiny"},
-        "reward": {"layers": [{"name": "semantic", "params": {"consecutive_penalty": penalty}}]},
+        # every query here is scored on its own (turning on the spot between queries): repeats pay
+        "reward": {"layers": [{"name": "semantic", "params": {"consecutive_penalty": penalty, "repeats": "pay"}}]},
         "vlm": vlm,
         "curriculum": [{"name": "only", "weights": {"semantic": WEIGHT}, "steps": 100}],
     }
