@@ -188,6 +188,7 @@ def test_sigkill_during_a_checkpoint_write_then_resume_finishes(tmp_path):
     assert h.kill(proc, "checkpoint-write", random.Random(0))
     kind, at, resumed = h.kills[0]
     assert resumed < at  # the write that was cut did not count: the previous checkpoint is used
+    print("kills (kind, step under way, step resumed from):", h.kills)
     h.finish()
     h.check_finished()
 

@@ -85,6 +85,7 @@ def test_a_run_whose_every_vlm_query_fails_warns_and_records_it(tmp_path, monkey
     assert f"10 of the first 10 VLM queries failed ({failure} 10)" in warnings[0]
     m = meta(run)
     n = m["vlm_failures"]["queries"]
+    print(f"{failure}: {n} of {n} queries failed, warned at 10 and at the end")
     assert n >= 10 and m["vlm_failures"]["failed"] == n and m["vlm_failures"]["by_error"] == {failure: n}
     assert f"{n} of {n} VLM queries of this run failed ({failure} {n})" in warnings[1]
     assert m["status"] == "completed" and m["vlm_stats"]["failures"] == n

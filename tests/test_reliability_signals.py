@@ -251,6 +251,7 @@ def test_ctrl_c_does_not_wait_for_a_stalled_vlm_request(tmp_path, stall_s):
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)
         stopped_in = time.monotonic() - t0
+    print(f"stopped {stopped_in:.2f} s after SIGINT, with a request stalled for {stall_s:g} s")
     assert proc.returncode == 130, err
     assert stopped_in < 5.0, stopped_in  # 22 s with a 20 s timeout before; about 0.1-0.5 s here
     run = tmp_path / "out" / "stall"
