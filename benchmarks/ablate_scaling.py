@@ -12,7 +12,8 @@ machine with N free cores the target is ≥ 1.7 for N = 2. A busy machine cannot
 script prints the load average before and after each run, and the CPU seconds the trials
 themselves took (wall and CPU), so a reader can tell a slow machine from a slow executor; a
 trial whose wall time is well above its CPU time waited for a core. ``--repeat`` interleaves the
-runs and takes each worker count's best wall time, the usual way to measure on a shared machine.
+runs and takes each worker count's best wall time among the runs that were not contended (trials'
+wall time within 15 % of their CPU time), the usual way to measure on a shared machine.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from pathlib import Path
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+CLEAN_RATIO = 1.15  # trials' wall time over their CPU time above which a run counts as contended
 
 
 def grid(steps: int) -> dict:
@@ -79,13 +81,19 @@ def main() -> None:
         these = {k: r.get("summary") for k, r in result.results.items()}
         same = summaries is None or these == summaries
         summaries = summaries or these
+        # a trial that took much longer than its own CPU time waited for a core: another process had it
+        clean = trial_s <= CLEAN_RATIO * cpu_s
         rows.append({"workers": n, "wall_s": round(wall, 1), "trial_s": round(trial_s, 1), "trial_cpu_s": round(cpu_s, 1),
                      "load_before": round(load0, 2), "load_after": round(load1, 2), "failed": failed,
-                     "same_results": same})
-        print(f"workers {n}: wall {wall:6.1f} s   trials {trial_s:6.1f} s (CPU {cpu_s:6.1f} s)   "
-              f"load {load0:.2f} -> {load1:.2f}   "
+                     "same_results": same, "clean": clean})
+        print(f"workers {n}: wall {wall:6.1f} s   trials {trial_s:6.1f} s (CPU {cpu_s:6.1f} s, "
+              f"{'clean' if clean else 'CONTENDED'})   load {load0:.2f} -> {load1:.2f}   "
               f"failed {failed}   same results as the first run: {same}", flush=True)
-    best = {n: min(r["wall_s"] for r in rows if r["workers"] == n) for n in counts}
+    runs = [r for r in rows if r["clean"]] if all(any(r["clean"] and r["workers"] == n for r in rows) for n in counts) \
+        else rows
+    if runs is rows:
+        print("not every worker count had a clean run: the speedup below is not a measure of the executor")
+    best = {n: min(r["wall_s"] for r in runs if r["workers"] == n) for n in counts}
     for n in counts[1:]:
         print(f"speedup {counts[0]} -> {n} workers: {best[counts[0]] / best[n]:.2f}x "
               f"(best wall {best[counts[0]]:.1f} s -> {best[n]:.1f} s)")
