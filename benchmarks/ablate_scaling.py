@@ -1,7 +1,7 @@
 """How `semx ablate --executor ray` scales: the same 4-cell grid with 1 and then 2 workers.
 
-    python benchmarks/ablate_scaling.py                 # rooms at 128x96, 2 x 1500 steps a trial
-    python benchmarks/ablate_scaling.py --steps 500     # quicker
+    python benchmarks/ablate_scaling.py                 # rooms at 128x96, 2 x 3000 steps a trial
+    python benchmarks/ablate_scaling.py --steps 1500    # quicker (Ray's ~10 s start weighs more)
     python benchmarks/ablate_scaling.py --workers 1,2,4 --json out.json
     python benchmarks/ablate_scaling.py --repeat 3      # 1,2,1,2,1,2; the best wall of each
 
@@ -54,7 +54,8 @@ def grid(steps: int) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=1500, help="env steps per phase (2 phases per trial)")
+    ap.add_argument("--steps", type=int, default=3000,
+                    help="env steps per phase, 2 phases per trial (default: examples/ablation.yaml's)")
     ap.add_argument("--workers", default="1,2", help="comma-separated worker counts; the first is the baseline")
     ap.add_argument("--repeat", type=int, default=1, help="run the worker counts this many times, interleaved")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
