@@ -1,0 +1,71 @@
+# The paper's method as written, at a size one CPU core trains in about 40 minutes.
+#
+# It is examples/paper.yaml with the paper's settings (640x480 -> 128x96 frames aside), changed
+# only in size and in its perception: the oracle detector and the scene-oracle VLM replace
+# YOLO-World and GPT-4o, so it runs with no network and no weights. Each size change and its
+# reason is in docs/results.md ("Configurations"). It keeps everything the quickstart changes
+# "beyond the paper": no map in the state, no last action, class (not instance) novelty, R_C = -1
+# in every phase, gamma 0.99 and queries paid on repeated views.
+#
+#   semx train examples/paper-cpu.yaml
+#   python benchmarks/results.py run paper-cpu          # 3 seeds, evaluated on test (docs/results.md)
+seed: 0
+scene:
+  plugin: rooms
+  scenes: train
+env:
+  # size: 128x96 instead of 640x480 (a frame renders in a few ms rather than ~110 ms)
+  width: 128
+  height: 96
+  state_size: 128
+  # size: 100 steps per episode instead of 200, the evaluation episode of docs/results.md
+  max_steps: 100
+  renderer: auto
+reward:
+  collision_penalty: -1.0
+  layers:
+    # size: ORB finds about 40 keypoints in a 128x96 frame (500 at 640x480); normalising by 40
+    # keeps a wholly new view's term near 1, as max_features does at full size
+    - {name: geometric, params: {normalizer: 40}}
+    - name: objects
+    - name: semantic
+      params: {repeats: pay}
+detector:
+  plugin: oracle-seg
+vlm:
+  plugin: scene-oracle
+agent:
+  actor_hidden: [256, 256]
+  critic_hidden: [256, 256]
+  actor_lr: 0.0001
+  critic_lr: 0.001
+  gamma: 0.99
+  tau: 0.005
+  batch_size: 128
+  buffer_size: 100000
+  learning_starts: 1000
+  action_l2: 0.01
+  updates_per_step: 1.0
+  # size: the noise decays over the first two thirds of training, as paper.yaml's 100 000 of 150 000
+  noise: {kind: gaussian, sigma: 0.3, sigma_final: 0.05, decay_steps: 60000}
+  relabel: relabel
+  torch_threads: 1
+curriculum:
+  # size: 30 000 steps per phase instead of 50 000
+  - name: geometric
+    weights: {geometric: 1.0}
+    steps: 30000
+  - name: object-aware
+    weights: {geometric: 0.25, objects: 0.75}
+    steps: 30000
+  - name: semantic
+    weights: {geometric: 0.25, objects: 0.75, semantic: 2.0}
+    steps: 30000
+train:
+  checkpoint_every: 2500
+  keep_checkpoints: 2
+  log_every: 500
+  tensorboard: false
+eval:
+  scenes: test
+  episodes: 1
