@@ -21,7 +21,7 @@ import torch
 from semx.agent import DDPG, GaussianNoise, LinearSchedule, ReplayBuffer
 from semx.seeding import generator
 from semx.spec import AgentSpec
-from semx.train import Collector, Learner, seed_everything
+from semx.training.trainer import Collector, Learner, seed_everything
 
 HIDDEN = [400, 300]
 LR, BATCH, GAMMA, TAU, STARTS, SIGMA = 1e-3, 256, 0.99, 0.005, 100, 0.1

@@ -29,8 +29,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1000)
     args = ap.parse_args()
 
-    from semx.evaluate import evaluate
-    from semx.metrics import estimate, group
+    from semx.evaluation.evaluator import evaluate
+    from semx.evaluation.metrics import estimate, group
     from semx.spec import spec_from_mapping
 
     spec = spec_from_mapping({

@@ -38,7 +38,7 @@ BASELINE_NAMES = ("random", "frontier")
 
 
 def _phase_checkpoints(run_dir: Path) -> list[int]:
-    from semx import checkpoint as ckpt
+    from semx.training import checkpoints as ckpt
 
     return sorted(ckpt.phase_checkpoints(run_dir / "checkpoints"))
 
@@ -107,7 +107,7 @@ def _evaluate_job(job: dict[str, Any]) -> list[dict[str, Any]]:
     import torch
 
     torch.set_num_threads(1)
-    from semx.evaluate import evaluate
+    from semx.evaluation.evaluator import evaluate
     from semx.spec import load_spec
 
     cache = Path(job["cache"])
@@ -191,7 +191,7 @@ def _actions(rows: list[dict]) -> list[float]:
 
 def summarise(by_label: dict[str, dict[int, list[dict]]]) -> dict[str, dict[str, Any]]:
     """Mean and 95 % interval of each measure: over seeds for phases, over episodes for baselines."""
-    from semx.metrics import estimate
+    from semx.evaluation.metrics import estimate
 
     out: dict[str, dict[str, Any]] = {}
     for label, per_seed in by_label.items():

@@ -8,7 +8,7 @@ PKG = Path(__file__).resolve().parents[1] / "semx"
 # lower layers must not import these (the architecture's one-way flow)
 LAYERS = {
     "base": {"spec", "protocols", "registry", "errors", "seeding", "testing", "specdoc"},
-    "top": {"cli", "train", "evaluate", "ablation", "report"},
+    "top": {"cli", "training", "evaluation", "ablation"},
 }
 
 
@@ -29,7 +29,7 @@ def imported(tree):
 
 
 def test_base_layer_imports_nothing_above_it():
-    above = LAYERS["top"] | {"env", "agent", "rewards", "perception", "vlm", "scenes", "metrics"}
+    above = LAYERS["top"] | {"env", "agent", "rewards", "perception", "vlm", "scenes"}
     bad = []
     for name, tree in modules():
         if name.split(".")[0] in LAYERS["base"]:
@@ -47,10 +47,10 @@ def test_library_below_commands_does_not_import_the_cli():
 
 
 def test_only_cli_and_report_print():
-    allowed = {"cli", "report", "__main__"}
+    allowed = {"cli", "evaluation.report", "__main__"}
     bad = []
     for name, tree in modules():
-        if name.split(".")[0] in allowed:
+        if name.split(".")[0] in allowed or name in allowed:
             continue
         for node in ast.walk(tree):
             if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "print":

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from semx.baselines import FREE, OCCUPIED, FrontierPolicy, RandomPolicy, make_baseline
+from semx.evaluation.baselines import FREE, OCCUPIED, FrontierPolicy, RandomPolicy, make_baseline
 from semx.errors import SemxError
-from semx.evaluate import EvalPlan, make_env, run_episode
+from semx.evaluation.evaluator import EvalPlan, make_env, run_episode
 from semx.protocols import Action
 from semx.spec import spec_from_mapping
 

@@ -12,11 +12,11 @@ import pytest
 import torch
 import yaml
 
-from semx import checkpoint as ckpt
+from semx.training import checkpoints as ckpt
 from semx.errors import CheckpointError
-from semx.runs import RunFolder, prepare_resume, run_callbacks
+from semx.training.runs import RunFolder, prepare_resume, run_callbacks
 from semx.spec import spec_from_mapping
-from semx.train import Trainer
+from semx.training.trainer import Trainer
 
 torch.set_num_threads(1)
 

@@ -143,7 +143,7 @@ def test_wide_tables_are_transposed_to_fit_the_terminal(monkeypatch):
     from rich.console import Console
 
     import semx.cli.eval_cmd as eval_cmd
-    from semx.tables import Column, Table
+    from semx.evaluation.tables import Column, Table
 
     cols = [Column("label", "Policy")] + [Column(f"m{i}", f"Measure {i}", "m") for i in range(8)]
     rows = [{"label": f"Phase {k}", **{f"m{i}": 1234.5678 for i in range(8)}} for k in (1, 2, 3)]
@@ -298,7 +298,7 @@ def test_an_output_dir_that_is_a_file(tmp_path):
 
 
 def test_a_spec_file_name_with_a_space_gets_a_valid_run_name(tmp_path, monkeypatch):
-    import semx.train
+    import semx.training.trainer
 
     class Stop(Exception):
         pass
@@ -311,7 +311,7 @@ def test_a_spec_file_name_with_a_space_gets_a_valid_run_name(tmp_path, monkeypat
 
         raise SemxError("stopped here by the test")
 
-    monkeypatch.setattr(semx.train, "Trainer", trainer)
+    monkeypatch.setattr(semx.training.trainer, "Trainer", trainer)
     path = tmp_path / "my run (copy).yaml"
     path.write_text(yaml.safe_dump({"output_dir": str(tmp_path / "runs")}))
     result = invoke("train", str(path))

@@ -12,7 +12,7 @@ import yaml
 from typer.testing import CliRunner
 
 from semx.cli import app
-from semx.metrics import path_length
+from semx.evaluation.metrics import path_length
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
@@ -183,7 +183,7 @@ def test_baselines_need_no_run(tmp_path: Path, tiny_quickstart):
 
 
 def test_quick_summary_evaluates_every_phase_beside_the_baselines(run_dir: Path):
-    from semx.evaluate import quick_summary
+    from semx.evaluation.evaluator import quick_summary
 
     table = quick_summary(run_dir)
     assert [r["label"] for r in table.rows] == ["Phase 1 (geometric)", "Phase 2 (object-aware)", "Phase 3 (semantic)",

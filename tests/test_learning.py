@@ -30,10 +30,10 @@ def _spec(steps: int, scenes: str):
 
 
 def _train_and_compare(tmp_path: Path, steps: int, train_scenes: str, eval_scenes: str, episodes: int):
-    from semx.evaluate import evaluate
-    from semx.metrics import estimate, group
-    from semx.runs import RunFolder, run_callbacks
-    from semx.train import Trainer
+    from semx.evaluation.evaluator import evaluate
+    from semx.evaluation.metrics import estimate, group
+    from semx.training.runs import RunFolder, run_callbacks
+    from semx.training.trainer import Trainer
 
     spec = _spec(steps, train_scenes)
     run = RunFolder.create(spec, "learn", tmp_path)

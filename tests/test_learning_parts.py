@@ -149,7 +149,7 @@ def test_oracle_calibration_maps_low_center_high_to_minus_one_zero_plus_one():
 
 def OnStep(fn):
     """A training callback that calls ``fn(event)`` after every step."""
-    from semx.train import Callback
+    from semx.training.trainer import Callback
 
     class _OnStep(Callback):
         def on_step(self, trainer, event):
@@ -177,7 +177,7 @@ def test_a_query_keeps_the_detections_of_the_frame_it_shows(tiny_spec_dict):
 
 def test_phase_collision_penalty_reaches_the_env_and_the_relabelled_buffer(tiny_quickstart, tmp_path):
     from semx.spec import load_spec
-    from semx.train import Trainer
+    from semx.training.trainer import Trainer
 
     spec = load_spec(tiny_quickstart(tmp_path, steps=30), ["curriculum.1.collision_penalty=-0.25",
                                                           "curriculum.2.collision_penalty=-0.25"])
@@ -203,7 +203,7 @@ def test_phase_collision_penalty_reaches_the_env_and_the_relabelled_buffer(tiny_
 
 def test_phase_schedule_restarts_exploration_noise(tiny_quickstart, tmp_path):
     from semx.spec import load_spec
-    from semx.train import Trainer
+    from semx.training.trainer import Trainer
 
     sigmas: dict[str, list[tuple[int, float]]] = {}
     for schedule in ("run", "phase"):
@@ -226,7 +226,7 @@ def test_phase_schedule_restarts_exploration_noise(tiny_quickstart, tmp_path):
 
 
 def test_evaluation_records_count_actions(tiny_spec):
-    from semx.evaluate import evaluate
+    from semx.evaluation.evaluator import evaluate
 
     result = evaluate(tiny_spec, baselines=["random"], scenes="train", episodes=1, steps=12, seed=5)
     for r in result.records:

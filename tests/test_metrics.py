@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from semx.mapping import column_rays, free_and_hit_points, seen_floor_points
-from semx.metrics import CoverageGrid, EpisodeMeter, EpisodeRecord, estimate, overall_summary, path_length, scene_summary
+from semx.perception.mapping import column_rays, free_and_hit_points, seen_floor_points
+from semx.evaluation.metrics import CoverageGrid, EpisodeMeter, EpisodeRecord, estimate, overall_summary, path_length, scene_summary
 from semx.protocols import CameraIntrinsics, Detection, Frame, Pose, TopDownMap, VlmResult
-from semx.tables import table1, table2, to_csv, to_json, to_markdown
+from semx.evaluation.tables import table1, table2, to_csv, to_json, to_markdown
 
 CAM = CameraIntrinsics(width=64, height=48, fov_deg=90.0, height_m=1.5)
 

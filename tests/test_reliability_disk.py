@@ -14,7 +14,7 @@ import torch
 import yaml
 from typer.testing import CliRunner
 
-from semx import checkpoint as ckpt
+from semx.training import checkpoints as ckpt
 from semx.cli import app
 
 torch.set_num_threads(1)

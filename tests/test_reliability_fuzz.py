@@ -393,7 +393,7 @@ def test_validate_refuses_every_malformed_spec_with_bounded_lines(case):
 @settings(FUZZ, max_examples=TRAIN_EXAMPLES)
 @given(MALFORMED)
 def test_train_refuses_every_malformed_spec_before_any_folder(case):
-    import semx.train  # noqa: F401 - torch's import is not the refusal's time
+    import semx.training.trainer  # noqa: F401 - torch's import is not the refusal's time
     _refused("train", case)
 
 

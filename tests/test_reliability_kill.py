@@ -21,11 +21,11 @@ import pytest
 import torch
 import yaml
 
-from semx import checkpoint as ckpt
+from semx.training import checkpoints as ckpt
 from semx.errors import CheckpointError
-from semx.runs import RunFolder, prepare_resume, run_callbacks
+from semx.training.runs import RunFolder, prepare_resume, run_callbacks
 from semx.spec import spec_from_mapping
-from semx.train import Trainer
+from semx.training.trainer import Trainer
 
 torch.set_num_threads(1)
 
@@ -35,8 +35,8 @@ LOG_EVERY = 25
 
 WRAPPER = r'''
 import io, os, sys, time
-import semx.checkpoint as c
-import semx.train as t
+import semx.training.checkpoints as c
+import semx.training.trainer as t
 
 real_save = c.torch.save
 def slow_save(obj, fh, *a, **k):  # ten chunks, 20 ms apart: a kill can land inside a write

@@ -16,12 +16,12 @@ import torch
 import yaml
 from typer.testing import CliRunner
 
-from semx import checkpoint as ckpt
+from semx.training import checkpoints as ckpt
 from semx.cli import app
 from semx.errors import PluginError, SemxError
-from semx.runs import RunFolder, run_callbacks
+from semx.training.runs import RunFolder, run_callbacks
 from semx.spec import spec_from_mapping
-from semx.train import Trainer
+from semx.training.trainer import Trainer
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _chat_server import ChatServer  # noqa: E402
@@ -316,7 +316,7 @@ def test_a_nan_loss_stops_the_run_with_a_checkpoint_of_the_last_good_state(tmp_p
     trainer.callbacks = run_callbacks(run, spec)
     snapshots = {}
 
-    from semx.train import Callback
+    from semx.training.trainer import Callback
 
     class Keep(Callback):  # the networks after each step (the last good ones before the NaN)
         def on_step(self, t, event):
@@ -359,7 +359,7 @@ def test_a_nan_loss_is_a_failed_run_with_one_error_line(tmp_path, monkeypatch):
 
 
 def test_a_full_disk_at_a_checkpoint_is_one_clear_line_and_keeps_the_earlier_ones(tmp_path, monkeypatch):
-    import semx.checkpoint as checkpoint_module
+    import semx.training.checkpoints as checkpoint_module
 
     real = checkpoint_module.torch.save
 

@@ -21,9 +21,9 @@ import torch
 import yaml
 from typer.testing import CliRunner
 
-from semx import checkpoint as ckpt
+from semx.training import checkpoints as ckpt
 from semx.cli import app
-from semx.train import Callback
+from semx.training.trainer import Callback
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _chat_server import ChatServer  # noqa: E402
@@ -81,16 +81,16 @@ class SendSignals(Callback):
 
 def run_in_process(monkeypatch, args, inject=None):
     """``semx train ARGS`` in this process, with ``inject`` as the first callback."""
-    import semx.runs
+    import semx.training.runs
 
-    original = semx.runs.run_callbacks
+    original = semx.training.runs.run_callbacks
     if inject is not None:
-        semx.runs.run_callbacks = lambda *a, **k: [inject, *original(*a, **k)]
+        semx.training.runs.run_callbacks = lambda *a, **k: [inject, *original(*a, **k)]
     before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         result = CliRunner().invoke(app, ["train", *args, "--quiet"])
     finally:
-        semx.runs.run_callbacks = original
+        semx.training.runs.run_callbacks = original
     assert {s: signal.getsignal(s) for s in before} == before  # handlers put back
     return result
 
@@ -130,7 +130,7 @@ def test_a_second_signal_after_the_first_stops_at_once_and_writes_a_quick_checkp
 # run had finished); alone, and in the full dev-tree suite, they pass (docs/reliability.md)
 @pytest.mark.slow
 def test_a_second_signal_during_the_checkpoint_write_keeps_the_earlier_ones(tmp_path, monkeypatch):
-    import semx.checkpoint as checkpoint_module
+    import semx.training.checkpoints as checkpoint_module
 
     spec = write(tmp_path, spec_dict())
     real_save = checkpoint_module.torch.save
@@ -206,7 +206,7 @@ def test_a_second_signal_mid_step_writes_no_checkpoint_and_says_so(tmp_path, mon
 def test_vlm_requests_after_the_last_checkpoint_are_kept_across_a_stop_at_once(tmp_path, monkeypatch):
     """Requests sent after the last checkpoint were paid for: a stop that writes no checkpoint
     keeps them in vlm_state.json, and the resumed run counts them in its budget and cost."""
-    import semx.checkpoint as checkpoint_module
+    import semx.training.checkpoints as checkpoint_module
 
     monkeypatch.setenv(KEY_ENV, KEY)
     with ChatServer([{"content": '{"score": 0.5, "reason": "ok"}'}]) as srv:

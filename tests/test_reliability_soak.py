@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from semx.spec import spec_from_mapping
-from semx.train import Callback, Trainer
+from semx.training.trainer import Callback, Trainer
 
 EPISODES = 1000
 EPISODE_STEPS = 10

@@ -6,7 +6,7 @@ import torch
 
 from semx.rewards.stack import combine
 from semx.spec import spec_from_mapping
-from semx.train import Callback, Trainer
+from semx.training.trainer import Callback, Trainer
 
 torch.set_num_threads(1)
 
@@ -184,7 +184,7 @@ def test_trainer_puts_process_wide_settings_back_on_close():
 def test_vlm_stats_are_logged_each_interval(tmp_path):
     import json
 
-    from semx.runs import RunFolder, run_callbacks, vlm_stats
+    from semx.training.runs import RunFolder, run_callbacks, vlm_stats
 
     spec = spec_from_mapping({
         "seed": 5,

@@ -1,7 +1,7 @@
 """The local executor: a pool of ``workers`` worker processes on this machine.
 
 Each worker is a ``spawn``-ed process that imports torch once and then runs trial after trial
-(a :class:`~semx.train.Trainer` puts torch's threads and generators back when it closes, so
+(a :class:`~semx.training.trainer.Trainer` puts torch's threads and generators back when it closes, so
 trials do not leak into each other, as in a Ray worker). A worker that dies mid-trial
 (``kill -9``, the OOM killer, a segfault) ends only that trial: the pool sees the process gone
 without a result, records the attempt as failed with how it died, starts a fresh worker and goes

@@ -17,7 +17,7 @@ from semx.ablation.jobs import Job, TrialFn
 from semx.ablation.store import GridStore
 from semx.ablation.table import fig5, table3
 from semx.errors import Problem, SemxError, SpecError
-from semx.tables import Table, write_tables
+from semx.evaluation.tables import Table, write_tables
 
 Executor = Literal["local", "ray"]
 EXECUTORS = ("local", "ray")

@@ -3,8 +3,8 @@
 One row per cell: its ID (the figure's "Experiment ID"), Input Shape (``env.state_size``),
 Reward Type (the layers its last phase weights), Max PL, TDO and TDC, and Info (the grid's
 description). With several seeds a measure is the mean over seeds ± the half-width of its 95 %
-Student-t interval (:func:`semx.metrics.estimate`); a cell whose every seed failed shows
-``failed``. The table is a :class:`semx.tables.Table`, so it has the project's CSV, JSON,
+Student-t interval (:func:`semx.evaluation.metrics.estimate`); a cell whose every seed failed shows
+``failed``. The table is a :class:`semx.evaluation.tables.Table`, so it has the project's CSV, JSON,
 Markdown and terminal writers.
 """
 
@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from semx.ablation.grid import Cell
-from semx.metrics import Estimate, estimate
-from semx.tables import Column, Table
+from semx.evaluation.metrics import Estimate, estimate
+from semx.evaluation.tables import Column, Table
 
 TABLE3_COLUMNS = [
     Column("id", "ID"),

@@ -2,8 +2,8 @@
 
 :func:`train_and_evaluate` is the same function under both executors (a local worker process
 or a Ray task), so the same spec gives the same numbers under either. It trains with
-:class:`semx.train.Trainer` into an ordinary run folder (:mod:`semx.runs`), evaluates the last
-phase's checkpoint with :func:`semx.evaluate.evaluate` on the spec's ``eval`` protocol, writes
+:class:`semx.training.trainer.Trainer` into an ordinary run folder (:mod:`semx.training.runs`), evaluates the last
+phase's checkpoint with :func:`semx.evaluation.evaluator.evaluate` on the spec's ``eval`` protocol, writes
 the episode records into ``<run>/eval/`` and returns the trial's summary.
 """
 
@@ -44,7 +44,7 @@ def summarize(records: Sequence[Any]) -> dict[str, Any]:
 
     The rest are extras for the JSON output: per-episode means of coverage, collisions, PL.
     """
-    from semx.metrics import group, overall_summary
+    from semx.evaluation.metrics import group, overall_summary
 
     s = overall_summary(records)
     by_scene = group(records, "scene_id")
@@ -70,11 +70,11 @@ def train_and_evaluate(spec_data: Mapping[str, Any], run_dir: str | Path, thread
     spec's ``agent.torch_threads`` says otherwise. Step checkpoints (which hold the replay
     buffer) are deleted at the end; the phase checkpoints stay for ``semx eval``.
     """
-    from semx.evaluate import evaluate
-    from semx.runs import RunFolder, run_callbacks, vlm_stats
+    from semx.evaluation.evaluator import evaluate
+    from semx.training.runs import RunFolder, run_callbacks, vlm_stats
     from semx.spec import spec_from_mapping
-    from semx.tables import write_records
-    from semx.train import Trainer
+    from semx.evaluation.tables import write_records
+    from semx.training.trainer import Trainer
 
     set_threads(threads)
     spec = spec_from_mapping(dict(spec_data), source="<grid cell>")

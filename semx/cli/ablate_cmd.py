@@ -120,7 +120,7 @@ def ablate(
 ) -> None:
     """Run an ablation grid (the paper's Table 3): train every cell and seed, then tabulate and plot."""
     from semx.ablation import run_ablation
-    from semx.tables import to_rich
+    from semx.evaluation.tables import to_rich
 
     display = None if quiet or dry_run else GridProgressDisplay()
     previous = signal.signal(signal.SIGTERM, _on_sigterm)

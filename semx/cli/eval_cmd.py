@@ -34,7 +34,7 @@ def _fitting(table):
     would not fit the terminal, so that no number is broken across lines."""
     from rich.measure import Measurement
 
-    from semx.tables import to_rich
+    from semx.evaluation.tables import to_rich
 
     wide = to_rich(table)
     natural = Measurement.get(console, console.options.update(max_width=10_000), wide).maximum
@@ -42,7 +42,7 @@ def _fitting(table):
 
 
 def print_tables(tables, quiet: bool = False) -> None:
-    from semx.tables import TABLE1_PAPER, table2_long, to_rich
+    from semx.evaluation.tables import TABLE1_PAPER, table2_long, to_rich
 
     t1, t2 = tables
     head = t1.subset(TABLE1_PAPER + ("mc", "coverage"), title=t1.title)
@@ -84,7 +84,7 @@ def evaluate(
 
     Writes Table 1 and Table 2 (CSV, JSON, Markdown), the per-episode records (episodes.jsonl) and the trajectory figure (trajectories.png) into the output folder. Baselines evaluated later under the same protocol join the earlier rows.
     """
-    from semx.evaluate import EVAL_DIR, evaluate as run_eval, parse_phases, run_phases_present, write_outputs
+    from semx.evaluation.evaluator import EVAL_DIR, evaluate as run_eval, parse_phases, run_phases_present, write_outputs
     from semx.spec import dump_spec, load_spec
 
     names = [p.strip() for p in (policy or ("agent" if run else "random,frontier")).split(",") if p.strip()]
@@ -92,7 +92,7 @@ def evaluate(
     baselines = [n for n in names if n != "agent"]
     run_dir: Optional[Path] = None
     if run is not None:
-        from semx.runs import RunFolder
+        from semx.training.runs import RunFolder
 
         if spec_path is not None:
             raise SemxError("--spec: a RUN brings its own spec (spec.yaml); use --set to override fields")
@@ -145,8 +145,8 @@ def evaluate(
 def print_summary(run_dir: Path, quiet: bool = False) -> None:
     """Evaluate a freshly trained run with its spec's eval protocol and print the Table-1 summary
     (``semx train`` ends with this)."""
-    from semx.evaluate import quick_summary
-    from semx.tables import to_rich
+    from semx.evaluation.evaluator import quick_summary
+    from semx.evaluation.tables import to_rich
 
     bar, update = _progress_display(quiet)
     if bar is not None:

@@ -18,7 +18,7 @@ def report(
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output file (default RUN/report.md or .html)."),
 ) -> None:
     """Write a self-contained report: spec, metadata, training curves, eval tables and figures."""
-    from semx.report import write_report
+    from semx.evaluation.report import write_report
 
     folder = run
     if not (run / "spec.yaml").is_file() and (Path("runs") / run / "spec.yaml").is_file():

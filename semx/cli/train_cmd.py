@@ -33,7 +33,7 @@ class ProgressDisplay:
         self.task = None
         self.t_last = 0.0
 
-    # semx.train.Callback's methods, duck-typed so `semx --help` need not import torch
+    # semx.training.trainer.Callback's methods, duck-typed so `semx --help` need not import torch
     def on_train_start(self, trainer: Any) -> None:
         self.progress.start()
 
@@ -72,7 +72,7 @@ class StopOnSignal:
 
     The first signal also makes a VLM request that waits give up at once
     (:func:`semx.vlm.cancel_requests`), so the step ends within a fraction of a second. Each
-    further signal raises :class:`semx.train.StopNow` wherever the run is, and ``semx train``
+    further signal raises :class:`semx.training.trainer.StopNow` wherever the run is, and ``semx train``
     stops at once (see :func:`_stop_at_once`); while :attr:`muted` (the last small writes) a
     signal is only counted. A signal that arrives ignored (``SIG_IGN``: a job started in the
     background of a non-interactive shell inherits SIGINT so) is left ignored, as the shell
@@ -101,7 +101,7 @@ class StopOnSignal:
         self.previous = {}
 
     def _handle(self, signum: int, frame: Any) -> None:
-        from semx.train import StopNow
+        from semx.training.trainer import StopNow
         from semx.vlm import cancel_requests
 
         self.count += 1
@@ -133,9 +133,9 @@ def _stop_at_once(run: Any, spec: Any, trainer: Any, callbacks: list[Any], stopp
                   stop: BaseException) -> int:
     """A second signal: write a checkpoint if one is consistent and quick, mark the run
     interrupted, keep the VLM counters, print one line; the exit code."""
-    from semx import checkpoint as ckpt
-    from semx.runs import CheckpointCallback, estimate_checkpoint_bytes, health_metadata, save_vlm_state, vlm_stats
-    from semx.train import StopNow
+    from semx.training import checkpoints as ckpt
+    from semx.training.runs import CheckpointCallback, estimate_checkpoint_bytes, health_metadata, save_vlm_state, vlm_stats
+    from semx.training.trainer import StopNow
 
     for cb in callbacks:
         if isinstance(cb, ProgressDisplay):
@@ -204,11 +204,11 @@ def train(
 ) -> None:
     """Train an agent through the spec's curriculum phases, writing a run folder."""
     from semx.registry import Registry, spec_plugin_problems
-    from semx import checkpoint as ckpt
-    from semx.runs import (RunFolder, VlmHealthWarning, check_disk_space, health_metadata, prepare_resume,
+    from semx.training import checkpoints as ckpt
+    from semx.training.runs import (RunFolder, VlmHealthWarning, check_disk_space, health_metadata, prepare_resume,
                            run_callbacks, save_vlm_state, vlm_stats)
     from semx.spec import load_spec
-    from semx.train import StopNow, Trainer
+    from semx.training.trainer import StopNow, Trainer
 
     if resume is not None:
         clashes = [o for o, v in (("SPEC", spec), ("--set", set_), ("--name", name)) if v]

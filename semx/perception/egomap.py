@@ -5,7 +5,7 @@ already walked from a new one, and loops. This module gives the state a memory b
 what the agent itself sensed (its depth frames and its odometry pose, exactly what the frontier
 baseline uses; never the scene's ground truth):
 
-* an :class:`~semx.mapping.OccupancyMap` of the episode, integrated from every depth frame, with
+* an :class:`~semx.perception.mapping.OccupancyMap` of the episode, integrated from every depth frame, with
   the cell in front marked occupied whenever a move is blocked;
 * around the agent, within ``radius_m``, eight sectors of 45° in the agent's own frame (sector 0
   straight ahead, then counter-clockwise: ahead-left, left, …, ahead-right). Per sector:
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from semx.mapping import FREE, OCCUPIED, OccupancyMap, dilate
+from semx.perception.mapping import FREE, OCCUPIED, OccupancyMap, dilate
 from semx.protocols import CameraIntrinsics, Frame
 
 SECTORS = 8

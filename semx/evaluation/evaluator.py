@@ -27,13 +27,13 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from semx.baselines import BASELINES, make_baseline
+from semx.evaluation.baselines import BASELINES, make_baseline
 from semx.errors import CheckpointError, RunError, SemxError, did_you_mean
-from semx.metrics import EpisodeMeter, EpisodeRecord
+from semx.evaluation.metrics import EpisodeMeter, EpisodeRecord
 from semx.protocols import Action, PluginContext, TopDownMap
 from semx.seeding import derive
 from semx.spec import RunSpec
-from semx.tables import Table, labels_in_order, read_records, table1, table2, write_records, write_tables
+from semx.evaluation.tables import Table, labels_in_order, read_records, table1, table2, write_records, write_tables
 
 EVAL_DIR = "eval"
 RECORDS_FILE = "episodes.jsonl"
@@ -110,7 +110,7 @@ def parse_phases(text: str, n_phases: int) -> list[int]:
 
 def load_phase_agent(run_dir: str | Path, phase: int, env: Any, spec: RunSpec) -> Any:
     """The DDPG agent of ``<run>/checkpoints/phase-<phase>.pt``, checked against the env."""
-    from semx import checkpoint as ckpt
+    from semx.training import checkpoints as ckpt
     from semx.agent.ddpg import DDPG
 
     found = ckpt.phase_checkpoints(Path(run_dir) / "checkpoints")
@@ -389,7 +389,7 @@ def write_outputs(
 
     Returns ``{"records": [...], "tables": [...], "files": [...]}`` with the merged records.
     """
-    from semx.plots import trajectory_figure
+    from semx.evaluation.plots import trajectory_figure
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -407,7 +407,7 @@ def write_outputs(
 
 
 def run_phases_present(run_dir: str | Path) -> list[int]:
-    from semx import checkpoint as ckpt
+    from semx.training import checkpoints as ckpt
 
     return sorted(ckpt.phase_checkpoints(Path(run_dir) / "checkpoints"))
 

@@ -8,7 +8,7 @@ the env's ``last_frame`` (depth, pose, camera) and never its ground truth.
 discrete actions:
 
 1. It keeps its *own* grids, centred on the start pose and built only from its depth frames by
-   ray casting along image columns (:mod:`semx.mapping`): *passable* cells (swept by a ray
+   ray casting along image columns (:mod:`semx.perception.mapping`): *passable* cells (swept by a ray
    before its first obstacle), *occupied* cells (the first obstacle, and the cell in front
    whenever a move is blocked) and *seen* floor (floor pixels in view, as coverage counts it).
 2. A *frontier* is a seen floor cell with an unseen 4-neighbour (the blind zone at the agent's
@@ -32,7 +32,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from semx.errors import SemxError, did_you_mean
-from semx.mapping import FREE, OCCUPIED, UNKNOWN, OccupancyMap, dilate as _dilate  # noqa: F401 (re-exported)
+from semx.perception.mapping import FREE, OCCUPIED, UNKNOWN, OccupancyMap, dilate as _dilate  # noqa: F401 (re-exported)
 from semx.protocols import Action, CameraIntrinsics, Frame
 
 

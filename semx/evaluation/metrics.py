@@ -15,7 +15,7 @@ field                  unit    meaning
 ``unique_instances``   count   distinct object instances detected (instance id, else label)
 ``unique_classes``     count   distinct labels detected
 ``coverage``           0–1     share of reachable floor cells that came into view within
-                               ``eval.visibility_m`` (depth back-projected; :mod:`semx.mapping`)
+                               ``eval.visibility_m`` (depth back-projected; :mod:`semx.perception.mapping`)
 ``explored_m2``        m²      those cells times the cell area
 ``collisions``         count   steps whose move was blocked
 ``vlm_queries``        count   steps on which the VLM was asked
@@ -37,7 +37,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from semx.mapping import column_rays, seen_floor_points
+from semx.perception.mapping import column_rays, seen_floor_points
 from semx.protocols import Action, CameraIntrinsics, Detection, Frame, Pose, TopDownMap, VlmResult
 
 # ---------------------------------------------------------------------------------------------
@@ -117,7 +117,7 @@ class CoverageGrid:
         return self.map.cell_size**2
 
     def observe(self, frame: Frame, camera: CameraIntrinsics) -> None:
-        """Mark the floor cells this frame's depth shows (see :mod:`semx.mapping`)."""
+        """Mark the floor cells this frame's depth shows (see :mod:`semx.perception.mapping`)."""
         rays = column_rays(frame.depth, frame.pose, camera)
         pts = seen_floor_points(rays, self.visibility_m, step=self.map.cell_size * 0.5)
         if not len(pts):

@@ -18,8 +18,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from semx.errors import RunError, SemxError
-from semx.metrics import EpisodeRecord
-from semx.tables import TABLE1_PAPER, Table, read_records, table1, table2, to_markdown
+from semx.evaluation.metrics import EpisodeRecord
+from semx.evaluation.tables import TABLE1_PAPER, Table, read_records, table1, table2, to_markdown
 
 EVAL_DIR = "eval"
 FORMATS = ("md", "html")
@@ -77,7 +77,7 @@ def _spec_pairs(spec: Any) -> list[tuple[str, str]]:
 
 
 def _curriculum_table(spec: Any) -> Table:
-    from semx.tables import Column
+    from semx.evaluation.tables import Column
 
     names = [layer.name for layer in spec.reward.layers]
     cols = [Column("phase", "Phase"), Column("name", "Name"), Column("steps", "Steps")]
@@ -105,7 +105,7 @@ def _meta_pairs(meta: dict[str, Any]) -> list[tuple[str, str]]:
 
 def build_blocks(run_dir: Path, assets: Path) -> list[Block]:
     """The report's content, independent of the output format."""
-    from semx.plots import training_curves
+    from semx.evaluation.plots import training_curves
     from semx.spec import load_spec
 
     spec_path = run_dir / "spec.yaml"

@@ -1,7 +1,7 @@
 """The evaluation tables (the paper's Table 1 and Table 2 layouts) and their writers.
 
 A :class:`Table` is plain data: columns with titles and units, and rows of values, where a value
-is a number, a string, or a :class:`~semx.metrics.Estimate` (mean ± 95 % interval). Writers turn
+is a number, a string, or a :class:`~semx.evaluation.metrics.Estimate` (mean ± 95 % interval). Writers turn
 it into CSV (an estimate becomes two columns, ``key`` and ``key_ci95``), JSON (an estimate
 becomes ``{"mean", "ci95", "n"}``), Markdown, or a rich renderable for the terminal.
 """
@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
-from semx.metrics import EpisodeRecord, Estimate, format_estimate, group, overall_summary, scene_summary
+from semx.evaluation.metrics import EpisodeRecord, Estimate, format_estimate, group, overall_summary, scene_summary
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
-from semx.metrics import EpisodeRecord  # noqa: E402
+from semx.evaluation.metrics import EpisodeRecord  # noqa: E402
 from semx.protocols import TopDownMap  # noqa: E402
 
 # floor that is reachable, free but unreachable, blocked

@@ -27,10 +27,10 @@ from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
-from semx import checkpoint as ckpt
+from semx.training import checkpoints as ckpt
 from semx.errors import RunError
 from semx.spec import RunSpec, dump_spec, load_spec
-from semx.train import Callback, StepEvent, Trainer, TrainResult
+from semx.training.trainer import Callback, StepEvent, Trainer, TrainResult
 
 SPEC_FILE = "spec.yaml"
 METADATA_FILE = "metadata.json"
@@ -300,7 +300,7 @@ def layer_scalars(layers: dict[str, dict[str, float]]) -> dict[str, float]:
 
 
 def health(trainer: Any) -> dict[str, Any]:
-    """The run totals of VLM failures and repaired observations (:attr:`semx.train.Collector.health`)."""
+    """The run totals of VLM failures and repaired observations (:attr:`semx.training.trainer.Collector.health`)."""
     found = getattr(getattr(trainer, "collector", None), "health", None)
     return {k: (dict(v) if isinstance(v, dict) else v) for k, v in dict(found or {}).items()}
 
@@ -419,7 +419,7 @@ class VlmHealthWarning(Callback):
 
     A failed query earns the semantic layer nothing, so a run whose every query fails (a bad
     key, a closed port, a backend that raises) would train a semantics-blind agent in silence.
-    ``warn`` prints one line. The counts are the collector's (:attr:`semx.train.Collector.health`).
+    ``warn`` prints one line. The counts are the collector's (:attr:`semx.training.trainer.Collector.health`).
     """
 
     #: the mid-run warning needs this many queries this session, and this failure rate

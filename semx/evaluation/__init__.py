@@ -1,0 +1,1 @@
+"""Evaluation: the evaluator, episode metrics, baselines, tables, plots and the report."""

@@ -1,0 +1,1 @@
+"""Training: the curriculum trainer, its callbacks, checkpoints and run folders."""
