@@ -11,4 +11,17 @@ try:
 except _metadata.PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0+unknown"
 
-__all__ = ["__version__"]
+__all__ = ["Run", "__version__", "evaluate_run", "train"]
+
+
+def __getattr__(name: str):  # noqa: ANN202 - lazy, so that ``import semx`` does not import torch
+    """``semx.train``, ``semx.Run`` and ``semx.evaluate_run``, imported when first used."""
+    if name in ("train", "Run"):
+        from semx.training import lifecycle
+
+        return getattr(lifecycle, name)
+    if name == "evaluate_run":
+        from semx.evaluation.session import evaluate_run
+
+        return evaluate_run
+    raise AttributeError(f"module 'semx' has no attribute {name!r}")

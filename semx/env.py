@@ -17,6 +17,7 @@ A query never moves the agent and does not re-render: it reuses the last frame.
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import gymnasium as gym
@@ -155,7 +156,7 @@ class ExploreEnv(gym.Env):
         self.stack.collision_penalty = s.phase_collision_penalty(0)
         # Build the detector and the VLM now if any phase will need them, so that a bad config
         # (a missing API key, an unreadable replay cache) fails here, not in step() hours later.
-        planned = frozenset().union(*(self._requires_under(p.weights) for p in s.curriculum))
+        planned = frozenset().union(*(self.stack.requires_under(p.weights) for p in s.curriculum))
         self._build_needed(planned)
         # With `agent.relabel: relabel` a later phase re-weights the raw terms stored now, so a
         # detection layer weighted in any phase must score true detections in every phase
@@ -173,19 +174,16 @@ class ExploreEnv(gym.Env):
         from semx.rewards.stack import RewardStack
 
         s = self.spec_run
-        ctx_for = lambda i, name: PluginContext(  # noqa: E731
-            seed=derive(s.seed, "reward_layer", name, self.env_index), camera=self.camera, run_dir=self.run_dir)
+        def context(name: str) -> PluginContext:
+            return PluginContext(seed=derive(s.seed, "reward_layer", name, self.env_index), camera=self.camera,
+                                 run_dir=self.run_dir)
+
         layers = {
-            layer.name: self.registry.create("reward_layer", layer.plugin_name, layer.params, ctx_for(i, layer.name),
+            layer.name: self.registry.create("reward_layer", layer.plugin_name, layer.params, context(layer.name),
                                              path=f"reward.layers[{i}].params")
             for i, layer in enumerate(s.reward.layers)
         }
-        origins = {}
-        for layer in s.reward.layers:
-            try:
-                origins[layer.name] = self.registry.info("reward_layer", layer.plugin_name).origin
-            except SemxError:
-                origins[layer.name] = layer.plugin_name
+        origins = {layer.name: self.registry.origin("reward_layer", layer.plugin_name) for layer in s.reward.layers}
         return RewardStack(layers, collision_penalty=s.reward.collision_penalty, origins=origins)
 
     @property
@@ -193,26 +191,24 @@ class ExploreEnv(gym.Env):
         """Reward layer names in stack order (the columns of the stored raw terms)."""
         return self.stack.names
 
+    def _needs(self, requires: frozenset[str]) -> tuple[bool, bool]:
+        """Whether a detector and a VLM are needed when the layers need ``requires``."""
+        return (self.query_target == "detector" or "detections" in requires,
+                self.query_target == "vlm" and "vlm" in requires)
+
     @property
     def needs_detector(self) -> bool:
-        return self.query_target == "detector" or "detections" in self.stack.requires
+        return self._needs(self.stack.requires)[0]
 
     @property
     def needs_vlm(self) -> bool:
-        return self.query_target == "vlm" and "vlm" in self.stack.requires
-
-    def _requires_under(self, weights: Mapping[str, float]) -> frozenset[str]:
-        """What the layers weighted non-zero by ``weights`` need ("detections", "vlm")."""
-        need: set[str] = set()
-        for name, layer in self.stack.layers.items():
-            if float(weights.get(name, 0.0)) != 0.0:
-                need |= set(getattr(layer, "requires", frozenset()))
-        return frozenset(need)
+        return self._needs(self.stack.requires)[1]
 
     def _build_needed(self, requires: frozenset[str]) -> None:
-        if self.query_target == "detector" or "detections" in requires:
+        detector, vlm = self._needs(requires)
+        if detector:
             self._ensure_detector()
-        if self.query_target == "vlm" and "vlm" in requires:
+        if vlm:
             self._ensure_vlm()
 
     def _ensure_detector(self) -> Any:
@@ -232,22 +228,9 @@ class ExploreEnv(gym.Env):
         except SemxError:
             raise
         except Exception as err:  # noqa: BLE001 - wrapped so the CLI prints one line naming it
-            name = self.spec_run.detector.plugin
-            try:
-                origin = self.registry.info("detector", name).origin
-            except SemxError:
-                origin = name
-            raise PluginError(
-                f"detector plugin {origin} raised in {method}(): {type(err).__name__}: {str(err)[:300]}",
-                kind="detector", name=name, origin=origin,
-            ) from err
-
-    def _scene_origin(self) -> str:
-        name = self.spec_run.scene.plugin
-        try:
-            return self.registry.info("scene", name).origin
-        except SemxError:
-            return name
+            raise self.registry.plugin_error(
+                "detector", self.spec_run.detector.plugin,
+                f"raised in {method}(): {type(err).__name__}: {str(err)[:300]}") from err
 
     def _checked_frame(self, frame: Any, method: str) -> tuple[Frame, dict[str, int]]:
         """A scene's frame, refused when its images are unusable, repaired where it can be.
@@ -260,9 +243,8 @@ class ExploreEnv(gym.Env):
         segmentation that is missing, empty or of another shape (all background, -1).
         """
         def refuse(what: str) -> PluginError:
-            origin = self._scene_origin()
-            return PluginError(f"scene plugin {origin} returned an unusable frame from {method}(): {what}",
-                               kind="scene", name=self.spec_run.scene.plugin, origin=origin)
+            return self.registry.plugin_error("scene", self.spec_run.scene.plugin,
+                                              f"returned an unusable frame from {method}(): {what}")
 
         if not isinstance(frame, Frame):
             raise refuse(f"{type(frame).__name__}, not a Frame")
@@ -505,6 +487,11 @@ class ExploreEnv(gym.Env):
         self.vlm = None
         self.detector = None
         super().close()
+
+
+def make_env(spec: RunSpec, run_dir: str | Path | None = None, registry: Any = None) -> ExploreEnv:
+    """A run's env: built from its spec, with the run folder for the plugins' files (caches)."""
+    return ExploreEnv(spec, run_dir=str(run_dir) if run_dir is not None else None, registry=registry)
 
 
 _ENV_KWARGS = frozenset({"registry", "run_dir", "render_mode", "env_index", "overrides"})

@@ -18,7 +18,7 @@ from typing import Any, Iterable, Mapping
 
 from pydantic import BaseModel, ValidationError
 
-from semx.errors import PluginError, PluginNotFoundError, SpecError, did_you_mean, shorten
+from semx.errors import PluginError, PluginNotFoundError, SemxError, SpecError, did_you_mean, shorten
 from semx.protocols import ENTRY_POINT_GROUPS, PROTOCOLS, PluginContext
 
 KINDS = tuple(ENTRY_POINT_GROUPS)
@@ -209,6 +209,19 @@ class Registry:
                 name=name,
             )
         return infos[0]
+
+    def origin(self, kind: str, name: str) -> str:
+        """``distribution[entry]`` of a plugin, or its bare name when it cannot be looked up."""
+        try:
+            return self.info(kind, name).origin
+        except SemxError:
+            return name
+
+    def plugin_error(self, kind: str, name: str, what: str) -> PluginError:
+        """A :class:`PluginError` ``<kind> plugin <origin> <what>``: one line naming the plugin at
+        fault (a plugin that raised, or returned what its protocol forbids)."""
+        origin = self.origin(kind, name)
+        return PluginError(f"{kind.replace('_', ' ')} plugin {origin} {what}", kind=kind, name=name, origin=origin)
 
     def register(self, kind: str, name: str, factory: Any) -> None:
         """Register a factory in-process (for tests and notebooks; prefer entry points)."""

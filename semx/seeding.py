@@ -32,3 +32,14 @@ def derive(root: int, *path: str | int) -> int:
 def generator(root: int, *path: str | int) -> np.random.Generator:
     """A NumPy Generator for ``path`` under ``root``."""
     return np.random.default_rng(seed_sequence(root, *path))
+
+
+def seed_everything(seed: int) -> None:
+    """Seed Python's, NumPy's legacy and torch's global generators from the root seed."""
+    import random
+
+    import torch  # here, not at the top: the spec and the CLI import this module without torch
+
+    random.seed(derive(seed, "python"))
+    np.random.seed(derive(seed, "numpy"))
+    torch.manual_seed(derive(seed, "torch"))

@@ -930,6 +930,13 @@ def parse_text(text: str, source: str) -> Any:
         raise SpecError([Problem(source, "", f"invalid YAML: {what}{reason}")]) from None
 
 
+def quickstart_path() -> Path:
+    """The quickstart spec shipped inside the package (``semx train`` with no spec trains it)."""
+    from importlib import resources
+
+    return Path(str(resources.files("semx") / "examples" / "quickstart.yaml"))
+
+
 def load_spec(path: str | Path, overrides: Sequence[str] = ()) -> RunSpec:
     """Load and validate a YAML run spec, applying ``key.path=value`` overrides first."""
     data = read_yaml(path)

@@ -8,7 +8,8 @@ import pytest
 
 from semx.evaluation.baselines import FREE, OCCUPIED, FrontierPolicy, RandomPolicy, make_baseline
 from semx.errors import SemxError
-from semx.evaluation.evaluator import EvalPlan, make_env, run_episode
+from semx.env import make_env
+from semx.evaluation.evaluator import EvalPlan, run_episode
 from semx.protocols import Action
 from semx.spec import spec_from_mapping
 

@@ -142,16 +142,16 @@ def test_an_unexpected_error_is_one_line_and_exit_1(monkeypatch):
 def test_wide_tables_are_transposed_to_fit_the_terminal(monkeypatch):
     from rich.console import Console
 
-    import semx.cli.eval_cmd as eval_cmd
+    import semx.cli._display as display
     from semx.evaluation.tables import Column, Table
 
     cols = [Column("label", "Policy")] + [Column(f"m{i}", f"Measure {i}", "m") for i in range(8)]
     rows = [{"label": f"Phase {k}", **{f"m{i}": 1234.5678 for i in range(8)}} for k in (1, 2, 3)]
     table = Table("t", "T", cols, rows)
     for width, transposed in ((80, True), (250, False)):
-        monkeypatch.setattr(eval_cmd, "console", Console(width=width, record=True))
-        eval_cmd.console.print(eval_cmd._fitting(table))
-        text = eval_cmd.console.export_text()
+        monkeypatch.setattr(display, "console", Console(width=width, record=True))
+        display.console.print(display.fitting(table))
+        text = display.console.export_text()
         assert max(len(line) for line in text.splitlines()) <= width
         assert ("Measure 7 (m)" in text.splitlines()[-2]) is transposed  # measures down the side
         assert "1234.57" in text  # no number broken across lines
@@ -305,7 +305,7 @@ def test_a_spec_file_name_with_a_space_gets_a_valid_run_name(tmp_path, monkeypat
 
     seen = {}
 
-    def trainer(spec, run_dir):
+    def trainer(spec, run_dir, **_):
         seen["run_dir"] = run_dir
         from semx.errors import SemxError
 
@@ -323,7 +323,7 @@ def test_a_spec_file_name_with_a_space_gets_a_valid_run_name(tmp_path, monkeypat
 
 
 def test_default_run_name():
-    from semx.cli._common import default_run_name
+    from semx.training.places import default_run_name
 
     assert default_run_name("given", "a b.yaml") == "given"
     assert default_run_name(None, "/x/a b.yaml").startswith("a-b-")

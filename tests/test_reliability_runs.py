@@ -316,7 +316,7 @@ def test_a_nan_loss_stops_the_run_with_a_checkpoint_of_the_last_good_state(tmp_p
     trainer.callbacks = run_callbacks(run, spec)
     snapshots = {}
 
-    from semx.training.trainer import Callback
+    from semx.training.callbacks import Callback
 
     class Keep(Callback):  # the networks after each step (the last good ones before the NaN)
         def on_step(self, t, event):

@@ -23,7 +23,7 @@ from typer.testing import CliRunner
 
 from semx.training import checkpoints as ckpt
 from semx.cli import app
-from semx.training.trainer import Callback
+from semx.training.callbacks import Callback
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _chat_server import ChatServer  # noqa: E402

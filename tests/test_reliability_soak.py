@@ -13,7 +13,8 @@ import pytest
 import torch
 
 from semx.spec import spec_from_mapping
-from semx.training.trainer import Callback, Trainer
+from semx.training.callbacks import Callback
+from semx.training.trainer import Trainer
 
 EPISODES = 1000
 EPISODE_STEPS = 10

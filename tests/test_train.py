@@ -6,7 +6,8 @@ import torch
 
 from semx.rewards.stack import combine
 from semx.spec import spec_from_mapping
-from semx.training.trainer import Callback, Trainer
+from semx.training.callbacks import Callback
+from semx.training.trainer import Trainer
 
 torch.set_num_threads(1)
 
@@ -141,8 +142,7 @@ def test_on_step_false_stops_after_that_step():
 def test_packaged_quickstart_is_the_example_and_runs_three_phases():
     from pathlib import Path
 
-    from semx.cli.train_cmd import quickstart_path
-    from semx.spec import load_spec
+    from semx.spec import load_spec, quickstart_path
 
     root = Path(__file__).resolve().parents[1]
     shipped = quickstart_path()

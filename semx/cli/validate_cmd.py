@@ -8,7 +8,7 @@ from typing import List, Optional
 import typer
 from rich.text import Text
 
-from semx.cli._common import app, check_output_dir, console, handles_errors
+from semx.cli._common import app, console, handles_errors
 from semx.errors import SpecError, shorten
 from semx.registry import Registry, spec_plugin_problems
 from semx.spec import load_spec
@@ -42,6 +42,8 @@ def validate(
     """Check a spec: every field, every cross-field rule, the output folder, each plugin's own
     params and instance, and every scene selector."""
     run_spec = load_spec(spec, set_ or ())
+    from semx.training.places import check_output_dir
+
     check_output_dir(run_spec.output_dir, str(spec), "output_dir")
     if plugins:
         problems = spec_plugin_problems(run_spec, Registry(), source=str(spec), build=True)

@@ -28,6 +28,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from semx.evaluation.baselines import BASELINES, make_baseline
+from semx.env import make_env
 from semx.errors import CheckpointError, RunError, SemxError, did_you_mean
 from semx.evaluation.metrics import EpisodeMeter, EpisodeRecord
 from semx.protocols import Action, PluginContext, TopDownMap
@@ -235,12 +236,6 @@ def run_episode(
         if terminated or truncated:
             break
     return meter.finish(), top
-
-
-def make_env(spec: RunSpec, run_dir: str | Path | None = None) -> Any:
-    from semx.env import ExploreEnv
-
-    return ExploreEnv(spec, run_dir=str(run_dir) if run_dir is not None else None)
 
 
 def plan_from(spec: RunSpec, env: Any, scenes: str | Sequence[str] | None = None, episodes: int | None = None,

@@ -60,10 +60,13 @@ class RewardStack:
 
     @property
     def requires(self) -> frozenset[str]:
-        """What any layer with a non-zero weight needs: "detections", "vlm"."""
+        return self.requires_under(self.weights)
+
+    def requires_under(self, weights: Mapping[str, float]) -> frozenset[str]:
+        """What the layers that ``weights`` weight non-zero need: "detections", "vlm"."""
         need: set[str] = set()
         for name, layer in self.layers.items():
-            if self.weights.get(name, 0.0) != 0.0:
+            if float(weights.get(name, 0.0)) != 0.0:
                 need |= set(getattr(layer, "requires", frozenset()))
         return frozenset(need)
 

@@ -25,12 +25,15 @@ import subprocess
 import time
 from importlib import metadata as importlib_metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from semx.training import checkpoints as ckpt
 from semx.errors import RunError
 from semx.spec import RunSpec, dump_spec, load_spec
-from semx.training.trainer import Callback, StepEvent, Trainer, TrainResult
+from semx.training import checkpoints as ckpt
+from semx.training.callbacks import Callback, StepEvent, TrainResult
+
+if TYPE_CHECKING:
+    from semx.training.trainer import Trainer
 
 SPEC_FILE = "spec.yaml"
 METADATA_FILE = "metadata.json"
@@ -83,11 +86,13 @@ def git_revision() -> str | None:
     return rev + ("-dirty" if dirty.stdout.strip() else "")
 
 
-def plugin_versions(spec: RunSpec) -> dict[str, str]:
-    """``{"kind/name": "dist version"}`` for every plugin the spec uses."""
-    from semx.registry import Registry
+def plugin_versions(spec: RunSpec, registry: Any = None) -> dict[str, str]:
+    """``{"kind/name": "dist version"}`` for every plugin the spec uses (looked up in the run's
+    own registry when given)."""
+    if registry is None:
+        from semx.registry import Registry
 
-    registry = Registry()
+        registry = Registry()
     used = [("scene", spec.scene.plugin), ("detector", spec.detector.plugin), ("vlm_backend", spec.vlm.plugin)]
     used += [("reward_layer", layer.plugin_name) for layer in spec.reward.layers]
     out: dict[str, str] = {}
@@ -148,11 +153,6 @@ class RunFolder:
     checkpoints = property(lambda self: self.path / "checkpoints")
     tensorboard = property(lambda self: self.path / "tb")
 
-    @staticmethod
-    def default_name(spec: RunSpec, source: str | None) -> str:
-        stem = Path(source).stem if source else "quickstart"
-        return spec.name or f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}"
-
     @classmethod
     def new(cls, spec: RunSpec, name: str, output_dir: str | Path | None = None) -> "RunFolder":
         """The folder a new run would get; refuses a bad name or an existing run. Writes nothing."""
@@ -196,7 +196,7 @@ class RunFolder:
             "created": meta.get("created", time.strftime("%Y-%m-%dT%H:%M:%S%z")),
             "versions": {d: _version(d) for d in ("semx", "torch", "pybullet", "numpy", "gymnasium")},
             "python": platform.python_version(),
-            "plugins": plugin_versions(spec),
+            "plugins": plugin_versions(spec, getattr(getattr(trainer.env, "unwrapped", trainer.env), "registry", None)),
             "renderer": str(getattr(trainer.env, "renderer", None) or spec.env.renderer),
             "seed": spec.seed,
             "spec_hash": spec.spec_hash(),

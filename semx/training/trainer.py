@@ -11,7 +11,7 @@ episode length, re-weights the buffer, then alternates one collector step and th
 updates for that step. A multi-process collector can replace :class:`Collector` (same
 ``step()``/``end_episode()``/``state_dict()``) without touching the algorithm.
 
-Everything around the loop is a :class:`Callback`: logging, checkpointing, progress and
+Everything around the loop is a :class:`~semx.training.callbacks.Callback`: logging, checkpointing, progress and
 stopping on a signal. ``on_step`` returning ``False`` stops the run after that step.
 """
 
@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import random
 import time
-from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
@@ -28,97 +27,9 @@ import torch
 from semx.agent.buffer import ReplayBuffer
 from semx.agent.ddpg import DDPG, NonFiniteLoss
 from semx.agent.noise import GaussianNoise, LinearSchedule, OUNoise, make_noise
-from semx.seeding import derive, generator
+from semx.seeding import derive, generator, seed_everything
+from semx.training.callbacks import Callback, EpisodeStats, StepEvent, StepResult, TrainResult
 
-
-# --------------------------------------------------------------------------------------------
-# What flows out of the loop
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass
-class EpisodeStats:
-    """One finished episode, as the collector saw it."""
-
-    index: int
-    phase: int
-    length: int
-    reward: float  # summed reward under the phase's weights
-    terms: dict[str, float]  # summed raw term per layer
-    collisions: int
-    vlm_queries: int
-    detector_calls: int
-    terminated: bool
-    scene: str = ""
-    #: each layer metric of the episode, ``{"<layer>/<metric>": {"sum": s, "mean": m}}``; the mean
-    #: is over the steps that reported the metric (some report only on a query)
-    layers: dict[str, dict[str, float]] = field(default_factory=dict)
-    vlm_failures: int = 0  # queries of the episode whose VlmResult was not ok
-
-
-@dataclass
-class StepResult:
-    """What one collector step did."""
-
-    reward: float
-    collided: bool
-    vlm_queried: bool
-    episode: EpisodeStats | None  # set when this step ended an episode
-    vlm_error: str | None = None  # the failed query's error kind ("internal", "http_401", ...)
-    sanitised: dict[str, int] = field(default_factory=dict)  # what the env repaired this step
-
-
-class StopNow(BaseException):
-    """Raised by a signal handler to stop at once, wherever the run is (a second Ctrl-C).
-
-    A ``BaseException`` like ``KeyboardInterrupt``, so that no ``except Exception`` of a plugin or
-    library swallows it. :attr:`Trainer.between_steps` says whether the state it leaves behind is
-    one a checkpoint may hold."""
-
-    def __init__(self, signum: int):
-        self.signum = int(signum)
-        super().__init__(f"signal {signum}")
-
-
-@dataclass
-class StepEvent:
-    """What ``Callback.on_step`` sees after each env step (and the learner's updates)."""
-
-    global_step: int
-    phase_index: int
-    phase_step: int
-    phase_steps: int
-    result: StepResult
-    losses: dict[str, float] | None  # the last update's losses, None if no update ran
-    noise_scale: float
-
-
-@dataclass
-class TrainResult:
-    """How a :meth:`Trainer.run` ended."""
-
-    global_step: int
-    phase_index: int  # phases completed
-    completed: bool
-    interrupted: bool
-    episodes: int
-    wall_s: float
-    error: str | None = None  # why training stopped by itself (a non-finite loss), else None
-
-
-class Callback:
-    """Hooks around the curriculum loop. Override what you need."""
-
-    def on_train_start(self, trainer: "Trainer") -> None: ...
-
-    def on_phase_start(self, trainer: "Trainer", phase_index: int) -> None: ...
-
-    def on_step(self, trainer: "Trainer", event: StepEvent) -> bool:
-        return True
-
-    def on_phase_end(self, trainer: "Trainer", phase_index: int) -> None: ...
-
-    def on_train_end(self, trainer: "Trainer", result: TrainResult) -> None: ...
 
 
 # --------------------------------------------------------------------------------------------
@@ -321,13 +232,6 @@ class Learner:
 # --------------------------------------------------------------------------------------------
 
 
-def seed_everything(seed: int) -> None:
-    """Seed Python's, NumPy's legacy and torch's global generators from the root seed."""
-    random.seed(derive(seed, "python"))
-    np.random.seed(derive(seed, "numpy"))
-    torch.manual_seed(derive(seed, "torch"))
-
-
 def rng_states() -> dict[str, Any]:
     """The global generators' states as primitives and tensors (``weights_only``-loadable)."""
     legacy = np.random.get_state(legacy=False)
@@ -346,17 +250,17 @@ def set_rng_states(state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
 
 
-def default_env_factory(spec: Any, run_dir: str | None = None) -> Any:
-    from semx.env import ExploreEnv
+def _run_env(spec: Any, run_dir: str | None, registry: Any) -> Any:
+    from semx.env import make_env  # here: the env imports the scene stack, the loop does not need it
 
-    return ExploreEnv(spec, run_dir=run_dir)
+    return make_env(spec, run_dir, registry)
 
 
 class Trainer:
     """Runs a spec's curriculum. Build it, optionally :meth:`load_state_dict`, then :meth:`run`."""
 
     def __init__(self, spec: Any, callbacks: Iterable[Callback] = (), env_factory: Callable[..., Any] | None = None,
-                 run_dir: str | None = None):
+                 run_dir: str | None = None, registry: Any = None):
         self.spec = spec
         self.callbacks = list(callbacks)
         a = spec.agent
@@ -366,7 +270,7 @@ class Trainer:
         if a.torch_threads:
             torch.set_num_threads(a.torch_threads)
         seed_everything(spec.seed)
-        self.env = env_factory(spec) if env_factory is not None else default_env_factory(spec, run_dir)
+        self.env = env_factory(spec) if env_factory is not None else _run_env(spec, run_dir, registry)
         base = getattr(self.env, "unwrapped", self.env)
         names = getattr(base, "reward_names", None)
         # a plain gymnasium env has one reward term, its reward, and no phase weights to apply

@@ -1,0 +1,117 @@
+"""What the commands show while they work: progress bars and tables (rich, on the console)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from semx.cli._common import console
+from semx.training.callbacks import Callback, StepEvent
+
+
+class ProgressDisplay(Callback):
+    """A rich progress bar per phase: steps, steps/s, episode return, collisions, VLM queries, ETA."""
+
+    def __init__(self) -> None:
+        self.progress = Progress(
+            TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+            TextColumn("{task.fields[rate]:>8}"), TimeRemainingColumn(),
+            TextColumn("{task.fields[stats]}"), console=console, transient=False,
+        )
+        self.task: Any = None
+        self.t_last = 0.0
+
+    def on_train_start(self, trainer: Any) -> None:
+        self.progress.start()
+
+    def on_phase_start(self, trainer: Any, phase_index: int) -> None:
+        phase = trainer.spec.curriculum[phase_index]
+        label = f"Phase {phase_index + 1}/{len(trainer.spec.curriculum)} {phase.name}"
+        self.task = self.progress.add_task(label, total=phase.steps, completed=trainer.phase_step,
+                                           rate="", stats="")
+        self.t0, self.s0 = time.perf_counter(), trainer.phase_step
+        self.ret: float | None = None
+        self.collisions, self.queries, self.episodes = 0, 0, 0
+
+    def on_step(self, trainer: Any, event: StepEvent) -> bool:
+        res = event.result
+        self.collisions += int(res.collided)
+        self.queries += int(res.vlm_queried)
+        if res.episode is not None:
+            self.ret, self.episodes = res.episode.reward, self.episodes + 1
+        now = time.perf_counter()
+        if now - self.t_last > 0.25 or event.phase_step == event.phase_steps:
+            self.t_last = now
+            rate = (event.phase_step - self.s0) / max(now - self.t0, 1e-9)
+            ret = "–" if self.ret is None else f"{self.ret:.2f}"
+            stats = f"ep {self.episodes} · return {ret} · collisions {self.collisions} · VLM {self.queries}"
+            self.progress.update(self.task, completed=event.phase_step, rate=f"{rate:.1f}/s", stats=stats)
+        return True
+
+    def on_train_end(self, trainer: Any, result: Any) -> None:
+        self.progress.stop()
+
+
+def eval_progress(quiet: bool) -> tuple[Progress | None, Any]:
+    """A rich progress bar for an evaluation and the callback that feeds it (None when quiet).
+
+    The bar shows from the first episode on, so that a refused request prints no bar; stop it
+    when the evaluation returns."""
+    if quiet:
+        return None, None
+    bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                   TextColumn("episodes"), TimeElapsedColumn(), console=console, transient=True)
+    task = bar.add_task("starting", total=None)
+
+    def update(ev: Any) -> None:
+        if not bar.live.is_started:
+            bar.start()
+        desc = (f"{ev.label} · {ev.scene_id} ({ev.scene_index + 1}/{ev.scenes}) · "
+                f"episode {ev.episode + 1}/{ev.episodes} · step {ev.step}/{ev.max_steps}")
+        bar.update(task, description=desc, completed=ev.done, total=ev.total)
+
+    return bar, update
+
+
+def fitting(table: Any) -> Any:
+    """The table as rich renders it, transposed (measures down the side) when its natural width
+    would not fit the terminal, so that no number is broken across lines."""
+    from rich.measure import Measurement
+
+    from semx.evaluation.tables import to_rich
+
+    wide = to_rich(table)
+    natural = Measurement.get(console, console.options.update(max_width=10_000), wide).maximum
+    return wide if natural <= console.width else to_rich(table, transpose=True)
+
+
+def print_tables(tables: Any, quiet: bool = False) -> None:
+    """Table 1 (the paper's columns) and, unless quiet, the further measures and Table 2."""
+    from semx.evaluation.tables import TABLE1_PAPER, table2_long, to_rich
+
+    t1, t2 = tables
+    head = t1.subset((*TABLE1_PAPER, "mc", "coverage"), title=t1.title)
+    head.note = ""
+    console.print(fitting(head))
+    if quiet:
+        return
+    extra = [k for k in t1.keys() if k not in TABLE1_PAPER or k == "label"]
+    console.print(to_rich(t1.subset(extra, title="Further measures"), transpose=True))
+    console.print(to_rich(table2_long(t2)))
+
+
+def print_summary(run_dir: Path, quiet: bool = False) -> None:
+    """Evaluate a freshly trained run with its spec's eval protocol and print the Table-1 summary
+    (``semx train`` of the built-in quickstart ends with this)."""
+    from semx.evaluation.evaluator import quick_summary
+
+    bar, update = eval_progress(quiet)
+    try:
+        table = quick_summary(run_dir, progress=update)
+    finally:
+        if bar is not None:
+            bar.stop()
+    console.print(fitting(table))

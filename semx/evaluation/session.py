@@ -1,0 +1,91 @@
+"""``evaluate_run``: what ``semx eval`` does, callable from a script.
+
+It picks the spec (the run folder's, or a given one for baselines alone), the phase
+checkpoints and baselines to evaluate, runs them on the same scenes and start poses, records
+the spec the baselines ran under, and writes the tables, records and figure.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+from semx.errors import CheckpointError, SemxError
+
+
+@dataclass
+class Evaluation:
+    """An evaluation written to :attr:`out`."""
+
+    result: Any  # the EvalResult (plan, records, maps)
+    tables: list[Any]  # Table 1 and Table 2 over the merged records
+    out: Path
+
+
+def evaluate_run(
+    run: str | Path | None = None,
+    *,
+    policy: str | None = None,
+    phases: str = "all",
+    scenes: str | None = None,
+    episodes: int | None = None,
+    steps: int | None = None,
+    seed: int | None = None,
+    figure_scenes: Sequence[str] | None = None,
+    spec_path: str | Path | None = None,
+    overrides: Sequence[str] = (),
+    out: str | Path | None = None,
+    progress: Any = None,
+) -> Evaluation:
+    """Evaluate a run folder's phase checkpoints and/or baselines (``policy``: a comma-separated
+    list of ``agent`` and baseline names; default ``agent`` with a run, else ``random,frontier``)
+    and write the outputs into ``out`` (default ``<run>/eval``, or
+    ``<output_dir>/baselines/eval`` without a run, a run folder of its own for ``semx report``)."""
+    from semx.evaluation.evaluator import EVAL_DIR, evaluate, write_outputs
+    from semx.spec import dump_spec
+
+    names = [p.strip() for p in (policy or ("agent" if run else "random,frontier")).split(",") if p.strip()]
+    run_dir, spec = _spec_for(run, spec_path, overrides, "agent" in names)
+    phase_numbers = _phases_to_evaluate(run_dir, phases, len(spec.curriculum)) if "agent" in names else []
+    default_out = out is None
+    target = Path(out) if out is not None else (
+        run_dir / EVAL_DIR if run_dir is not None else Path(spec.output_dir) / "baselines" / EVAL_DIR)
+    result = evaluate(spec, run_dir=run_dir, phases=phase_numbers, baselines=[n for n in names if n != "agent"],
+                      scenes=scenes, episodes=episodes, steps=steps, seed=seed, progress=progress,
+                      figure_scenes=figure_scenes)
+    if run_dir is None:  # record the spec the baselines ran under
+        if default_out:  # <output_dir>/baselines is then a run folder of its own (for `semx report`)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            dump_spec(spec, target.parent / "spec.yaml")
+        else:  # never write beside a folder the user named: that may hold their own spec.yaml
+            target.mkdir(parents=True, exist_ok=True)
+            dump_spec(spec, target / "eval_spec.yaml")
+    written = write_outputs(target, result, figure_scenes=figure_scenes)
+    return Evaluation(result, written["tables"], target)
+
+
+def _spec_for(run: Any, spec_path: Any, overrides: Sequence[str], wants_agent: bool) -> tuple[Path | None, Any]:
+    """The run folder (or None) and the spec to evaluate under."""
+    from semx.spec import load_spec, quickstart_path
+    from semx.training.runs import RunFolder
+
+    if run is not None:
+        if spec_path is not None:
+            raise SemxError("--spec: a RUN brings its own spec (spec.yaml); use --set to override fields")
+        folder = RunFolder.find(run)
+        return folder.path, load_spec(folder.spec_path, overrides)
+    if wants_agent:
+        raise SemxError("--policy agent needs a RUN folder with phase checkpoints; "
+                        "without one, use --policy random,frontier")
+    return None, load_spec(spec_path or quickstart_path(), overrides)
+
+
+def _phases_to_evaluate(run_dir: Path | None, phases: str, n_phases: int) -> list[int]:
+    from semx.evaluation.evaluator import parse_phases, run_phases_present
+
+    present = run_phases_present(run_dir) if run_dir is not None else []
+    if not present:
+        raise CheckpointError(f"{run_dir}: no phase checkpoints (checkpoints/phase-<k>.pt); "
+                              "a run gets one at the end of each curriculum phase")
+    return present if phases.strip().lower() == "all" else parse_phases(phases, n_phases)

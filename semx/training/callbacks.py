@@ -1,0 +1,145 @@
+"""What flows out of the training loop, and the hooks around it: torch-free, so that a command
+line tool can subclass :class:`Callback` (a progress display, a signal handler) without
+importing torch."""
+
+from __future__ import annotations
+
+import signal
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from semx.training.trainer import Trainer
+
+
+@dataclass
+class EpisodeStats:
+    """One finished episode, as the collector saw it."""
+
+    index: int
+    phase: int
+    length: int
+    reward: float  # summed reward under the phase's weights
+    terms: dict[str, float]  # summed raw term per layer
+    collisions: int
+    vlm_queries: int
+    detector_calls: int
+    terminated: bool
+    scene: str = ""
+    #: each layer metric of the episode, ``{"<layer>/<metric>": {"sum": s, "mean": m}}``; the mean
+    #: is over the steps that reported the metric (some report only on a query)
+    layers: dict[str, dict[str, float]] = field(default_factory=dict)
+    vlm_failures: int = 0  # queries of the episode whose VlmResult was not ok
+
+
+@dataclass
+class StepResult:
+    """What one collector step did."""
+
+    reward: float
+    collided: bool
+    vlm_queried: bool
+    episode: EpisodeStats | None  # set when this step ended an episode
+    vlm_error: str | None = None  # the failed query's error kind ("internal", "http_401", ...)
+    sanitised: dict[str, int] = field(default_factory=dict)  # what the env repaired this step
+
+
+class StopNow(BaseException):
+    """Raised by a signal handler to stop at once, wherever the run is (a second Ctrl-C).
+
+    A ``BaseException`` like ``KeyboardInterrupt``, so that no ``except Exception`` of a plugin or
+    library swallows it. :attr:`Trainer.between_steps` says whether the state it leaves behind is
+    one a checkpoint may hold."""
+
+    def __init__(self, signum: int):
+        self.signum = int(signum)
+        super().__init__(f"signal {signum}")
+
+
+@dataclass
+class StepEvent:
+    """What ``Callback.on_step`` sees after each env step (and the learner's updates)."""
+
+    global_step: int
+    phase_index: int
+    phase_step: int
+    phase_steps: int
+    result: StepResult
+    losses: dict[str, float] | None  # the last update's losses, None if no update ran
+    noise_scale: float
+
+
+@dataclass
+class TrainResult:
+    """How a :meth:`Trainer.run` ended."""
+
+    global_step: int
+    phase_index: int  # phases completed
+    completed: bool
+    interrupted: bool
+    episodes: int
+    wall_s: float
+    error: str | None = None  # why training stopped by itself (a non-finite loss), else None
+
+
+class Callback:
+    """Hooks around the curriculum loop. Override what you need."""
+
+    def on_train_start(self, trainer: Trainer) -> None: ...
+
+    def on_phase_start(self, trainer: Trainer, phase_index: int) -> None: ...
+
+    def on_step(self, trainer: Trainer, event: StepEvent) -> bool:
+        return True
+
+    def on_phase_end(self, trainer: Trainer, phase_index: int) -> None: ...
+
+    def on_train_end(self, trainer: Trainer, result: TrainResult) -> None: ...
+
+
+class StopOnSignal(Callback):
+    """SIGINT/SIGTERM ask the run to stop after the current step (a checkpoint is then written).
+
+    The first signal also makes a VLM request that waits give up at once
+    (:func:`semx.vlm.cancel_requests`), so the step ends within a fraction of a second. Each
+    further signal raises :class:`StopNow` wherever the run is, and :func:`semx.training.train`
+    stops at once; while :attr:`muted` (the last small writes) a signal is only counted. A
+    signal that arrives ignored (``SIG_IGN``: a job started in the background of a
+    non-interactive shell inherits SIGINT so) is left ignored, as the shell meant; SIGTERM then
+    stops the run."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.count = 0
+        self.muted = False
+        self.previous: dict[int, Any] = {}
+        self.ignored: list[int] = []
+
+    def install(self) -> None:
+        from semx.vlm import clear_cancel
+
+        clear_cancel()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(sig) is signal.SIG_IGN:
+                self.ignored.append(sig)
+                continue
+            self.previous[sig] = signal.signal(sig, self._handle)
+
+    def restore(self) -> None:
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+        self.previous = {}
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        from semx.vlm import cancel_requests
+
+        self.count += 1
+        if self.signum is None:
+            self.signum = signum
+            cancel_requests()
+            return
+        if not self.muted:
+            raise StopNow(signum)
+
+    def on_step(self, trainer: Trainer, event: StepEvent) -> bool:
+        return self.signum is None
