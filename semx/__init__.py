@@ -14,7 +14,7 @@ except _metadata.PackageNotFoundError:  # running from a source tree that is not
 __all__ = ["Run", "__version__", "evaluate_run", "train"]
 
 
-def __getattr__(name: str):  # noqa: ANN202 - lazy, so that ``import semx`` does not import torch
+def __getattr__(name: str) -> object:  # lazy, so that ``import semx`` does not import torch
     """``semx.train``, ``semx.Run`` and ``semx.evaluate_run``, imported when first used."""
     if name in ("train", "Run"):
         from semx.training import lifecycle

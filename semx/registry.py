@@ -431,7 +431,7 @@ def _scene_problems(spec: Any, registry: Registry, source: str) -> list:
         except PluginError as err:
             return [Problem(source, "scene.plugin", str(err))]
         try:
-            for path, sel in pending:
+            for _path, sel in pending:
                 try:
                     scene.resolve(sel)
                     memo[json.dumps([scene_key, sel])] = None

@@ -139,7 +139,7 @@ class EnvSpec(StrictModel):
     )
 
     @model_validator(mode="after")
-    def _check(self) -> "EnvSpec":
+    def _check(self) -> EnvSpec:
         if self.state_size > self.width:
             raise ValueError(
                 f"state_size ({self.state_size}) cannot exceed the frame width ({self.width})"
@@ -178,7 +178,7 @@ class RewardSpec(StrictModel):
     )
 
     @model_validator(mode="after")
-    def _unique(self) -> "RewardSpec":
+    def _unique(self) -> RewardSpec:
         names = [layer.name for layer in self.layers]
         dupes = sorted({n for n in names if names.count(n) > 1})
         if dupes:
@@ -290,7 +290,7 @@ class AgentSpec(StrictModel):
     )
 
     @model_validator(mode="after")
-    def _actor_gradient_needs_onehot(self) -> "AgentSpec":
+    def _actor_gradient_needs_onehot(self) -> AgentSpec:
         if self.actor_gradient == "all_actions" and self.critic_action != "onehot":
             raise ValueError("actor_gradient 'all_actions' needs critic_action 'onehot' (the critic must "
                              "score each discrete action)")
@@ -387,7 +387,7 @@ def _raw_cross_field_problems(data: Mapping[str, Any]) -> list[tuple[str, str]]:
     if layers is None:
         names = [layer.name for layer in _default_layers()]
     elif isinstance(layers, list):
-        names = [l.get("name") for l in layers if isinstance(l, Mapping) and isinstance(l.get("name"), str)]
+        names = [str(e["name"]) for e in layers if isinstance(e, Mapping) and isinstance(e.get("name"), str)]
     else:
         return []
     curriculum = data.get("curriculum")
@@ -395,7 +395,7 @@ def _raw_cross_field_problems(data: Mapping[str, Any]) -> list[tuple[str, str]]:
         phases = [(p.name, list(p.weights)) for p in _paper_curriculum()]
     elif isinstance(curriculum, list):
         phases = [
-            (p.get("name"), list(p["weights"]) if isinstance(p.get("weights"), Mapping) else [])
+            (str(p.get("name")), list(p["weights"]) if isinstance(p.get("weights"), Mapping) else [])
             for p in curriculum if isinstance(p, Mapping)
         ]
         if len(phases) != len(curriculum):
@@ -429,7 +429,7 @@ def _secret_keys(data: Any, path: str) -> list[tuple[str, str]]:
     return out
 
 
-def secret_param_problems(spec: "RunSpec") -> list[tuple[str, str]]:
+def secret_param_problems(spec: RunSpec) -> list[tuple[str, str]]:
     """``(path, message)`` for every plugin param named like a secret (see SECRET_PARAM_NAMES)."""
     found = _secret_keys(spec.scene.params, "scene.params")
     found += _secret_keys(spec.detector.params, "detector.params")
@@ -465,7 +465,7 @@ class RunSpec(StrictModel):
     eval: EvalSpec = Field(default_factory=EvalSpec, description="Evaluation protocol.")
 
     @model_validator(mode="after")
-    def _cross_checks(self) -> "RunSpec":
+    def _cross_checks(self) -> RunSpec:
         problems = _cross_field_problems(
             [layer.name for layer in self.reward.layers],
             [(p.name, list(p.weights)) for p in self.curriculum],
@@ -650,9 +650,9 @@ class _SpecDumper(yaml.SafeDumper):
 _SpecDumper.add_implicit_resolver(_TAG + "float", _EXP_FLOAT, list("-+0123456789"))
 
 try:  # libyaml's parser is ~20x faster; the resolver and constructor stay in Python
-    from yaml.cyaml import CParser as _CParser
+    from yaml.cyaml import CParser as _CParser  # type: ignore[attr-defined]
 
-    class _SpecLoader(_CParser, yaml.constructor.SafeConstructor, _SpecResolver):  # type: ignore[misc]
+    class _SpecLoader(_CParser, yaml.constructor.SafeConstructor, _SpecResolver):
         def __init__(self, stream: str):
             _CParser.__init__(self, stream)
             yaml.constructor.SafeConstructor.__init__(self)
@@ -683,7 +683,7 @@ def _join(path: str, key: Any) -> str:
 
 
 class _Frame:
-    __slots__ = ("value", "path", "anchor", "key", "key_lines", "height", "start_values")
+    __slots__ = ("anchor", "height", "key", "key_lines", "path", "start_values", "value")
 
     def __init__(self, value: Any, path: str, anchor: str | None, start_values: int):
         self.value, self.path, self.anchor = value, path, anchor

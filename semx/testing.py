@@ -157,7 +157,7 @@ def check_frame(frame: Frame, width: int | None = None, height: int | None = Non
             _fail(what, f"object {obj.instance_id} needs a label and > 0 visible pixels")
 
 
-def check_scene(scene: Any, scene_id: str | None = None, steps: int = 6) -> None:
+def check_scene(scene: Any, scene_id: str | None = None, steps: int = 6) -> None:  # noqa: C901 - a checklist: one check per protocol promise, in the order a plugin author reads
     """A Scene resolves its sets, loads, resets deterministically, moves and collides honestly."""
     check_protocol("scene", scene)
     sets = scene.scene_sets()

@@ -1,4 +1,4 @@
-"""The package's shape: imports flow one way, and only the CLI and the report writer print."""
+"""The package's shape: imports flow one way, only the CLI prints, functions stay short."""
 
 import ast
 from pathlib import Path
@@ -55,4 +55,43 @@ def test_only_cli_and_report_print():
         for node in ast.walk(tree):
             if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "print":
                 bad.append(f"{name}:{node.lineno}")
+            # a rich console's print, however the console is named (console.print, err_console.print)
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "print"
+                    and isinstance(node.func.value, ast.Name) and "console" in node.func.value.id.lower()):
+                bad.append(f"{name}:{node.lineno}")
     assert bad == []
+
+
+def test_train_and_eval_commands_do_not_import_each_other():
+    trees = dict(modules())
+    for a, b in (("cli.train_cmd", "cli.eval_cmd"), ("cli.eval_cmd", "cli.train_cmd")):
+        text = (PKG / (a.replace(".", "/") + ".py")).read_text(encoding="utf-8")
+        assert f"semx.{b}" not in text and "__import__" not in text, a
+    assert trees
+
+
+MAX_FUNCTION_LINES = 60
+#: functions longer than MAX_FUNCTION_LINES when the limit was set: the list may only shrink
+LONG_FUNCTIONS = {
+    "env.ExploreEnv.__init__", "env.ExploreEnv.step", "evaluation.evaluator.evaluate",
+    "evaluation.report.build_blocks", "evaluation.baselines.FrontierPolicy._plan", "scenes.models.parts",
+    "cli.ablate_cmd.ablate", "ablation.grid.expand", "ablation.runner.run_ablation",
+    "ablation.ray_executor.run_ray", "ablation.local.run_local", "vlm.openai_backend.OpenAIBackend._query",
+}
+
+
+def _functions(tree, prefix):
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            yield f"{prefix}.{node.name}", node
+        elif isinstance(node, ast.ClassDef):
+            yield from _functions(node, f"{prefix}.{node.name}")
+
+
+def test_no_new_function_is_longer_than_sixty_lines():
+    long = set()
+    for name, tree in modules():
+        for qual, node in _functions(tree, name):
+            if node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES:
+                long.add(qual)
+    assert long - LONG_FUNCTIONS == set()

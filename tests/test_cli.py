@@ -4,7 +4,6 @@ import json
 import subprocess
 import sys
 
-import pytest
 import typer
 import yaml
 from typer.testing import CliRunner

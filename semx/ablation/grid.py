@@ -406,7 +406,7 @@ def _seeds(grid: Grid, base_seed: int) -> list[int]:
     return list(grid.seeds)
 
 
-def expand(grid: Grid) -> list[Cell]:
+def expand(grid: Grid) -> list[Cell]:  # noqa: C901 - one pass over axes, cells and seeds; each branch is one refusal with its path
     """The grid's cells, each with one validated run spec per seed. Pure: reads no file.
 
     Each cell's spec is the defaults, then the base, the grid's ``set``, its ``eval``, then each

@@ -51,7 +51,7 @@ class _Slot:
     job: Job | None = None
 
 
-def run_local(
+def run_local(  # noqa: C901 - the process pool's one event loop: start, wait, collect, time out, cancel
     jobs: Sequence[Job],
     *,
     workers: int,
@@ -112,7 +112,7 @@ def run_local(
                         on_start(job)
             busy = [s for s in slots if s.job is not None]
             ready = set(wait([s.conn for s in busy] + [s.proc.sentinel for s in busy], timeout=poll_s))
-            for i, slot in enumerate(slots):
+            for slot in slots:
                 if slot.job is None or not ({slot.conn, slot.proc.sentinel} & ready):
                     continue
                 msg = None

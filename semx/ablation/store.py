@@ -95,7 +95,7 @@ class GridStore:
                        "trials": [{"seed": t.seed, "key": t.key} for t in c.trials]} for c in cells],
         })
 
-    def lock(self) -> "GridLock":
+    def lock(self) -> GridLock:
         return GridLock(self.path / LOCK_FILE)
 
 
@@ -116,7 +116,7 @@ class GridLock:
         self.path = path
         self.fh: Any = None
 
-    def __enter__(self) -> "GridLock":
+    def __enter__(self) -> GridLock:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.fh = open(self.path, "a+", encoding="utf-8")
         try:

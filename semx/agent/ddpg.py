@@ -155,7 +155,7 @@ class DDPG:
         self.updates = 0
 
     @classmethod
-    def from_spaces(cls, observation_space: Any, action_space: Any, agent: Any, device: str | None = None) -> "DDPG":
+    def from_spaces(cls, observation_space: Any, action_space: Any, agent: Any, device: str | None = None) -> DDPG:
         """Build for a gymnasium Box observation and Box action space from an ``AgentSpec``."""
         for what, space in (("observation", observation_space), ("action", action_space)):
             if type(space).__name__ != "Box":

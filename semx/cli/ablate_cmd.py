@@ -5,7 +5,7 @@ from __future__ import annotations
 import signal
 import time
 from pathlib import Path
-from typing import Any, List, Optional
+from typing import Any, Optional
 
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeElapsedColumn
@@ -112,7 +112,7 @@ def ablate(
     output_dir: Optional[Path] = typer.Option(
         None, "--output-dir", "-o", help="Grid output folder. Default: the grid's `output_dir`, else runs/ablations/<grid name>."
     ),
-    set_: Optional[List[str]] = typer.Option(
+    set_: Optional[list[str]] = typer.Option(
         None, "--set", metavar="KEY=VALUE",
         help="Set a field in every cell, e.g. --set curriculum.0.steps=500 (repeatable; changes the trial keys).",
     ),

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import List, Optional
+from typing import Optional
 
 import typer
 
@@ -29,7 +29,7 @@ def evaluate(
         None, "--figure-scenes", help="Comma-separated scenes for the trajectory figure (default: first 4)."),
     spec_path: Optional[Path] = typer.Option(
         None, "--spec", help="Spec for a baseline-only evaluation without RUN (default: the built-in quickstart)."),
-    set_: Optional[List[str]] = typer.Option(
+    set_: Optional[list[str]] = typer.Option(
         None, "--set", metavar="KEY=VALUE", help="Override a spec field, e.g. --set env.width=160 (repeatable)."),
     out: Optional[Path] = typer.Option(
         None, "--out", help="Output folder (default RUN/eval, or <output_dir>/baselines/eval without RUN)."),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import signal
 import sys
 from pathlib import Path
-from typing import Any, List, Optional
+from typing import Any, Optional
 
 import typer
 
@@ -41,7 +41,7 @@ def train(
     output_dir: Optional[Path] = typer.Option(
         None, "--output-dir", help="Folder that holds run folders. Default: the spec's `output_dir` (runs)."
     ),
-    set_: Optional[List[str]] = typer.Option(
+    set_: Optional[list[str]] = typer.Option(
         None, "--set", metavar="KEY=VALUE",
         help="Override a spec field, e.g. --set agent.batch_size=64 (repeatable; not with --resume).",
     ),

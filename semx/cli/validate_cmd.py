@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import List, Optional
+from typing import Optional
 
 import typer
 from rich.text import Text
@@ -30,7 +30,7 @@ def ok_line(spec: Path | str, run_spec) -> Text:
 @handles_errors
 def validate(
     spec: Path = typer.Argument(..., help="Run spec (YAML) to check."),
-    set_: Optional[List[str]] = typer.Option(
+    set_: Optional[list[str]] = typer.Option(
         None, "--set", metavar="KEY=VALUE", help="Override a field, e.g. --set agent.batch_size=64 (repeatable)."
     ),
     plugins: bool = typer.Option(

@@ -87,7 +87,7 @@ class EpisodeRecord:
         return d
 
     @classmethod
-    def from_json(cls, d: Mapping[str, Any]) -> "EpisodeRecord":
+    def from_json(cls, d: Mapping[str, Any]) -> EpisodeRecord:
         known = {f for f in cls.__dataclass_fields__}
         data = {k: v for k, v in d.items() if k in known}
         data["trace"] = [tuple(p) for p in data.get("trace", [])]

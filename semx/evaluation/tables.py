@@ -42,7 +42,7 @@ class Table:
     def keys(self) -> list[str]:
         return [c.key for c in self.columns]
 
-    def subset(self, keys: Sequence[str], title: str | None = None) -> "Table":
+    def subset(self, keys: Sequence[str], title: str | None = None) -> Table:
         cols = [c for c in self.columns if c.key in keys]
         return Table(self.name, title or self.title, cols, self.rows, self.note)
 

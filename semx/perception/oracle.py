@@ -56,7 +56,7 @@ class OracleSegDetector:
             0.1, ge=0.0, le=1.0, description="Detections with a lower (noisy) confidence are not reported."
         )
 
-    def __init__(self, params: "OracleSegDetector.Params", ctx: PluginContext | None = None):
+    def __init__(self, params: OracleSegDetector.Params, ctx: PluginContext | None = None):
         self.params = params
         self.ctx = ctx or PluginContext()
         self.vocabulary: set[str] | None = None

@@ -41,7 +41,7 @@ class AccuracyLayer:
 
     requires: ClassVar[frozenset[str]] = frozenset({"detections"})
 
-    def __init__(self, params: "AccuracyLayer.Params", ctx: PluginContext | None = None):
+    def __init__(self, params: AccuracyLayer.Params, ctx: PluginContext | None = None):
         self.params = params
         self.best: dict[str, float] = {}
 

@@ -144,7 +144,7 @@ class GeometricLayer:
 
     requires: ClassVar[frozenset[str]] = frozenset()
 
-    def __init__(self, params: "GeometricLayer.Params", ctx: PluginContext | None = None):
+    def __init__(self, params: GeometricLayer.Params, ctx: PluginContext | None = None):
         self.params = params
         self.ctx = ctx or PluginContext()
         self.extract = KeypointExtractor(params.detector, params.max_features, params.fast_threshold)

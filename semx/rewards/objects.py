@@ -36,7 +36,7 @@ class ObjectsLayer:
 
     requires: ClassVar[frozenset[str]] = frozenset({"detections"})
 
-    def __init__(self, params: "ObjectsLayer.Params", ctx: PluginContext | None = None):
+    def __init__(self, params: ObjectsLayer.Params, ctx: PluginContext | None = None):
         self.params = params
         self.seen: set[Any] = set()
 

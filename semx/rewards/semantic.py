@@ -71,14 +71,14 @@ class SemanticLayer:
         )
 
         @model_validator(mode="after")
-        def _order(self) -> "SemanticLayer.Params":
+        def _order(self) -> SemanticLayer.Params:
             if not self.low < self.high:
                 raise ValueError(f"low ({self.low}) must be below high ({self.high})")
             return self
 
     requires: ClassVar[frozenset[str]] = frozenset({"vlm"})
 
-    def __init__(self, params: "SemanticLayer.Params", ctx: PluginContext | None = None):
+    def __init__(self, params: SemanticLayer.Params, ctx: PluginContext | None = None):
         self.params = params
         self.reset()
 

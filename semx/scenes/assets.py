@@ -93,7 +93,7 @@ def miniworld_mesh(name: str) -> tuple[str, str | None] | None:
     return str(obj), (str(png) if png.exists() else None)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def obj_bounds(path: str) -> tuple[np.ndarray, np.ndarray]:
     """Axis-aligned bounds (min, max) of an OBJ file's vertices, in the file's own axes."""
     verts = []

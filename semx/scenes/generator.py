@@ -214,7 +214,7 @@ class _Builder:
             o = self.make(label, bx + nx * d / 2, by + ny * d / 2, _snap(math.atan2(ny, nx) - math.pi / 2), (w, d, h), z=z,
                           variant=int(self.rng.integers(1 << 16)))
             strip = _grow(o.aabb, nx, ny, 0.5)
-            tall = lambda q: q.blocks and q.top > z - 0.05 and q is not over  # noqa: E731
+            tall = lambda q: q.blocks and q.top > z - 0.05 and q is not over  # noqa: E731, B023 - used in this iteration only
             if self.clear_of(strip, 0.02, tall) and self.clear_of(o.aabb, 0.1, lambda q: CLASSES[q.label].placement == "mounted"):
                 self.objects.append(o)
                 return o

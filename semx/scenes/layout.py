@@ -141,7 +141,7 @@ class RoomLayout:
             free &= dx * dx + dy * dy >= radius * radius
         return free
 
-    def with_objects(self, objects: list[Placed]) -> "RoomLayout":
+    def with_objects(self, objects: list[Placed]) -> RoomLayout:
         return replace(self, objects=list(objects))
 
 

@@ -83,7 +83,7 @@ def _legs(w, d, h, r, color, inset=0.06):
             for sx in (-1, 1) for sy in (-1, 1)]
 
 
-def parts(o: Placed, painting: str | None = None) -> list[Part]:
+def parts(o: Placed, painting: str | None = None) -> list[Part]:  # noqa: C901 - one branch per object class (a table of builders is the intended shape)
     """The parts of object ``o`` in its local frame."""
     w, d, h = o.size
     c = o.color

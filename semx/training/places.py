@@ -12,7 +12,7 @@ from pathlib import Path
 from semx.errors import MAX_PATH_CHARS, Problem, SpecError, shorten
 
 
-def check_output_dir(path: str | os.PathLike, source: str, field: str) -> None:
+def check_output_dir(path: str | os.PathLike[str], source: str, field: str) -> None:
     """Refuse an output folder that cannot be one (a file, or below a file; a name too long;
     a folder that cannot be searched), as ``source: field: message``. Writes nothing."""
     target = Path(path)

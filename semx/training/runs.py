@@ -154,7 +154,7 @@ class RunFolder:
     tensorboard = property(lambda self: self.path / "tb")
 
     @classmethod
-    def new(cls, spec: RunSpec, name: str, output_dir: str | Path | None = None) -> "RunFolder":
+    def new(cls, spec: RunSpec, name: str, output_dir: str | Path | None = None) -> RunFolder:
         """The folder a new run would get; refuses a bad name or an existing run. Writes nothing."""
         if not re.fullmatch(r"[A-Za-z0-9_.\-]+", name):
             raise RunError(f"--name {name!r}: use letters, digits, '.', '_' or '-' only")
@@ -166,7 +166,7 @@ class RunFolder:
 
     @classmethod
     def create(cls, spec: RunSpec, name: str, output_dir: str | Path | None = None,
-               checked: bool = False) -> "RunFolder":
+               checked: bool = False) -> RunFolder:
         """Make ``<output_dir>/<name>/`` and write the resolved spec; refuse an existing run.
 
         ``checked``: :meth:`new` already refused an existing run before the env was built (the
@@ -177,7 +177,7 @@ class RunFolder:
         return run
 
     @classmethod
-    def find(cls, run: str | Path, output_dir: str | Path = "runs") -> "RunFolder":
+    def find(cls, run: str | Path, output_dir: str | Path = "runs") -> RunFolder:
         """A run given as a folder, or as a name under ``output_dir``."""
         for candidate in (Path(run), Path(output_dir) / str(run)):
             if (candidate / SPEC_FILE).is_file():

@@ -477,7 +477,7 @@ def describe(err: BaseException) -> str:
     return f"{type(err).__name__}: {text[:300]}"
 
 
-def check_state_shapes(state: Any, mine: Any, buffer: ReplayBuffer, path: str = "") -> None:
+def check_state_shapes(state: Any, mine: Any, buffer: ReplayBuffer, path: str = "") -> None:  # noqa: C901 - one refusal per kind of mismatch, each with its message
     """Raise ValueError where ``state`` (a checkpoint) differs from ``mine`` (this trainer's
     :meth:`Trainer.state_dict`) in its keys, tensor shapes or dtypes; the buffer's arrays are
     checked against the buffer's own columns (their length is what was filled)."""

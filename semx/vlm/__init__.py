@@ -207,7 +207,7 @@ class UnbuiltBackend:
             close()
 
 
-def _declared_identity(registry: "Registry", spec: "VlmSpec") -> tuple[str, str] | None:
+def _declared_identity(registry: Registry, spec: VlmSpec) -> tuple[str, str] | None:
     """``(backend_name, model)`` as the plugin declares them without being built, or None.
 
     The class must declare ``backend_name`` as a string attribute, and ``model`` must come from a
@@ -225,7 +225,7 @@ def _declared_identity(registry: "Registry", spec: "VlmSpec") -> tuple[str, str]
 
 
 def build_backend(
-    spec: "VlmSpec", registry: "Registry", ctx: PluginContext, run_dir: str | Path | None = None
+    spec: VlmSpec, registry: Registry, ctx: PluginContext, run_dir: str | Path | None = None
 ) -> VlmBackend:
     """Create the spec's VLM backend through the registry, wrapped in the cache it asks for.
 

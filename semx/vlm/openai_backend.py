@@ -157,7 +157,7 @@ class OpenAIBackend:
 
     backend_name = "openai"
 
-    def __init__(self, params: "OpenAIBackend.Params", ctx: PluginContext | None = None):
+    def __init__(self, params: OpenAIBackend.Params, ctx: PluginContext | None = None):
         self.params = params
         self.model = params.model
         if params.api_key_env is None:
@@ -256,7 +256,7 @@ class OpenAIBackend:
             ],
         }]
 
-    def _query(self, request: VlmRequest) -> VlmResult:
+    def _query(self, request: VlmRequest) -> VlmResult:  # noqa: C901 - one except branch per failure kind of the HTTP API, each counted apart
         import openai
 
         over = self._over_budget()
@@ -346,4 +346,4 @@ class OpenAIBackend:
         return self._fail(kind, message, latency, attempt)
 
 
-__all__ = ["OpenAIBackend", "parse_reply", "encode_image", "retry_after_s"]
+__all__ = ["OpenAIBackend", "encode_image", "parse_reply", "retry_after_s"]

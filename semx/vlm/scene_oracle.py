@@ -80,7 +80,7 @@ class SceneOracleBackend:
         )
 
         @model_validator(mode="after")
-        def _weights(self) -> "SceneOracleBackend.Params":
+        def _weights(self) -> SceneOracleBackend.Params:
             if self.w_new + self.w_open + self.w_unexplored <= 0:
                 raise ValueError("at least one of w_new, w_open, w_unexplored must be positive")
             if not self.raw_low < self.center < self.raw_high:
@@ -90,7 +90,7 @@ class SceneOracleBackend:
     backend_name = "scene-oracle"
     model = "privileged-proxy-v1"
 
-    def __init__(self, params: "SceneOracleBackend.Params", ctx: PluginContext | None = None):
+    def __init__(self, params: SceneOracleBackend.Params, ctx: PluginContext | None = None):
         self.params = params
         self.ctx = ctx or PluginContext()
         self._queries = 0
@@ -123,7 +123,6 @@ class SceneOracleBackend:
             self._failures += 1
             return VlmResult(ok=False, error="no_frame", reason="scene-oracle needs VlmRequest.frame")
         raw, parts = self.raw_score(frame)
-        p = self.params
         sc = self.calibrate(raw)
         reason = (
             f"privileged proxy: new classes {parts['new'] or 'none'}; open ahead {parts['open']:.2f} "
