@@ -51,7 +51,7 @@ EPISODE_FIELDS = (
     "vlm_query_rate", "a_left", "a_forward", "a_right", "a_query",
 )
 TRAINING_FIELDS = ("train_seed", "step", "phase", "query_rate", "collision_rate", "steps_per_second")
-INT_FIELDS = {"phase", "train_seed", "episode", "steps", "tdo", "tdc", "detector_frames", "unique_instances",
+INT_FIELDS = {"cell", "phase", "train_seed", "episode", "steps", "tdo", "tdc", "detector_frames", "unique_instances",
               "unique_classes", "collisions", "vlm_queries", "a_left", "a_forward", "a_right", "a_query", "step"}
 
 #: Table 1's columns: key, title, and how a policy's value is formed from its episodes
@@ -233,12 +233,20 @@ def _training_rows(run_dir: Path, seed: int) -> list[dict[str, Any]]:
 
 
 def _run_info(run_dir: Path) -> dict[str, Any]:
+    """What a run folder says of how it was made, and its training time from learning.py's log."""
     meta = json.loads((run_dir / "metadata.json").read_text(encoding="utf-8"))
-    keep = ("status", "semx_version", "git_commit", "started", "finished", "wall_s", "steps", "host")
-    return {k: meta[k] for k in keep if k in meta}
+    keep = ("created", "versions", "python", "renderer", "seed", "spec_hash", "git_revision", "status",
+            "global_step", "episodes", "buffer_bytes_per_transition", "vlm_stats")
+    info = {k: meta[k] for k in keep if k in meta}
+    log = run_dir.parent / f"train-{run_dir.name}.log"
+    if log.is_file():
+        m = re.findall(r"trained (\d+) steps in (\d+) s", log.read_text(encoding="utf-8"))
+        if m:
+            info["train_s"] = sum(int(t) for _, t in m)  # a resumed run logs one line per session
+    return info
 
 
-def collect(config: str, runs: Path) -> Path:
+def collect(config: str, runs: Path, commit: str | None = None) -> Path:
     """Copy benchmarks/learning.py's per-episode records and training logs into results/<config>/."""
     key = _protocol_key()
     seeds = sorted(int(p.name.split("-")[1]) for p in runs.glob("seed-*") if p.is_dir())
@@ -256,24 +264,63 @@ def collect(config: str, runs: Path) -> Path:
     write_csv(out / "episodes.csv", EPISODE_FIELDS, episodes)
     write_csv(out / "training.csv", TRAINING_FIELDS, training)
     shutil.copyfile(runs / f"seed-{seeds[0]}" / "spec.yaml", out / "spec.yaml")
-    runs_info = {"protocol": EVAL_PROTOCOL, "seeds": {s: _run_info(runs / f"seed-{s}") for s in seeds}}
+    runs_info = {"protocol": EVAL_PROTOCOL, "commit": commit,
+                 "seeds": {s: _run_info(runs / f"seed-{s}") for s in seeds}}
     (out / "runs.json").write_text(json.dumps(runs_info, indent=2) + "\n", encoding="utf-8")
     return out
 
 
 def collect_ablation(grid_out: Path) -> Path:
-    """Copy a ``semx ablate`` output folder's Table 3, grid and per-trial summaries."""
+    """Copy a ``semx ablate`` output folder's per-episode records (every trial's evaluation),
+    its grid, its own Table 3 and the per-trial summaries into results/ablation/."""
     out = RESULTS / "ablation"
     out.mkdir(parents=True, exist_ok=True)
+    grid = json.loads((grid_out / "grid.json").read_text(encoding="utf-8"))
+    episodes, trials = [], {}
+    for cell in grid["cells"]:
+        for trial in cell["trials"]:
+            run = grid_out / "runs" / trial["key"]
+            result = json.loads((run / "result.json").read_text(encoding="utf-8"))
+            if result.get("status") != "completed":
+                raise SystemExit(f"{run}: trial not completed ({result.get('status')}); run semx ablate again")
+            trials[trial["key"]] = result
+            for rec in _jsonl(run / "eval" / "episodes.jsonl"):
+                episodes.append({"cell": cell["id"], **_episode_row(rec, trial["seed"])})
+    write_csv(out / "episodes.csv", ("cell", *EPISODE_FIELDS), episodes)
     for name in ("table3.csv", "table3.json", "table3.md", "grid.json"):
         shutil.copyfile(grid_out / name, out / name)
-    trials = {}
-    for res in sorted((grid_out / "runs").glob("*/result.json")):
-        trials[res.parent.name] = json.loads(res.read_text(encoding="utf-8"))
     (out / "trials.json").write_text(json.dumps(trials, indent=2, sort_keys=True) + "\n", encoding="utf-8")
     IMG.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(grid_out / "fig5.png", IMG / "ablation-fig5.png")
     return out
+
+
+TABLE3 = (("max_pl", "Max PL (m)"), ("tdo", "TDO"), ("tdc", "TDC"), ("coverage", "coverage/ep (%)"))
+
+
+def table3(rows: Sequence[dict[str, Any]], grid: dict[str, Any]) -> list[dict[str, Any]]:
+    """One row per grid cell: each measure's mean over the cell's seeds ± the 95 % interval,
+    where a seed's value is formed from its 32 test episodes as in Table 1."""
+    by_cell = _by(rows, "cell")
+    out = []
+    for cell in grid["cells"]:
+        per_seed = [evaluation_values(rs) for _, rs in sorted(_by(by_cell[cell["id"]], "train_seed").items())]
+        row: dict[str, Any] = {"id": cell["id"], "input_shape": cell["input_shape"],
+                               "reward_type": cell["reward_type"], "info": cell["info"], "seeds": len(per_seed)}
+        for key, _ in TABLE3:
+            row[key] = estimate(sum(v[key]) / len(v[key]) for v in per_seed)
+        out.append(row)
+    return out
+
+
+def table3_markdown(t3: Sequence[dict[str, Any]]) -> str:
+    head = ["ID", "Input Shape", "Reward Type", *(title for _, title in TABLE3), "Info", "Seeds"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in t3:
+        vals = [fmt(r[key], 1 if key in PERCENT else 2) for key, _ in TABLE3]
+        lines.append("| " + " | ".join([str(r["id"]), str(r["input_shape"]), r["reward_type"], *vals, r["info"],
+                                         str(r["seeds"])]) + " |")
+    return "\n".join(lines)
 
 
 def trajectories(config: str, runs: Path, seed: int = 0) -> Path:
@@ -338,9 +385,12 @@ def derive() -> tuple[dict[str, Any], dict[str, str]]:
         summary[config] = {"table1": t1, "table2": t2}
         blocks[f"table1:{config}"] = table1_markdown(t1)
         blocks[f"table2:{config}"] = table2_markdown(t2)
-    ablation = RESULTS / "ablation" / "table3.md"
+    ablation = RESULTS / "ablation" / "episodes.csv"
     if ablation.is_file():
-        blocks["table3:ablation"] = ablation.read_text(encoding="utf-8").strip()
+        grid = json.loads((RESULTS / "ablation" / "grid.json").read_text(encoding="utf-8"))
+        t3 = table3(read_csv(ablation), grid)
+        summary["ablation"] = {"table3": t3}
+        blocks["table3:ablation"] = table3_markdown(t3)
     return summary, blocks
 
 
@@ -425,11 +475,12 @@ def figures() -> list[Path]:
     written = []
     panels = (("coverage", "coverage per 100-step episode (%)"), ("unique_instances", "unique objects per episode"),
               ("collisions", "collisions per episode"))
-    fig, axes = plt.subplots(len(summary), len(panels), figsize=(3.4 * len(panels), 2.7 * len(summary)), squeeze=False)
-    for i, (config, s) in enumerate(summary.items()):
+    configs = [c for c in CONFIGS if c in summary]
+    fig, axes = plt.subplots(len(configs), len(panels), figsize=(3.4 * len(panels), 2.7 * len(configs)), squeeze=False)
+    for i, config in enumerate(configs):
         rows = read_csv(RESULTS / config / "episodes.csv")
         for j, (key, title) in enumerate(panels):
-            _bars(axes[i][j], rows, s["table1"], key, f"{config}: {title}")
+            _bars(axes[i][j], rows, summary[config]["table1"], key, f"{config}: {title}")
     fig.tight_layout()
     written.append(IMG / "coverage-objects.png")
     fig.savefig(written[-1], dpi=110)
@@ -440,7 +491,7 @@ def figures() -> list[Path]:
 
 def _query_figure(plt: Any, summary: dict[str, Any]) -> Path:
     fig, ax = plt.subplots(figsize=(6.4, 3.2))
-    for config in summary:
+    for config in (c for c in CONFIGS if c in summary):
         training = read_csv(RESULTS / config / "training.csv")
         last = max(r["phase"] for r in training)
         curve = query_curve(training, last)
@@ -471,6 +522,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     c = sub.add_parser("collect", help="copy a benchmarks/learning.py folder's records into results/<config>/")
     c.add_argument("config", choices=CONFIGS)
     c.add_argument("runs", type=Path, help="the --out folder of benchmarks/learning.py")
+    c.add_argument("--commit", default=None, help="the semx commit the runs were trained with (recorded)")
     t = sub.add_parser("trajectories", help="the trajectory figure of one seed on the Table-2 scenes")
     t.add_argument("config", choices=CONFIGS)
     t.add_argument("runs", type=Path)
@@ -483,7 +535,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub.add_parser("figures", help="draw docs/img/results/*.png from results/")
     args = ap.parse_args(argv)
     if args.cmd == "collect":
-        print(collect(args.config, args.runs))
+        print(collect(args.config, args.runs, args.commit))
     elif args.cmd == "trajectories":
         print(trajectories(args.config, args.runs, args.seed))
     elif args.cmd == "collect-ablation":
