@@ -48,7 +48,6 @@ class Action(enum.IntEnum):
         return ("RotateLeft", "MoveForward", "RotateRight", "VLM-Query")[int(self)]
 
 
-MOVEMENT_ACTIONS = (Action.ROTATE_LEFT, Action.MOVE_FORWARD, Action.ROTATE_RIGHT)
 
 # --------------------------------------------------------------------------------------------
 # What a scene returns

@@ -32,6 +32,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from semx.errors import SemxError, did_you_mean
+from semx.scenes.base import wrap_angle
 from semx.perception.mapping import FREE, OCCUPIED, UNKNOWN, OccupancyMap, dilate as _dilate  # noqa: F401 (re-exported)
 from semx.protocols import Action, CameraIntrinsics, Frame
 
@@ -75,10 +76,6 @@ class FrontierParams:
     arrive_m: float = 0.3
     ignore_m: float = 0.4  # frontier around a target looked at (or given up) is not chosen again
     give_up_steps: int = 40
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 class FrontierPolicy:
@@ -181,7 +178,7 @@ class FrontierPolicy:
         return path, hit
 
     def _turn_towards(self, yaw: float, heading: float) -> Action | None:
-        err = _wrap(heading - yaw)
+        err = wrap_angle(heading - yaw)
         if abs(err) <= self.rotation / 2:
             return None
         return Action.ROTATE_LEFT if err > 0 else Action.ROTATE_RIGHT

@@ -186,9 +186,9 @@ class BulletScene(abc.ABC):
         pose = self.pose
         collided = False
         if action == Action.ROTATE_LEFT:
-            pose = Pose(pose.x, pose.y, _wrap(pose.yaw + self.rotation))
+            pose = Pose(pose.x, pose.y, wrap_angle(pose.yaw + self.rotation))
         elif action == Action.ROTATE_RIGHT:
-            pose = Pose(pose.x, pose.y, _wrap(pose.yaw - self.rotation))
+            pose = Pose(pose.x, pose.y, wrap_angle(pose.yaw - self.rotation))
         elif action == Action.MOVE_FORWARD:
             fx, fy = pose.forward()
             nx, ny = pose.x + fx * self.step_size, pose.y + fy * self.step_size
@@ -260,5 +260,6 @@ def _pool_any(mask: np.ndarray, k: int, rows: int, cols: int) -> np.ndarray:
     return padded.reshape(rows, k, cols, k).any(axis=(1, 3))
 
 
-def _wrap(a: float) -> float:
+def wrap_angle(a: float) -> float:
+    """``a`` in radians, wrapped into [-pi, pi)."""
     return (a + math.pi) % (2 * math.pi) - math.pi
