@@ -137,6 +137,15 @@ class ExploreEnv(gym.Env):
         #: frames repaired by :meth:`_checked_frame`, by kind (also in each step's ``info["sanitised"]``)
         self.sanitised: dict[str, int] = {}
 
+        self._build_spaces(e)
+        self._plan_phases(s)
+        self.last_frame: Frame | None = None
+        self.t = 0
+        self._previous: Action | None = None
+        self._seeded = False
+
+    def _build_spaces(self, e: Any) -> None:
+        """The observation (depth state, then the last action and the ego map where observed) and action spaces."""
         self.observe_last_action = e.observe_last_action
         self.egomap = None
         if e.observe_map:
@@ -150,6 +159,8 @@ class ExploreEnv(gym.Env):
         else:
             self.action_space = spaces.Discrete(4)
 
+    def _plan_phases(self, s: RunSpec) -> None:
+        """Start in the curriculum's first phase, and build now what any phase will need."""
         self.max_steps = s.phase_max_steps(0)
         self._scene_ids = self.scene.resolve(s.phase_scenes(0))
         self.stack.set_weights(s.curriculum[0].weights)
@@ -163,10 +174,6 @@ class ExploreEnv(gym.Env):
         # (a term of 0 because no detector ran would be relabelled as "nothing new in view").
         # The VLM is not called for this: its answers cost money (docs/rewards.md).
         self._detect_always = s.agent.relabel == "relabel" and "detections" in planned
-        self.last_frame: Frame | None = None
-        self.t = 0
-        self._previous: Action | None = None
-        self._seeded = False
 
     # composition --------------------------------------------------------------------------
 
@@ -405,41 +412,12 @@ class ExploreEnv(gym.Env):
         if fixed:
             info["sanitised"] = fixed
 
-        detections: list[Detection] | None = None
-        detector_called = False
-        wants_dets = self._detect_always or "detections" in self.stack.requires
-        run_for_layer = wants_dets and (self.detector_runs == "every_step" or a == Action.QUERY)
-        run_for_query = a == Action.QUERY and self.query_target == "detector"
-        if run_for_layer or run_for_query:
-            if a == Action.QUERY and not run_for_query and self._last_detections is not None:
-                # the query shows the very frame of the step before: its detections stand (running a
-                # noisy detector again would pay the objects layer for asking, not for looking)
-                detections = list(self._last_detections)
-            else:
-                self._ensure_detector()
-                detections = list(self._detector_call("detect", frame))
-            detector_called = run_for_query
+        detections, detector_called = self._step_detections(a, frame)
+        if detections is not None:
             info["detections"] = detections
         self._last_detections = detections
-        vlm: VlmResult | None = None
-        if a == Action.QUERY and self.needs_vlm:
-            from semx.protocols import VlmRequest
-
-            backend = self._ensure_vlm()
-            try:
-                vlm = backend.query(VlmRequest(image=frame.rgb, prompt=self._prompt_text(), frame=frame))
-            except Exception as err:  # noqa: BLE001 - never an exception out of step for a query
-                vlm = None
-                failure = err
-            else:
-                failure = None
-            if failure is not None or not isinstance(vlm, VlmResult):
-                if failure is None:
-                    failure = TypeError(f"query() returned {type(vlm).__name__}, not a VlmResult")
-                self.vlm_internal_errors += 1
-                from semx.vlm import internal_failure
-
-                vlm = internal_failure(failure, self.spec_run.vlm.params.get("api_key_env"))
+        vlm = self._step_vlm(a, frame)
+        if vlm is not None:
             info["vlm"] = vlm
         info["detector_called"] = detector_called
         info["detector_ran"] = detections is not None
@@ -459,6 +437,44 @@ class ExploreEnv(gym.Env):
         terminated = bool(self.terminate_on_collision and frame.collided)
         truncated = bool(self.t >= self.max_steps and not terminated)
         return self._obs(frame), float(reward), terminated, truncated, info
+
+    def _step_detections(self, a: Action, frame: Frame) -> tuple[list[Detection] | None, bool]:
+        """This step's detections (None when the detector does not run) and whether a query called it."""
+        wants_dets = self._detect_always or "detections" in self.stack.requires
+        run_for_layer = wants_dets and (self.detector_runs == "every_step" or a == Action.QUERY)
+        run_for_query = a == Action.QUERY and self.query_target == "detector"
+        if not (run_for_layer or run_for_query):
+            return None, False
+        if a == Action.QUERY and not run_for_query and self._last_detections is not None:
+            # the query shows the very frame of the step before: its detections stand (running a
+            # noisy detector again would pay the objects layer for asking, not for looking)
+            return list(self._last_detections), run_for_query
+        self._ensure_detector()
+        return list(self._detector_call("detect", frame)), run_for_query
+
+    def _step_vlm(self, a: Action, frame: Frame) -> VlmResult | None:
+        """The VLM's answer to a query (a backend that raises is an ``internal`` failure); None otherwise."""
+        if not (a == Action.QUERY and self.needs_vlm):
+            return None
+        from semx.protocols import VlmRequest
+
+        backend = self._ensure_vlm()
+        vlm: Any
+        try:
+            vlm = backend.query(VlmRequest(image=frame.rgb, prompt=self._prompt_text(), frame=frame))
+        except Exception as err:  # noqa: BLE001 - never an exception out of step for a query
+            vlm = None
+            failure = err
+        else:
+            failure = None
+        if failure is not None or not isinstance(vlm, VlmResult):
+            if failure is None:
+                failure = TypeError(f"query() returned {type(vlm).__name__}, not a VlmResult")
+            self.vlm_internal_errors += 1
+            from semx.vlm import internal_failure
+
+            vlm = internal_failure(failure, self.spec_run.vlm.params.get("api_key_env"))
+        return vlm
 
     def _obs(self, frame: Frame) -> np.ndarray:
         parts = [depth_state(frame.depth, self.state_size, self.depth_max_m)]

@@ -71,13 +71,8 @@ def test_train_and_eval_commands_do_not_import_each_other():
 
 
 MAX_FUNCTION_LINES = 60
-#: functions longer than MAX_FUNCTION_LINES when the limit was set: the list may only shrink
-LONG_FUNCTIONS = {
-    "env.ExploreEnv.__init__", "env.ExploreEnv.step", "evaluation.evaluator.evaluate",
-    "evaluation.report.build_blocks", "evaluation.baselines.FrontierPolicy._plan", "scenes.models.parts",
-    "cli.ablate_cmd.ablate", "ablation.grid.expand", "ablation.runner.run_ablation",
-    "ablation.ray_executor.run_ray", "ablation.local.run_local", "vlm.openai_backend.OpenAIBackend._query",
-}
+#: functions allowed over MAX_FUNCTION_LINES, each with a note in its code saying why: the list may only shrink
+LONG_FUNCTIONS: set[str] = set()
 
 
 def _functions(tree, prefix):

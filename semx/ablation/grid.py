@@ -406,7 +406,7 @@ def _seeds(grid: Grid, base_seed: int) -> list[int]:
     return list(grid.seeds)
 
 
-def expand(grid: Grid) -> list[Cell]:  # noqa: C901 - one pass over axes, cells and seeds; each branch is one refusal with its path
+def expand(grid: Grid) -> list[Cell]:
     """The grid's cells, each with one validated run spec per seed. Pure: reads no file.
 
     Each cell's spec is the defaults, then the base, the grid's ``set``, its ``eval``, then each
@@ -416,14 +416,7 @@ def expand(grid: Grid) -> list[Cell]:  # noqa: C901 - one pass over axes, cells 
     combos, problems = _combinations(grid)
     if problems:
         raise SpecError(problems)
-    defaults = RunSpec().model_dump(mode="json")
-    common = _merge(defaults, grid.base)
-    for path, value in grid.sets.items():
-        msg = set_path(common, path, value)
-        if msg:
-            problems.append(Problem(grid.source, f"set.{path}", msg))
-    if grid.eval:
-        common["eval"] = _merge(common.get("eval") or {}, grid.eval)
+    common = _common_data(grid, problems)
     if problems:
         raise SpecError(problems)
     first = grid.overrides.get("seed", common.get("seed"))  # `--set seed=N` moves the first seed
@@ -435,40 +428,66 @@ def expand(grid: Grid) -> list[Cell]:  # noqa: C901 - one pass over axes, cells 
     reported: set[tuple[str, str]] = set()
     owner: dict[str, int] = {}
     for index, (combo, entry_info) in enumerate(combos, start=1):
-        data = copy.deepcopy(common)
-        for axis_name, choice in combo.items():
-            for path, value in choice.sets:
-                msg = set_path(data, path, value)
-                if msg:
-                    problems.append(Problem(grid.source, f"axes.{axis_name}.{choice.label}.{path}", msg))
-        for path, value in grid.overrides.items():
-            msg = set_path(data, path, value)
-            if msg:
-                problems.append(Problem("--set", path, msg))
+        data = _cell_data(grid, common, combo, problems)
         infos = [c.info for c in combo.values() if c.info]
         info = entry_info or "; ".join(infos) or ", ".join(f"{k}={c.label}" for k, c in combo.items())
         cell = Cell(index, {k: c.label for k, c in combo.items()}, info)
-        label = cell.label
-        for seed in seeds:
-            d = copy.deepcopy(data)
-            d["seed"] = seed
-            try:
-                spec = spec_from_mapping(d, source=grid.source)
-            except SpecError as err:
-                for p in err.problems:
-                    if (p.path, p.message) not in reported:
-                        reported.add((p.path, p.message))
-                        problems.append(Problem(p.source, p.path, f"{p.message} (in cell {index}: {label})"))
-                break
-            key = spec.spec_hash()
-            if key in owner:
-                problems.append(Problem(grid.source, "cells" if grid.cells is not None else "axes",
-                                        f"cells {owner[key]} and {index} resolve to the same run spec "
-                                        f"(seed {seed}); an axis value changes nothing"))
-                break
-            owner[key] = index
-            cell.trials.append(Trial(index, seed, spec, key))
+        _add_trials(grid, cell, data, seeds, reported, owner, problems)
         cells.append(cell)
     if problems:
         raise SpecError(list(dict.fromkeys(problems)))  # a --set problem arises in every cell
     return cells
+
+
+def _common_data(grid: Grid, problems: list[Problem]) -> dict:
+    """What every cell shares: the defaults, the base, the grid's ``set`` and its ``eval``."""
+    defaults = RunSpec().model_dump(mode="json")
+    common = _merge(defaults, grid.base)
+    for path, value in grid.sets.items():
+        msg = set_path(common, path, value)
+        if msg:
+            problems.append(Problem(grid.source, f"set.{path}", msg))
+    if grid.eval:
+        common["eval"] = _merge(common.get("eval") or {}, grid.eval)
+    return common
+
+
+def _cell_data(grid: Grid, common: dict, combo: dict[str, Choice], problems: list[Problem]) -> dict:
+    """One cell's raw spec: ``common``, then each axis's choice in axis order, then the command line's overrides."""
+    data = copy.deepcopy(common)
+    for axis_name, choice in combo.items():
+        for path, value in choice.sets:
+            msg = set_path(data, path, value)
+            if msg:
+                problems.append(Problem(grid.source, f"axes.{axis_name}.{choice.label}.{path}", msg))
+    for path, value in grid.overrides.items():
+        msg = set_path(data, path, value)
+        if msg:
+            problems.append(Problem("--set", path, msg))
+    return data
+
+
+def _add_trials(grid: Grid, cell: Cell, data: dict, seeds: list[int], reported: set[tuple[str, str]],
+                owner: dict[str, int], problems: list[Problem]) -> None:
+    """Validate ``data`` once per seed and append the cell's trials; a spec problem is reported once
+    across cells, and a spec another cell already resolves to is a problem of the grid."""
+    index, label = cell.id, cell.label
+    for seed in seeds:
+        d = copy.deepcopy(data)
+        d["seed"] = seed
+        try:
+            spec = spec_from_mapping(d, source=grid.source)
+        except SpecError as err:
+            for p in err.problems:
+                if (p.path, p.message) not in reported:
+                    reported.add((p.path, p.message))
+                    problems.append(Problem(p.source, p.path, f"{p.message} (in cell {index}: {label})"))
+            break
+        key = spec.spec_hash()
+        if key in owner:
+            problems.append(Problem(grid.source, "cells" if grid.cells is not None else "axes",
+                                    f"cells {owner[key]} and {index} resolve to the same run spec "
+                                    f"(seed {seed}); an axis value changes nothing"))
+            break
+        owner[key] = index
+        cell.trials.append(Trial(index, seed, spec, key))

@@ -51,7 +51,7 @@ class _Slot:
     job: Job | None = None
 
 
-def run_local(  # noqa: C901 - the process pool's one event loop: start, wait, collect, time out, cancel
+def run_local(
     jobs: Sequence[Job],
     *,
     workers: int,
@@ -68,78 +68,100 @@ def run_local(  # noqa: C901 - the process pool's one event loop: start, wait, c
     ``prepare(job)`` empties the job's run folder before each attempt. ``trial_fn`` replaces
     :func:`~semx.ablation.trial.train_and_evaluate` (the workers must be able to import it).
     """
-    fn = trial_fn or train_and_evaluate
-    ctx = mp.get_context("spawn")
-    queue: deque[Job] = deque(jobs)
-    attempts: dict[str, int] = {}
-    first_start: dict[str, float] = {}
-    slots: list[_Slot] = []
+    pool = _Pool(jobs, fn=trial_fn or train_and_evaluate, threads=threads, max_failures=max_failures,
+                 on_start=on_start, on_finish=on_finish, prepare=prepare)
+    try:
+        pool.slots = [pool.spawn() for _ in range(max(1, min(workers, len(pool.queue))))]
+        while pool.queue or any(s.job is not None for s in pool.slots):
+            pool.hand_out()
+            pool.collect(poll_s)
+    finally:
+        pool.close()
 
-    def spawn() -> _Slot:
-        mine, theirs = ctx.Pipe(duplex=True)
-        proc = ctx.Process(target=_worker, args=(theirs, fn, threads), name="semx-ablate-worker", daemon=True)
+
+class _Pool:
+    """The process pool's state and its one event loop's steps: hand out, collect, close."""
+
+    def __init__(self, jobs: Sequence[Job], *, fn: TrialFn, threads: int, max_failures: int,
+                 on_start: StartFn, on_finish: FinishFn, prepare: Callable[[Job], Any] | None):
+        self.fn, self.threads, self.max_failures = fn, threads, max_failures
+        self.on_start, self.on_finish, self.prepare = on_start, on_finish, prepare
+        self.ctx = mp.get_context("spawn")
+        self.queue: deque[Job] = deque(jobs)
+        self.attempts: dict[str, int] = {}
+        self.first_start: dict[str, float] = {}
+        self.slots: list[_Slot] = []
+
+    def spawn(self) -> _Slot:
+        mine, theirs = self.ctx.Pipe(duplex=True)
+        proc = self.ctx.Process(target=_worker, args=(theirs, self.fn, self.threads), name="semx-ablate-worker",
+                                daemon=True)
         proc.start()
         theirs.close()
         return _Slot(proc, mine)
 
-    def finish(slot: _Slot, msg: dict[str, Any]) -> None:
+    def hand_out(self) -> None:
+        """Give each idle slot the next queued trial (a fresh worker where the idle one died)."""
+        for i, slot in enumerate(self.slots):
+            if slot.job is None and self.queue:
+                if not slot.proc.is_alive():  # an idle worker that died: replace it
+                    slot.conn.close()
+                    slot = self.slots[i] = self.spawn()
+                job = self.queue.popleft()
+                self.attempts[job.key] = self.attempts.get(job.key, 0) + 1
+                if self.prepare is not None:
+                    self.prepare(job)
+                slot.job = job
+                slot.conn.send((job.spec_data, str(job.run_dir)))
+                if job.key not in self.first_start:
+                    self.first_start[job.key] = time.perf_counter()
+                    self.on_start(job)
+
+    def collect(self, poll_s: float) -> None:
+        """Wait up to ``poll_s`` for a busy slot to answer or its worker to die, and finish those trials."""
+        busy = [s for s in self.slots if s.job is not None]
+        ready = set(wait([s.conn for s in busy] + [s.proc.sentinel for s in busy], timeout=poll_s))
+        for slot in self.slots:
+            if slot.job is None or not ({slot.conn, slot.proc.sentinel} & ready):
+                continue
+            msg = None
+            try:
+                if slot.conn.poll():
+                    msg = slot.conn.recv()
+            except (EOFError, OSError):
+                msg = None
+            if msg is not None:
+                self.finish(slot, msg)
+                continue
+            if slot.proc.is_alive():
+                continue  # its end of the pipe closed a moment before the process ends
+            slot.proc.join()
+            died = describe_exit(slot.proc.exitcode)
+            slot.conn.close()  # the slot gets a fresh worker when it is given a trial again
+            self.finish(slot, {"ok": False, "error": f"worker process died ({died})", "traceback": "",
+                               "retryable": True})
+
+    def finish(self, slot: _Slot, msg: dict[str, Any]) -> None:
         job = slot.job
         assert job is not None
         slot.job = None
-        if not msg["ok"] and msg.get("retryable") and attempts[job.key] <= max_failures:
-            queue.appendleft(job)  # another try, before the trials not yet started
+        if not msg["ok"] and msg.get("retryable") and self.attempts[job.key] <= self.max_failures:
+            self.queue.appendleft(job)  # another try, before the trials not yet started
             return
-        msg["attempts"] = attempts[job.key]
-        msg["wall_s"] = round(time.perf_counter() - first_start[job.key], 3)
-        on_finish(job, msg)
+        msg["attempts"] = self.attempts[job.key]
+        msg["wall_s"] = round(time.perf_counter() - self.first_start[job.key], 3)
+        self.on_finish(job, msg)
 
-    try:
-        slots = [spawn() for _ in range(max(1, min(workers, len(queue))))]
-        while queue or any(s.job is not None for s in slots):
-            for i, slot in enumerate(slots):
-                if slot.job is None and queue:
-                    if not slot.proc.is_alive():  # an idle worker that died: replace it
-                        slot.conn.close()
-                        slot = slots[i] = spawn()
-                    job = queue.popleft()
-                    attempts[job.key] = attempts.get(job.key, 0) + 1
-                    if prepare is not None:
-                        prepare(job)
-                    slot.job = job
-                    slot.conn.send((job.spec_data, str(job.run_dir)))
-                    if job.key not in first_start:
-                        first_start[job.key] = time.perf_counter()
-                        on_start(job)
-            busy = [s for s in slots if s.job is not None]
-            ready = set(wait([s.conn for s in busy] + [s.proc.sentinel for s in busy], timeout=poll_s))
-            for slot in slots:
-                if slot.job is None or not ({slot.conn, slot.proc.sentinel} & ready):
-                    continue
-                msg = None
-                try:
-                    if slot.conn.poll():
-                        msg = slot.conn.recv()
-                except (EOFError, OSError):
-                    msg = None
-                if msg is not None:
-                    finish(slot, msg)
-                    continue
-                if slot.proc.is_alive():
-                    continue  # its end of the pipe closed a moment before the process ends
-                slot.proc.join()
-                died = describe_exit(slot.proc.exitcode)
-                slot.conn.close()  # the slot gets a fresh worker when it is given a trial again
-                finish(slot, {"ok": False, "error": f"worker process died ({died})", "traceback": "",
-                              "retryable": True})
-    finally:
-        for slot in slots:
+    def close(self) -> None:
+        """Let idle workers exit, stop the ones mid-trial (interrupted), and reap them all."""
+        for slot in self.slots:
             try:
                 if slot.job is None and slot.proc.is_alive():
                     slot.conn.send(None)  # done: let it exit on its own
             except (OSError, ValueError):
                 pass
         deadline = time.perf_counter() + 5.0
-        for slot in slots:
+        for slot in self.slots:
             if slot.job is not None:  # interrupted mid-trial: stop it now
                 slot.proc.terminate()
             slot.proc.join(max(0.1, deadline - time.perf_counter()))

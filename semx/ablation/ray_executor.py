@@ -94,15 +94,7 @@ def run_ray(
     """
     ray = import_ray()
     fn = trial_fn or train_and_evaluate
-    started = False
-    if not ray.is_initialized():
-        kwargs: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
-        if address:
-            ray.init(address=address, **kwargs)
-        else:
-            cpus = (workers or os.cpu_count() or 1) * max(1, threads)
-            ray.init(address="local", num_cpus=cpus, **kwargs)
-            started = True
+    started = _init_ray(ray, address, workers, threads)
     try:
         cluster_cpus = float(ray.cluster_resources().get("CPU", 1.0))
         capacity = max(1, int(cluster_cpus // max(1, threads)))
@@ -112,47 +104,76 @@ def run_ray(
             num_cpus=threads, num_gpus=gpus_per_trial, max_retries=max_failures, retry_exceptions=True,
             name="semx-trial",
         )
-        pending = list(jobs)
-        inflight: dict[Any, tuple[Job, float]] = {}  # object ref -> (job, submit time)
-        order: list[Any] = []  # refs in submission order; the first `capacity` are running
-        started_keys: set[str] = set()
-        try:
-            while pending or inflight:
-                while pending and (not workers or len(inflight) < capacity):
-                    job = pending.pop(0)
-                    ref = task.remote(fn, job.spec_data, job.key, threads)
-                    inflight[ref] = (job, time.perf_counter())
-                    order.append(ref)
-                # Ray does not tell the driver when a task starts; with FIFO scheduling on a
-                # cluster of `capacity` slots, the oldest `capacity` tasks in flight are running
-                for ref in order[:capacity]:
-                    job, _ = inflight[ref]
-                    if job.key not in started_keys:
-                        started_keys.add(job.key)
-                        on_start(job)
-                ready, _ = ray.wait(order, num_returns=1, timeout=poll_s)
-                for ref in ready:
-                    job, t0 = inflight.pop(ref)
-                    order.remove(ref)
-                    try:
-                        msg = ray.get(ref)
-                    except Exception as err:  # noqa: BLE001 - every failure becomes an outcome
-                        msg = {"ok": False, **_ray_failure(ray, err)}
-                        msg["attempts"] = max_failures + 1 if msg.get("retryable") else 1
-                    else:
-                        msg.setdefault("attempts", 1)
-                    msg["wall_s"] = round(time.perf_counter() - t0, 3)
-                    if job.key not in started_keys:
-                        started_keys.add(job.key)
-                        on_start(job)
-                    on_finish(job, msg)
-        finally:
-            for ref in list(inflight):  # interrupted: cancel what is still queued or running
-                try:
-                    ray.cancel(ref, force=True)
-                except Exception:  # noqa: BLE001 - best effort on the way out
-                    pass
+        _drive(ray, task, fn, jobs, workers=workers, capacity=capacity, threads=threads, max_failures=max_failures,
+               on_start=on_start, on_finish=on_finish, poll_s=poll_s)
         return {"cluster_cpus": cluster_cpus, "capacity": capacity, "started_cluster": started}
     finally:
         if started:
             ray.shutdown()
+
+
+def _init_ray(ray: Any, address: str | None, workers: int | None, threads: int) -> bool:
+    """Join ``address``, or start a local cluster, unless Ray is already up; True when this run started one."""
+    if ray.is_initialized():
+        return False
+    kwargs: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
+    if address:
+        ray.init(address=address, **kwargs)
+        return False
+    cpus = (workers or os.cpu_count() or 1) * max(1, threads)
+    ray.init(address="local", num_cpus=cpus, **kwargs)
+    return True
+
+
+def _drive(ray: Any, task: Any, fn: TrialFn, jobs: Sequence[Job], *, workers: int | None, capacity: int,
+           threads: int, max_failures: int, on_start: StartFn, on_finish: FinishFn, poll_s: float) -> None:
+    """Submit ``jobs`` (at most ``capacity`` in flight when ``workers`` is set), report starts and
+    ends as they happen, and cancel what is still in flight when interrupted."""
+    pending = list(jobs)
+    inflight: dict[Any, tuple[Job, float]] = {}  # object ref -> (job, submit time)
+    order: list[Any] = []  # refs in submission order; the first `capacity` are running
+    started_keys: set[str] = set()
+
+    def start_once(job: Job) -> None:
+        if job.key not in started_keys:
+            started_keys.add(job.key)
+            on_start(job)
+
+    try:
+        while pending or inflight:
+            while pending and (not workers or len(inflight) < capacity):
+                job = pending.pop(0)
+                ref = task.remote(fn, job.spec_data, job.key, threads)
+                inflight[ref] = (job, time.perf_counter())
+                order.append(ref)
+            # Ray does not tell the driver when a task starts; with FIFO scheduling on a
+            # cluster of `capacity` slots, the oldest `capacity` tasks in flight are running
+            for ref in order[:capacity]:
+                start_once(inflight[ref][0])
+            ready, _ = ray.wait(order, num_returns=1, timeout=poll_s)
+            for ref in ready:
+                job, t0 = inflight.pop(ref)
+                order.remove(ref)
+                msg = _outcome(ray, ref, max_failures)
+                msg["wall_s"] = round(time.perf_counter() - t0, 3)
+                start_once(job)
+                on_finish(job, msg)
+    finally:
+        for ref in list(inflight):  # interrupted: cancel what is still queued or running
+            try:
+                ray.cancel(ref, force=True)
+            except Exception:  # noqa: BLE001 - best effort on the way out
+                pass
+
+
+def _outcome(ray: Any, ref: Any, max_failures: int) -> dict[str, Any]:
+    """A finished task's message; a task that raised becomes a failed outcome with its attempts."""
+    msg: dict[str, Any]
+    try:
+        msg = ray.get(ref)
+    except Exception as err:  # noqa: BLE001 - every failure becomes an outcome
+        msg = {"ok": False, **_ray_failure(ray, err)}
+        msg["attempts"] = max_failures + 1 if msg.get("retryable") else 1
+    else:
+        msg.setdefault("attempts", 1)
+    return msg

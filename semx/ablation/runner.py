@@ -133,17 +133,9 @@ def run_ablation(
     t_start = time.perf_counter()
     _check_options(executor, workers, threads, max_failures, gpus_per_trial, address)
     if executor == "ray" and not dry_run:
-        from semx.ablation.ray_executor import import_ray
-
-        import_ray()  # not installed: say so before anything is written
-    grid = load_grid(grid_path, overrides)
-    cells = expand(grid)
-    check_plugins(grid, cells)
-    store = GridStore(output_dir if output_dir is not None else grid.default_output_dir())
-    if store.path.exists() and not store.path.is_dir():
-        raise SpecError([Problem("--output-dir" if output_dir is not None else grid.source,
-                                 "" if output_dir is not None else "output_dir",
-                                 f"{store.path} is a file, not a folder")])
+        _require_ray()  # not installed: say so before anything is written
+    grid, cells = _load_checked(grid_path, overrides)
+    store = _open_store(grid, output_dir)
     trials = [(c, t) for c in cells for t in c.trials]
     statuses = {t.key: store.status(t.key) for _, t in trials}
     results = {k: r for k in statuses if (r := store.result(k)) is not None}
@@ -154,55 +146,95 @@ def run_ablation(
 
     with store.lock():
         store.save_grid(cells, grid.source)
-        todo = [(c, t) for c, t in trials if statuses[t.key] != "completed"]
-        cached = len(trials) - len(todo)
-        out.cached = cached
-        jobs = [Job(t.key, c.id, t.seed, t.spec.model_dump(mode="json"), store.run_dir(t.key)) for c, t in todo]
+        jobs = [Job(t.key, c.id, t.seed, t.spec.model_dump(mode="json"), store.run_dir(t.key))
+                for c, t in trials if statuses[t.key] != "completed"]
+        out.cached = cached = len(trials) - len(jobs)
         tracker = _Tracker(len(trials), cached, len(jobs), progress, t_start,
                            slots=workers or _default_workers(threads))
 
-        def on_start(job: Job) -> None:
-            tracker.started(job)
-
         def on_finish(job: Job, msg: dict[str, Any]) -> None:
-            files = msg.pop("files", None)
-            if executor == "ray":  # the trial ran elsewhere: its folder is what it shipped back
-                store.prepare(job.key)
-                store.save_files(job.key, files or {})
-            record: dict[str, Any] = {"cell": job.cell_id, "seed": job.seed, "executor": executor,
-                                      "attempts": msg.get("attempts", 1), "wall_s": msg.get("wall_s")}
-            if msg.get("ok"):
-                record.update(status="completed", **msg["result"])
-            else:
-                record.update(status="failed", error=msg.get("error", "unknown error"))
-                if msg.get("traceback"):
-                    (job.run_dir / "error.txt").parent.mkdir(parents=True, exist_ok=True)
-                    (job.run_dir / "error.txt").write_text(msg["traceback"], encoding="utf-8")
-            store.save_result(job.key, record)
+            record = _save_finished(store, job, msg, executor)
             results[job.key] = store.result(job.key) or record
             statuses[job.key] = record["status"]
             tracker.finished(job, record)
 
         tracker.report("")
         if jobs:
-            if executor == "local":
-                from semx.ablation.local import run_local
-
-                run_local(jobs, workers=workers or _default_workers(threads), threads=threads,
-                          max_failures=max_failures, on_start=on_start, on_finish=on_finish,
-                          prepare=lambda job: store.prepare(job.key), trial_fn=trial_fn)
-            else:
-                from semx.ablation.ray_executor import run_ray
-
-                out.executor_info = run_ray(jobs, workers=workers, threads=threads, gpus_per_trial=gpus_per_trial,
-                                            address=address, max_failures=max_failures, on_start=on_start,
-                                            on_finish=on_finish, trial_fn=trial_fn)
+            out.executor_info = _execute(executor, jobs, store, workers=workers, threads=threads,
+                                         gpus_per_trial=gpus_per_trial, address=address, max_failures=max_failures,
+                                         on_start=tracker.started, on_finish=on_finish, trial_fn=trial_fn)
         out.trained = len(jobs)
-        out.table = table3(cells, results)
-        out.files = write_tables(store.path, [out.table])
-        out.files.append(fig5(store.path / "fig5.png", cells, results))
+        _write_outputs(out, store, cells, results)
     out.wall_s = time.perf_counter() - t_start
     return out
+
+
+def _require_ray() -> None:
+    from semx.ablation.ray_executor import import_ray
+
+    import_ray()
+
+
+def _write_outputs(out: AblationResult, store: GridStore, cells: list[Cell], results: dict[str, Any]) -> None:
+    """Table 3 (in every table format) and Fig. 5 in the grid's folder, named in ``out``."""
+    out.table = table3(cells, results)
+    out.files = write_tables(store.path, [out.table])
+    out.files.append(fig5(store.path / "fig5.png", cells, results))
+
+
+def _load_checked(grid_path: str | Path, overrides: Sequence[str]) -> tuple[Grid, list[Cell]]:
+    """The grid and its cells, with every cell's spec and every plugin the grid names checked."""
+    grid = load_grid(grid_path, overrides)
+    cells = expand(grid)
+    check_plugins(grid, cells)
+    return grid, cells
+
+
+def _execute(executor: str, jobs: list[Job], store: GridStore, *, workers: int | None, threads: int,
+             gpus_per_trial: float, address: str | None, max_failures: int, on_start: Callable[[Job], None],
+             on_finish: Callable[[Job, dict[str, Any]], None], trial_fn: TrialFn | None) -> dict[str, Any]:
+    """Run ``jobs`` on the chosen executor; Ray returns facts about its cluster, the local pool none."""
+    if executor == "local":
+        from semx.ablation.local import run_local
+
+        run_local(jobs, workers=workers or _default_workers(threads), threads=threads,
+                  max_failures=max_failures, on_start=on_start, on_finish=on_finish,
+                  prepare=lambda job: store.prepare(job.key), trial_fn=trial_fn)
+        return {}
+    from semx.ablation.ray_executor import run_ray
+
+    return run_ray(jobs, workers=workers, threads=threads, gpus_per_trial=gpus_per_trial,
+                   address=address, max_failures=max_failures, on_start=on_start,
+                   on_finish=on_finish, trial_fn=trial_fn)
+
+
+def _open_store(grid: Grid, output_dir: str | Path | None) -> GridStore:
+    """The grid's output folder (``--output-dir`` or the grid's own); a file there is a spec problem."""
+    store = GridStore(output_dir if output_dir is not None else grid.default_output_dir())
+    if store.path.exists() and not store.path.is_dir():
+        raise SpecError([Problem("--output-dir" if output_dir is not None else grid.source,
+                                 "" if output_dir is not None else "output_dir",
+                                 f"{store.path} is a file, not a folder")])
+    return store
+
+
+def _save_finished(store: GridStore, job: Job, msg: dict[str, Any], executor: str) -> dict[str, Any]:
+    """Write a finished trial's record (and, from Ray, the files it shipped back); returns the record."""
+    files = msg.pop("files", None)
+    if executor == "ray":  # the trial ran elsewhere: its folder is what it shipped back
+        store.prepare(job.key)
+        store.save_files(job.key, files or {})
+    record: dict[str, Any] = {"cell": job.cell_id, "seed": job.seed, "executor": executor,
+                              "attempts": msg.get("attempts", 1), "wall_s": msg.get("wall_s")}
+    if msg.get("ok"):
+        record.update(status="completed", **msg["result"])
+    else:
+        record.update(status="failed", error=msg.get("error", "unknown error"))
+        if msg.get("traceback"):
+            (job.run_dir / "error.txt").parent.mkdir(parents=True, exist_ok=True)
+            (job.run_dir / "error.txt").write_text(msg["traceback"], encoding="utf-8")
+    store.save_result(job.key, record)
+    return record
 
 
 def _default_workers(threads: int) -> int:

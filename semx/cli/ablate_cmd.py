@@ -119,15 +119,23 @@ def ablate(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress display; print only the table."),
 ) -> None:
     """Run an ablation grid (the paper's Table 3): train every cell and seed, then tabulate and plot."""
-    from semx.ablation import run_ablation
-    from semx.evaluation.tables import to_rich
-
     display = None if quiet or dry_run else GridProgressDisplay()
+    result = _run_interruptible(display, grid, overrides=set_ or (), output_dir=output_dir, executor=executor,
+                                workers=workers, threads=threads, gpus_per_trial=gpus_per_trial, address=address,
+                                max_failures=max_failures, dry_run=dry_run, progress=display)
+    if dry_run:
+        _print_plan(result)
+        return
+    _print_result(result)
+
+
+def _run_interruptible(display: GridProgressDisplay | None, grid: Path, **options: Any) -> Any:
+    """``run_ablation`` with SIGTERM handled like Ctrl-C: the display stops and the exit code says which."""
+    from semx.ablation import run_ablation
+
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        result = run_ablation(grid, overrides=set_ or (), output_dir=output_dir, executor=executor,
-                              workers=workers, threads=threads, gpus_per_trial=gpus_per_trial, address=address,
-                              max_failures=max_failures, dry_run=dry_run, progress=display)
+        return run_ablation(grid, **options)
     except KeyboardInterrupt as err:
         if display is not None:
             display.stop()
@@ -138,9 +146,12 @@ def ablate(
         signal.signal(signal.SIGTERM, previous)
         if display is not None:
             display.stop()
-    if dry_run:
-        _print_plan(result)
-        return
+
+
+def _print_result(result: Any) -> None:
+    """Table 3, what was trained and written, and each failed trial (exit 1 when any failed)."""
+    from semx.evaluation.tables import to_rich
+
     console.print(to_rich(result.table))
     console.print(f"trained {result.trained} trial(s), {result.cached} already done, in {result.wall_s:.0f} s; "
                   f"output: {result.output}", soft_wrap=True)

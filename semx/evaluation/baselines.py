@@ -114,9 +114,22 @@ class FrontierPolicy:
         """Wavefront from ``start`` over safe free cells to the nearest cell by a frontier."""
         m = self.map
         assert m is not None
+        cells = self._safe_and_goal(start)
+        if cells is None:
+            return [], None
+        safe, goal = cells
+        dist, hit = _wavefront(start, safe, goal)
+        if hit is None:
+            return [], None
+        return _trace_back(dist, hit, m.n), hit
+
+    def _safe_and_goal(self, start: tuple[int, int]) -> tuple[np.ndarray, np.ndarray] | None:
+        """The cells safe to stand on (free, off the inflated walls) and the goal cells by a frontier; None if no goal."""
+        m = self.map
+        assert m is not None
         front = m.frontiers(self.p.min_frontier_cells)
         if not front.any():
-            return [], None
+            return None
         occ = m.state == OCCUPIED
         inflate = max(0, int(round(self.p.robot_radius_m / self.p.cell_m)))
         near_occ = occ
@@ -134,48 +147,8 @@ class FrontierPolicy:
         k = max(1, int(self.p.arrive_m / self.p.cell_m))
         goal[max(0, rr - k) : rr + k + 1, max(0, cc - k) : cc + k + 1] = False
         if not goal.any():
-            return [], None
-        dist = np.full(safe.shape, -1, dtype=np.int32)
-        dist[start] = 0
-        wave = np.zeros_like(safe)
-        wave[start] = True
-        reached = wave.copy()
-        level = 0
-        hit = None
-        while True:
-            level += 1
-            nxt = _dilate(wave) & safe & ~reached
-            if not nxt.any():
-                break
-            dist[nxt] = level
-            reached |= nxt
-            g = nxt & goal
-            if g.any():
-                cand = np.argwhere(g)
-                d2 = (cand[:, 0] - rr) ** 2 + (cand[:, 1] - cc) ** 2
-                hit = tuple(int(v) for v in cand[int(np.argmin(d2))])
-                break
-            wave = nxt
-        if hit is None:
-            return [], None
-        path = [hit]
-        cur = hit
-        n = m.n
-        while dist[cur] > 0:
-            r, c = cur
-            best = None
-            for dr in (-1, 0, 1):
-                for dc in (-1, 0, 1):
-                    q = (r + dr, c + dc)
-                    if (dr or dc) and 0 <= q[0] < n and 0 <= q[1] < n and dist[q] == dist[cur] - 1:
-                        # prefer straight moves for a smoother path
-                        if best is None or (dr == 0 or dc == 0):
-                            best = q
-            assert best is not None
-            cur = best
-            path.append(cur)
-        path.reverse()
-        return path, hit
+            return None
+        return safe, goal
 
     def _turn_towards(self, yaw: float, heading: float) -> Action | None:
         err = wrap_angle(heading - yaw)
@@ -287,3 +260,49 @@ def make_baseline(
     if name not in BASELINES:
         raise SemxError(f"unknown baseline {name!r}{did_you_mean(name, BASELINES)}; choose from {', '.join(BASELINES)}")
     return BASELINES[name](step_size_m=step_size_m, rotation_deg=rotation_deg, camera=camera)
+
+
+def _wavefront(start: tuple[int, int], safe: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, tuple[int, ...] | None]:
+    """Breadth-first levels from ``start`` over ``safe`` cells (-1: not reached) until a level
+    touches ``goal``; the goal cell of that level nearest to ``start``, or None."""
+    rr, cc = start
+    dist = np.full(safe.shape, -1, dtype=np.int32)
+    dist[start] = 0
+    wave = np.zeros_like(safe)
+    wave[start] = True
+    reached = wave.copy()
+    level = 0
+    while True:
+        level += 1
+        nxt = _dilate(wave) & safe & ~reached
+        if not nxt.any():
+            return dist, None
+        dist[nxt] = level
+        reached |= nxt
+        g = nxt & goal
+        if g.any():
+            cand = np.argwhere(g)
+            d2 = (cand[:, 0] - rr) ** 2 + (cand[:, 1] - cc) ** 2
+            return dist, tuple(int(v) for v in cand[int(np.argmin(d2))])
+        wave = nxt
+
+
+def _trace_back(dist: np.ndarray, hit: tuple[int, ...], n: int) -> list[tuple[int, ...]]:
+    """The path from the start (level 0) to ``hit``, stepping down one level at a time, straight moves preferred."""
+    path = [hit]
+    cur = hit
+    while dist[cur] > 0:
+        r, c = cur
+        best = None
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                q = (r + dr, c + dc)
+                if (dr or dc) and 0 <= q[0] < n and 0 <= q[1] < n and dist[q] == dist[cur] - 1:
+                    # prefer straight moves for a smoother path
+                    if best is None or (dr == 0 or dc == 0):
+                        best = q
+        assert best is not None
+        cur = best
+        path.append(cur)
+    path.reverse()
+    return path

@@ -289,43 +289,57 @@ def evaluate(
         # load every checkpoint first: a bad one fails before any episode runs
         agents = {k: load_phase_agent(run_dir, k, env, spec) for k in phases} if phases else {}
         measure = _MeasureDetector(env, spec) if plan.detections == "every_step" else None
-        jobs: list[tuple[str, int | None, Any, Mapping[str, float]]] = []
-        for k in phases:
-            ph = spec.curriculum[k - 1]
-            jobs.append((f"Phase {k} ({ph.name})", k, AgentPolicy(agents[k], f"phase-{k}"), ph.weights))
-        for name in baselines:
-            policy = make_baseline(name, step_size_m=spec.env.step_size_m, rotation_deg=spec.env.rotation_deg,
-                                   camera=getattr(env, "camera", None))
-            jobs.append((name, None, policy, spec.curriculum[-1].weights))
-        total = len(jobs) * len(plan.scenes) * plan.episodes
-        records: list[EpisodeRecord] = []
-        maps: dict[str, TopDownMap] = {}
-        done = 0
-        for label, phase, policy, weights in jobs:
-            env.set_phase(dict(weights), scenes=plan.scenes, max_steps=plan.max_steps)
-            for si, scene_id in enumerate(plan.scenes):
-                for ep in range(plan.episodes):
-                    tick = None
-                    if progress is not None:
-                        def tick(step: int, _l=label, _s=scene_id, _si=si, _e=ep, _d=done) -> None:
-                            progress(EvalProgress(_l, _s, _si, len(plan.scenes), _e, plan.episodes, step,
-                                                  plan.max_steps, _d, total))
-                        tick(0)
-                    rec, top = run_episode(env, policy, plan, scene_id, ep, label, phase=phase,
-                                           measure=measure, progress=tick)
-                    records.append(rec)
-                    maps.setdefault(scene_id, top)
-                    done += 1
-        if progress is not None and jobs:
-            last = jobs[-1][0]
-            progress(EvalProgress(last, plan.scenes[-1], len(plan.scenes) - 1, len(plan.scenes),
-                                  plan.episodes - 1, plan.episodes, plan.max_steps, plan.max_steps, total, total))
+        jobs = _policies(spec, env, phases, agents, baselines)
+        records, maps = _run_jobs(env, jobs, plan, measure, progress)
         return EvalResult(plan, records, maps)
     finally:
         if threads is not None:
             _torch_threads(threads)
         if own_env:
             env.close()
+
+
+def _policies(spec: RunSpec, env: Any, phases: Sequence[int], agents: Mapping[int, Any],
+              baselines: Sequence[str]) -> list[tuple[str, int | None, Any, Mapping[str, float]]]:
+    """What is evaluated, in order: (label, phase or None, policy, reward weights) per phase, then per baseline."""
+    jobs: list[tuple[str, int | None, Any, Mapping[str, float]]] = []
+    for k in phases:
+        ph = spec.curriculum[k - 1]
+        jobs.append((f"Phase {k} ({ph.name})", k, AgentPolicy(agents[k], f"phase-{k}"), ph.weights))
+    for name in baselines:
+        policy = make_baseline(name, step_size_m=spec.env.step_size_m, rotation_deg=spec.env.rotation_deg,
+                               camera=getattr(env, "camera", None))
+        jobs.append((name, None, policy, spec.curriculum[-1].weights))
+    return jobs
+
+
+def _run_jobs(env: Any, jobs: list[tuple[str, int | None, Any, Mapping[str, float]]], plan: EvalPlan, measure: Any,
+              progress: ProgressFn | None) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
+    """Every job's episodes on every planned scene, reporting progress; the records and one top-down map per scene."""
+    total = len(jobs) * len(plan.scenes) * plan.episodes
+    records: list[EpisodeRecord] = []
+    maps: dict[str, TopDownMap] = {}
+    done = 0
+    for label, phase, policy, weights in jobs:
+        env.set_phase(dict(weights), scenes=plan.scenes, max_steps=plan.max_steps)
+        for si, scene_id in enumerate(plan.scenes):
+            for ep in range(plan.episodes):
+                tick = None
+                if progress is not None:
+                    def tick(step: int, _l=label, _s=scene_id, _si=si, _e=ep, _d=done) -> None:
+                        progress(EvalProgress(_l, _s, _si, len(plan.scenes), _e, plan.episodes, step,
+                                              plan.max_steps, _d, total))
+                    tick(0)
+                rec, top = run_episode(env, policy, plan, scene_id, ep, label, phase=phase,
+                                       measure=measure, progress=tick)
+                records.append(rec)
+                maps.setdefault(scene_id, top)
+                done += 1
+    if progress is not None and jobs:
+        last = jobs[-1][0]
+        progress(EvalProgress(last, plan.scenes[-1], len(plan.scenes) - 1, len(plan.scenes),
+                              plan.episodes - 1, plan.episodes, plan.max_steps, plan.max_steps, total, total))
+    return records, maps
 
 
 def _torch_threads(n: int) -> int:

@@ -117,6 +117,31 @@ def build_blocks(run_dir: Path, assets: Path) -> list[Block]:
     protocol = _load_json(run_dir / EVAL_DIR / "protocol.json")
 
     blocks = [Block("h1", f"semx report: {run_dir.name}")]
+    blocks += _summary_blocks(run_dir, spec, meta, records, protocol)
+    blocks.append(Block("h2", "Spec"))
+    blocks.append(Block("kv", pairs=_spec_pairs(spec)))
+    blocks.append(Block("table", table=_curriculum_table(spec)))
+    blocks.append(Block("h2", "Run metadata"))
+    pairs = _meta_pairs(meta)
+    blocks.append(Block("kv", pairs=pairs) if pairs else Block("p", "No metadata.json in the run folder."))
+
+    blocks.append(Block("h2", "Training curves"))
+    rows = _metrics_rows(run_dir / "metrics.jsonl")
+    curves = training_curves(assets / "training_curves.png", rows) if rows else None
+    if curves is not None:
+        blocks.append(Block("img", "Training curves from metrics.jsonl (dashed: phase ends).", image=curves))
+    else:
+        blocks.append(Block("p", "No training scalars (metrics.jsonl is missing or empty)."))
+
+    if records:
+        blocks += _evaluation_blocks(run_dir, assets, records)
+    return blocks
+
+
+def _summary_blocks(run_dir: Path, spec: Any, meta: dict[str, Any], records: list[EpisodeRecord],
+                    protocol: dict[str, Any]) -> list[Block]:
+    """What was trained (or that nothing was), then "At a glance": the paper's columns and the protocol."""
+    blocks = []
     phases = " → ".join(p.name for p in spec.curriculum)
     status = meta.get("status", "no metadata")
     trained = any((run_dir / "checkpoints").glob("phase-*.pt"))
@@ -141,32 +166,18 @@ def build_blocks(run_dir: Path, assets: Path) -> list[Block]:
                                      "start poses for every row."))
     else:
         blocks.append(Block("p", f"Not evaluated yet: run `semx eval {run_dir}` to add the tables and figure."))
+    return blocks
 
-    blocks.append(Block("h2", "Spec"))
-    blocks.append(Block("kv", pairs=_spec_pairs(spec)))
-    blocks.append(Block("table", table=_curriculum_table(spec)))
-    blocks.append(Block("h2", "Run metadata"))
-    pairs = _meta_pairs(meta)
-    blocks.append(Block("kv", pairs=pairs) if pairs else Block("p", "No metadata.json in the run folder."))
 
-    blocks.append(Block("h2", "Training curves"))
-    rows = _metrics_rows(run_dir / "metrics.jsonl")
-    curves = training_curves(assets / "training_curves.png", rows) if rows else None
-    if curves is not None:
-        blocks.append(Block("img", "Training curves from metrics.jsonl (dashed: phase ends).", image=curves))
-    else:
-        blocks.append(Block("p", "No training scalars (metrics.jsonl is missing or empty)."))
-
-    if records:
-        blocks.append(Block("h2", "Evaluation"))
-        blocks.append(Block("table", table=table1(records)))
-        blocks.append(Block("table", table=table2(records)))
-        fig = run_dir / EVAL_DIR / "trajectories.png"
-        if fig.is_file():
-            shutil.copyfile(fig, assets / "trajectories.png")
-            blocks.append(Block("img", "Trajectories (Fig. 4 layout): one row per scene, one column per phase "
-                                       "or baseline; orange rings: detections, purple stars: VLM queries.",
-                                image=assets / "trajectories.png"))
+def _evaluation_blocks(run_dir: Path, assets: Path, records: list[EpisodeRecord]) -> list[Block]:
+    """Tables 1 and 2, and the trajectories figure where the evaluation drew one."""
+    blocks = [Block("h2", "Evaluation"), Block("table", table=table1(records)), Block("table", table=table2(records))]
+    fig = run_dir / EVAL_DIR / "trajectories.png"
+    if fig.is_file():
+        shutil.copyfile(fig, assets / "trajectories.png")
+        blocks.append(Block("img", "Trajectories (Fig. 4 layout): one row per scene, one column per phase "
+                                   "or baseline; orange rings: detections, purple stars: VLM queries.",
+                            image=assets / "trajectories.png"))
     return blocks
 
 

@@ -256,9 +256,7 @@ class OpenAIBackend:
             ],
         }]
 
-    def _query(self, request: VlmRequest) -> VlmResult:  # noqa: C901 - one except branch per failure kind of the HTTP API, each counted apart
-        import openai
-
+    def _query(self, request: VlmRequest) -> VlmResult:
         over = self._over_budget()
         if over:
             return self._fail("budget", over, 0.0)
@@ -268,21 +266,35 @@ class OpenAIBackend:
         )
         if p.json_mode:
             kwargs["response_format"] = {"type": "json_object"}
-        from semx.vlm import RequestCancelled, call_interruptibly, cancelled, wait_or_cancelled
+        from semx.vlm import cancelled
 
         if cancelled():  # the run is stopping: nothing is sent, nothing counts against the budget
             return self._fail("interrupted", "not sent: the run is stopping", 0.0)
         self._c["live_queries"] += 1
         self.last_retry_waits = []
         start = time.monotonic()
+        sent = self._send(kwargs, start)
+        if isinstance(sent, VlmResult):
+            return sent
+        resp, attempt = sent
+        latency = time.monotonic() - start
+        self._account_latency(latency)
+        return self._read_reply(resp, latency, attempt)
+
+    def _send(self, kwargs: dict[str, Any], start: float) -> tuple[Any, int] | VlmResult:  # noqa: C901 - one except branch per failure kind of the HTTP API, each counted apart
+        """Send the request, retrying what may pass on a later try; the reply and the retries it took, or the failure."""
+        import openai
+
+        from semx.vlm import RequestCancelled, call_interruptibly, wait_or_cancelled
+
+        p = self.params
         attempt = 0
         while True:
             self._c["requests"] += 1
             kind, message, wait_hint = "", "", None
             try:
                 # in a worker thread, so that a Ctrl-C does not wait for a stalled server
-                resp = call_interruptibly(lambda: self._client.chat.completions.create(**kwargs))
-                break
+                return call_interruptibly(lambda: self._client.chat.completions.create(**kwargs)), attempt
             except RequestCancelled:
                 # sent, reply abandoned: a live query (it may be billed; its cost is unknown, 0 here)
                 return self._done_failure("interrupted", "stopped while waiting for the reply", start, attempt)
@@ -300,17 +312,25 @@ class OpenAIBackend:
                 return self._done_failure("protocol", f"{type(err).__name__}: {err}", start, attempt)
             if attempt >= p.max_retries:
                 return self._done_failure(kind, message, start, attempt)
-            wait = min(p.backoff_max_s, p.backoff_s * p.backoff_multiplier ** attempt)
-            if wait_hint is not None and p.respect_retry_after:
-                wait = min(wait_hint, p.max_retry_after_s)
-            self.last_retry_waits.append(wait)
-            self._c["retry_wait_s"] += wait
-            self._c["retries"] += 1
+            wait = self._retry_wait(attempt, wait_hint)
             attempt += 1
             if wait_or_cancelled(wait):
                 return self._done_failure(kind, f"{message}; no retry: the run is stopping", start, attempt)
-        latency = time.monotonic() - start
-        self._account_latency(latency)
+
+    def _retry_wait(self, attempt: int, wait_hint: float | None) -> float:
+        """The back-off before retry ``attempt + 1`` (the server's Retry-After where respected), counted."""
+        p = self.params
+        wait = min(p.backoff_max_s, p.backoff_s * p.backoff_multiplier ** attempt)
+        if wait_hint is not None and p.respect_retry_after:
+            wait = min(wait_hint, p.max_retry_after_s)
+        self.last_retry_waits.append(wait)
+        self._c["retry_wait_s"] += wait
+        self._c["retries"] += 1
+        return wait
+
+    def _read_reply(self, resp: Any, latency: float, attempt: int) -> VlmResult:
+        """Count the reply's tokens and cost, and read its score and reason (or why it has none)."""
+        p = self.params
         usage = getattr(resp, "usage", None)
         pt = int(getattr(usage, "prompt_tokens", 0) or 0)
         ct = int(getattr(usage, "completion_tokens", 0) or 0)
