@@ -28,7 +28,7 @@ from semx.errors import PluginError, SemxError
 from semx.perception.egomap import EGOMAP_SIZE, EgoMap
 from semx.protocols import Action, CameraIntrinsics, Detection, Frame, PluginContext, StepContext, VlmResult
 from semx.seeding import derive
-from semx.spec import EnvSpec, RunSpec, apply_overrides, spec_from_mapping
+from semx.spec import EnvSettings, RunSpec, apply_overrides, spec_from_mapping
 
 ENV_ID = "semx/Explore-v0"
 
@@ -48,27 +48,24 @@ def depth_state(depth: np.ndarray, n: int, depth_max: float) -> np.ndarray:
     return (np.clip(vec, 0.0, depth_max) / depth_max).astype(np.float32)
 
 
-_RUN_FIELDS = frozenset(RunSpec.model_fields)
-_ENV_FIELDS = frozenset(EnvSpec.model_fields)
+_ENV_FIELDS = frozenset(EnvSettings.model_fields)
 
 
-def _as_spec(spec: RunSpec | EnvSpec | Mapping[str, Any] | None, overrides: Sequence[str]) -> RunSpec:
-    """A RunSpec from a RunSpec, an EnvSpec, or a mapping of either (see :class:`ExploreEnv`)."""
+def _run_spec(spec: RunSpec | Mapping[str, Any] | None, overrides: Sequence[str]) -> RunSpec:
+    """A RunSpec from a RunSpec, a mapping of one, or ``None`` (every default), with ``overrides`` on top."""
     if spec is None:
         spec = RunSpec()
-    if isinstance(spec, EnvSpec):
-        spec = RunSpec(env=spec)
     if isinstance(spec, RunSpec):
         if not overrides:
             return spec
         data = spec.model_dump(mode="json")
     elif isinstance(spec, Mapping):
         data = dict(spec)
-        keys = {str(k) for k in data}
-        if keys and keys <= _ENV_FIELDS:  # the env part alone (no key is also a RunSpec field)
-            data = {"env": data}
+    elif isinstance(spec, EnvSettings):
+        raise SemxError("spec: expected a RunSpec or a mapping of one, not EnvSettings; "
+                        "build from the env part alone with ExploreEnv.from_settings(...)")
     else:
-        raise SemxError(f"spec: expected a RunSpec, an EnvSpec or a mapping, not {type(spec).__name__}")
+        raise SemxError(f"spec: expected a RunSpec or a mapping of one, not {type(spec).__name__}")
     return spec_from_mapping(apply_overrides(data, overrides, "<overrides>"))
 
 
@@ -78,13 +75,10 @@ LAST_ACTION_SIZE = 5
 class ExploreEnv(gym.Env):
     """Semantic exploration in a scene plugin, rewarded by a layered reward (see module doc).
 
-    ``spec`` is a :class:`~semx.spec.RunSpec`, its env part (an :class:`~semx.spec.EnvSpec`), a
-    mapping of either, or ``None`` (every default). A mapping whose keys are all ``env`` field
-    names (``{"width": 64, "max_steps": 50}``) is the env part. The env part alone is run as
-    ``RunSpec(env=...)``: every other section keeps its full RunSpec default (the ``rooms``
-    scene on ``train``, the paper's three reward layers and curriculum, whose first phase sets
-    the weights, ``oracle-seg`` and ``scene-oracle``), exactly as a YAML spec with only an
-    ``env:`` section would. ``overrides`` (``"env.max_steps=50"``) apply on top.
+    ``spec`` is a :class:`~semx.spec.RunSpec`, a mapping of one (as in a YAML spec), or ``None``
+    (every default); ``overrides`` (``"env.max_steps=50"``) apply on top. The RunSpec is
+    :attr:`run_spec` (``spec`` is gymnasium's own :class:`gymnasium.envs.registration.EnvSpec`,
+    set by ``gymnasium.make``). :meth:`from_settings` builds from the env part alone.
 
     ``env.step`` raises only for a bad action or a plugin bug: a VLM backend (or its cache) that
     raises is a ``VlmResult(ok=False, error="internal")`` counted in :attr:`vlm_internal_errors`;
@@ -95,7 +89,7 @@ class ExploreEnv(gym.Env):
 
     def __init__(
         self,
-        spec: RunSpec | EnvSpec | Mapping[str, Any] | None = None,
+        spec: RunSpec | Mapping[str, Any] | None = None,
         *,
         registry: Any = None,
         run_dir: str | None = None,
@@ -107,8 +101,8 @@ class ExploreEnv(gym.Env):
 
         if render_mode not in (None, "rgb_array"):
             raise SemxError(f"render_mode: only 'rgb_array' is supported, not {render_mode!r}")
-        self.spec_run = _as_spec(spec, overrides)
-        s = self.spec_run
+        self.run_spec = _run_spec(spec, overrides)
+        s = self.run_spec
         self.render_mode = render_mode
         self.registry = registry if registry is not None else Registry()
         self.run_dir = run_dir
@@ -143,6 +137,19 @@ class ExploreEnv(gym.Env):
         self.t = 0
         self._previous: Action | None = None
         self._seeded = False
+
+    @classmethod
+    def from_settings(cls, settings: EnvSettings | Mapping[str, Any], **kwargs: Any) -> ExploreEnv:
+        """An env from its env part alone (an :class:`~semx.spec.EnvSettings` or a mapping of one),
+        run as ``RunSpec(env=...)``: every other section keeps its full RunSpec default (the
+        ``rooms`` scene on ``train``, the paper's three reward layers and curriculum, whose first
+        phase sets the weights, ``oracle-seg`` and ``scene-oracle``), exactly as a YAML spec with
+        only an ``env:`` section would. ``kwargs`` go to :class:`ExploreEnv`."""
+        if isinstance(settings, EnvSettings):
+            return cls(RunSpec(env=settings), **kwargs)
+        if isinstance(settings, Mapping):
+            return cls({"env": dict(settings)}, **kwargs)
+        raise SemxError(f"settings: expected EnvSettings or a mapping, not {type(settings).__name__}")
 
     def _build_spaces(self, e: Any) -> None:
         """The observation (depth state, then the last action and the ego map where observed) and action spaces."""
@@ -180,7 +187,7 @@ class ExploreEnv(gym.Env):
     def _build_stack(self):
         from semx.rewards.stack import RewardStack
 
-        s = self.spec_run
+        s = self.run_spec
         def context(name: str) -> PluginContext:
             return PluginContext(seed=derive(s.seed, "reward_layer", name, self.env_index), camera=self.camera,
                                  run_dir=self.run_dir)
@@ -220,7 +227,7 @@ class ExploreEnv(gym.Env):
 
     def _ensure_detector(self) -> Any:
         if self.detector is None:
-            s = self.spec_run
+            s = self.run_spec
             ctx = PluginContext(seed=derive(s.seed, "detector", self.env_index), camera=self.camera, run_dir=self.run_dir)
             detector = self.registry.create("detector", s.detector.plugin, s.detector.params, ctx, path="detector.params")
             self.detector = detector
@@ -236,7 +243,7 @@ class ExploreEnv(gym.Env):
             raise
         except Exception as err:  # noqa: BLE001 - wrapped so the CLI prints one line naming it
             raise self.registry.plugin_error(
-                "detector", self.spec_run.detector.plugin,
+                "detector", self.run_spec.detector.plugin,
                 f"raised in {method}(): {type(err).__name__}: {str(err)[:300]}") from err
 
     def _checked_frame(self, frame: Any, method: str) -> tuple[Frame, dict[str, int]]:
@@ -250,7 +257,7 @@ class ExploreEnv(gym.Env):
         segmentation that is missing, empty or of another shape (all background, -1).
         """
         def refuse(what: str) -> PluginError:
-            return self.registry.plugin_error("scene", self.spec_run.scene.plugin,
+            return self.registry.plugin_error("scene", self.run_spec.scene.plugin,
                                               f"returned an unusable frame from {method}(): {what}")
 
         if not isinstance(frame, Frame):
@@ -283,7 +290,7 @@ class ExploreEnv(gym.Env):
         if self.vlm is None:
             from semx.vlm import build_backend
 
-            s = self.spec_run
+            s = self.run_spec
             ctx = PluginContext(seed=derive(s.seed, "vlm", self.env_index), camera=self.camera, run_dir=self.run_dir)
             self.vlm = build_backend(s.vlm, self.registry, ctx, self.run_dir)
             self.vlm.reset(derive(self._episode_seed, "vlm"))
@@ -309,8 +316,8 @@ class ExploreEnv(gym.Env):
 
     def _prompt_text(self) -> str:
         if self._prompt is None:
-            if self.spec_run.vlm.prompt:
-                self._prompt = self.spec_run.vlm.prompt
+            if self.run_spec.vlm.prompt:
+                self._prompt = self.run_spec.vlm.prompt
             else:
                 from semx.vlm.prompt import DEFAULT_PROMPT
 
@@ -349,7 +356,7 @@ class ExploreEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None):
         if seed is None and not self._seeded:
-            seed = derive(self.spec_run.seed, "env", self.env_index)
+            seed = derive(self.run_spec.seed, "env", self.env_index)
         super().reset(seed=seed)
         self._seeded = True
         options = dict(options or {})
@@ -473,7 +480,7 @@ class ExploreEnv(gym.Env):
             self.vlm_internal_errors += 1
             from semx.vlm import internal_failure
 
-            vlm = internal_failure(failure, self.spec_run.vlm.params.get("api_key_env"))
+            vlm = internal_failure(failure, self.run_spec.vlm.params.get("api_key_env"))
         return vlm
 
     def _obs(self, frame: Frame) -> np.ndarray:
@@ -513,15 +520,15 @@ def make_env(spec: RunSpec, run_dir: str | Path | None = None, registry: Any = N
 _ENV_KWARGS = frozenset({"registry", "run_dir", "render_mode", "env_index", "overrides"})
 
 
-def make(spec: RunSpec | EnvSpec | Mapping[str, Any] | None = None, **kwargs: Any) -> ExploreEnv:
+def make(spec: RunSpec | EnvSettings | Mapping[str, Any] | None = None, **kwargs: Any) -> ExploreEnv:
     """Entry point of ``semx/Explore-v0``.
 
-    ``gymnasium.make("semx/Explore-v0", spec=...)`` takes what :class:`ExploreEnv` takes: a
-    RunSpec, an EnvSpec, a mapping of either, or nothing. ``env=`` gives the env part (an EnvSpec
-    or a mapping), and further keywords that are ``env`` field names set those fields::
+    ``gymnasium.make("semx/Explore-v0", spec=...)`` takes a RunSpec, a mapping of one, the env
+    part alone as an EnvSettings, or nothing. ``env=`` gives the env part (an EnvSettings or a
+    mapping), and further keywords that are ``env`` field names set those fields::
 
         gymnasium.make("semx/Explore-v0", spec=run_spec)
-        gymnasium.make("semx/Explore-v0", env=EnvSpec(width=64, height=48, state_size=16))
+        gymnasium.make("semx/Explore-v0", env=EnvSettings(width=64, height=48, state_size=16))
         gymnasium.make("semx/Explore-v0", width=64, height=48, state_size=16, max_steps=50)
 
     With ``env=`` or env field keywords, they replace or update the env part of ``spec``
@@ -531,6 +538,8 @@ def make(spec: RunSpec | EnvSpec | Mapping[str, Any] | None = None, **kwargs: An
     """
     from semx.errors import did_you_mean
 
+    if isinstance(spec, EnvSettings):
+        spec = RunSpec(env=spec)
     env_part = kwargs.pop("env", None)
     fields = {k: kwargs.pop(k) for k in list(kwargs) if k in _ENV_FIELDS}
     unknown = sorted(set(kwargs) - _ENV_KWARGS)
@@ -539,14 +548,13 @@ def make(spec: RunSpec | EnvSpec | Mapping[str, Any] | None = None, **kwargs: An
         raise SemxError(f"{ENV_ID}: unknown keyword {unknown[0]!r}{did_you_mean(unknown[0], known)}; "
                         "give spec=, env=, an env field, or one of " + ", ".join(sorted(_ENV_KWARGS)))
     if env_part is not None or fields:
-        run = _as_spec(spec, ())
-        data = run.model_dump(mode="json")
-        if isinstance(env_part, EnvSpec):
+        data = _run_spec(spec, ()).model_dump(mode="json")
+        if isinstance(env_part, EnvSettings):
             data["env"] = env_part.model_dump(mode="json")
         elif isinstance(env_part, Mapping):
             data["env"] = dict(env_part)
         elif env_part is not None:
-            raise SemxError(f"env: expected an EnvSpec or a mapping, not {type(env_part).__name__}")
+            raise SemxError(f"env: expected EnvSettings or a mapping, not {type(env_part).__name__}")
         data["env"] = {**data["env"], **fields}
         spec = spec_from_mapping(data)
     return ExploreEnv(spec, **kwargs)

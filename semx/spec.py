@@ -86,7 +86,7 @@ class DomainRandomizationSpec(StrictModel):
     )
 
 
-class EnvSpec(StrictModel):
+class EnvSettings(StrictModel):
     """The exploration environment: camera, motion, episode and state vector."""
 
     width: int = Field(640, ge=16, le=4096, description="Frame width in pixels.")
@@ -139,7 +139,7 @@ class EnvSpec(StrictModel):
     )
 
     @model_validator(mode="after")
-    def _check(self) -> EnvSpec:
+    def _check(self) -> EnvSettings:
         if self.state_size > self.width:
             raise ValueError(
                 f"state_size ({self.state_size}) cannot exceed the frame width ({self.width})"
@@ -452,7 +452,7 @@ class RunSpec(StrictModel):
     seed: int = Field(0, ge=0, le=MAX_SEED, description="Root seed; every other seed derives from it.")
     output_dir: str = Field("runs", min_length=1, max_length=MAX_PATH, description="Folder that holds run folders.")
     scene: SceneSpec = Field(default_factory=SceneSpec, description="Scene plugin and scenes.")
-    env: EnvSpec = Field(default_factory=EnvSpec, description="Environment.")
+    env: EnvSettings = Field(default_factory=EnvSettings, description="Environment.")
     reward: RewardSpec = Field(default_factory=RewardSpec, description="Layered reward.")
     detector: DetectorSpec = Field(default_factory=DetectorSpec, description="Object detector.")
     vlm: VlmSpec = Field(default_factory=VlmSpec, description="VLM backend.")

@@ -173,14 +173,14 @@ def test_render_returns_the_rgb_frame(tiny_spec):
 TINY_ENV = {"width": 64, "height": 48, "state_size": 16, "max_steps": 7, "renderer": "tiny"}
 
 
-def test_an_env_spec_or_its_mapping_builds_with_the_full_run_spec_defaults():
-    from semx.spec import EnvSpec, RunSpec
+def test_env_settings_or_their_mapping_build_with_the_full_run_spec_defaults():
+    from semx.spec import EnvSettings, RunSpec
 
     defaults = RunSpec()
-    for given in (EnvSpec(**TINY_ENV), dict(TINY_ENV)):
-        env = ExploreEnv(given)
-        s = env.spec_run
-        assert s.env == EnvSpec(**TINY_ENV)
+    for given in (EnvSettings(**TINY_ENV), dict(TINY_ENV)):
+        env = ExploreEnv.from_settings(given)
+        s = env.run_spec
+        assert s.env == EnvSettings(**TINY_ENV)
         assert (s.scene, s.reward, s.detector, s.vlm, s.curriculum) == (
             defaults.scene, defaults.reward, defaults.detector, defaults.vlm, defaults.curriculum)
         assert env.observation_space.shape == (16,) and env.max_steps == 7
@@ -188,29 +188,35 @@ def test_an_env_spec_or_its_mapping_builds_with_the_full_run_spec_defaults():
         assert obs.shape == (16,) and info["scene_id"] in env.scene.resolve("train")
         env.close()
     # the same as a RunSpec with only that env part
-    assert ExploreEnv(dict(TINY_ENV)).spec_run == RunSpec(env=EnvSpec(**TINY_ENV))
+    assert ExploreEnv.from_settings(dict(TINY_ENV)).run_spec == RunSpec(env=EnvSettings(**TINY_ENV))
 
 
-def test_a_mapping_mixing_run_and_env_fields_is_a_run_spec_mapping_and_is_refused():
-    from semx.errors import SpecError
+def test_a_mapping_is_a_run_spec_mapping_and_env_fields_at_its_top_are_refused():
+    from semx.errors import SemxError, SpecError
+    from semx.spec import EnvSettings
 
     with pytest.raises(SpecError) as info:
         ExploreEnv({"seed": 1, "width": 64})
     assert any(p.path == "width" for p in info.value.problems)
     with pytest.raises(SpecError):
         ExploreEnv({"width": 64, "heigth": 48})  # a typo is not silently ignored
+    with pytest.raises(SpecError) as info:
+        ExploreEnv(dict(TINY_ENV))  # the env part alone goes through from_settings, not guessed from its keys
+    assert {p.path for p in info.value.problems} == set(TINY_ENV)
+    with pytest.raises(SemxError, match="from_settings"):
+        ExploreEnv(EnvSettings(**TINY_ENV))
 
 
 def test_gymnasium_make_takes_an_env_spec_env_kwarg_and_env_fields(tiny_spec):
-    from semx.spec import EnvSpec
+    from semx.spec import EnvSettings
 
-    for kwargs in ({"spec": EnvSpec(**TINY_ENV)}, {"env": EnvSpec(**TINY_ENV)}, {"env": dict(TINY_ENV)}, TINY_ENV):
+    for kwargs in ({"spec": EnvSettings(**TINY_ENV)}, {"env": EnvSettings(**TINY_ENV)}, {"env": dict(TINY_ENV)}, TINY_ENV):
         env = gym.make(ENV_ID, **kwargs)
-        assert env.unwrapped.spec_run.env == EnvSpec(**TINY_ENV), kwargs
+        assert env.unwrapped.run_spec.env == EnvSettings(**TINY_ENV), kwargs
         env.close()
     # env fields update the env part of a given spec and keep the rest of it
     env = gym.make(ENV_ID, spec=tiny_spec, max_steps=5, state_size=8)
-    run = env.unwrapped.spec_run
+    run = env.unwrapped.run_spec
     assert run.env.max_steps == 5 and run.env.state_size == 8 and run.env.width == tiny_spec.env.width
     assert run.scene == tiny_spec.scene and run.seed == tiny_spec.seed
     env.close()
