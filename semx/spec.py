@@ -15,6 +15,7 @@ import errno
 import hashlib
 import json
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal, Mapping, Sequence, Union
 
@@ -358,30 +359,34 @@ class EvalSpec(StrictModel):
     )
 
 
-def _cross_field_problems(
-    layer_names: Sequence[str], phases: Sequence[tuple[Any, Sequence[str]]]
-) -> list[tuple[str, str]]:
-    """``(path, message)`` for weights of unconfigured layers and repeated phase names."""
-    problems: list[tuple[str, str]] = []
-    known = set(layer_names)
-    listed = ", ".join(sorted(known)) or "none"
-    for i, (_, weights) in enumerate(phases):
-        for key in weights:
-            if key not in known:
-                problems.append((
-                    f"curriculum[{i}].weights.{key}",
-                    f"no reward layer named {key!r}{did_you_mean(str(key), known)}; configured layers: {listed}",
-                ))
-    names = [name for name, _ in phases]
-    dupes = sorted({str(n) for n in names if names.count(n) > 1})
-    if dupes:
-        problems.append(("curriculum", f"phase names must be unique; repeated: {', '.join(dupes)}"))
-    return problems
+@dataclass(frozen=True)
+class FieldProblem:
+    """One problem of a spec at its field path (relative to the model that found it)."""
+
+    path: str
+    message: str
 
 
-def _raw_cross_field_problems(data: Mapping[str, Any]) -> list[tuple[str, str]]:
-    """The cross-field checks on a raw mapping that failed field validation, best effort, so that
-    a weight for a missing layer is reported together with the field errors."""
+class CrossFieldError(ValueError):
+    """Every cross-field problem a model validator found, each with its field path.
+
+    pydantic keeps the exception in the error's context, and :func:`problems_from_validation`
+    reads the problems from it as they are: nothing travels as text.
+    """
+
+    def __init__(self, problems: Sequence[FieldProblem]):
+        self.problems = list(problems)
+        super().__init__("; ".join(f"{p.path}: {p.message}" for p in self.problems))
+
+
+def cross_field_problems(data: Mapping[str, Any]) -> list[FieldProblem]:
+    """Weights of unconfigured layers and repeated phase names, in a spec's JSON-shaped mapping.
+
+    The one implementation of these checks: the RunSpec validator runs it on its own dump, and
+    :func:`spec_from_mapping` on the raw mapping when field validation failed (so that a weight
+    for a missing layer is reported together with the field errors). What is malformed in a raw
+    mapping is skipped: field validation reports it.
+    """
     reward = data.get("reward", {})
     layers = reward.get("layers") if isinstance(reward, Mapping) else None
     if layers is None:
@@ -402,7 +407,21 @@ def _raw_cross_field_problems(data: Mapping[str, Any]) -> list[tuple[str, str]]:
             return []
     else:
         return []
-    return _cross_field_problems(names, phases)
+    problems: list[FieldProblem] = []
+    known = set(names)
+    listed = ", ".join(sorted(known)) or "none"
+    for i, (_, weights) in enumerate(phases):
+        for key in weights:
+            if key not in known:
+                problems.append(FieldProblem(
+                    f"curriculum[{i}].weights.{key}",
+                    f"no reward layer named {key!r}{did_you_mean(str(key), known)}; configured layers: {listed}",
+                ))
+    phase_names = [name for name, _ in phases]
+    dupes = sorted({str(n) for n in phase_names if phase_names.count(n) > 1})
+    if dupes:
+        problems.append(FieldProblem("curriculum", f"phase names must be unique; repeated: {', '.join(dupes)}"))
+    return problems
 
 
 #: plugin params named exactly like one of these (case-insensitive) are refused: secrets come
@@ -414,14 +433,14 @@ SECRET_PARAM_NAMES = frozenset({
 })
 
 
-def _secret_keys(data: Any, path: str) -> list[tuple[str, str]]:
-    out: list[tuple[str, str]] = []
+def _secret_keys(data: Any, path: str) -> list[FieldProblem]:
+    out: list[FieldProblem] = []
     if isinstance(data, Mapping):
         for k, v in data.items():
             sub = f"{path}.{k}"
             if str(k).lower() in SECRET_PARAM_NAMES:
-                out.append((sub, f"a secret does not belong in a spec (it is saved with the run); put it "
-                                 f"in an environment variable and name that with `{k}_env` instead"))
+                out.append(FieldProblem(sub, f"a secret does not belong in a spec (it is saved with the run); put "
+                                             f"it in an environment variable and name that with `{k}_env` instead"))
             out += _secret_keys(v, sub)
     elif isinstance(data, list):
         for i, v in enumerate(data):
@@ -429,8 +448,8 @@ def _secret_keys(data: Any, path: str) -> list[tuple[str, str]]:
     return out
 
 
-def secret_param_problems(spec: RunSpec) -> list[tuple[str, str]]:
-    """``(path, message)`` for every plugin param named like a secret (see SECRET_PARAM_NAMES)."""
+def secret_param_problems(spec: RunSpec) -> list[FieldProblem]:
+    """Every plugin param named like a secret (see SECRET_PARAM_NAMES), at its field path."""
     found = _secret_keys(spec.scene.params, "scene.params")
     found += _secret_keys(spec.detector.params, "detector.params")
     found += _secret_keys(spec.vlm.params, "vlm.params")
@@ -466,13 +485,9 @@ class RunSpec(StrictModel):
 
     @model_validator(mode="after")
     def _cross_checks(self) -> RunSpec:
-        problems = _cross_field_problems(
-            [layer.name for layer in self.reward.layers],
-            [(p.name, list(p.weights)) for p in self.curriculum],
-        )
-        problems += secret_param_problems(self)
+        problems = cross_field_problems(self.model_dump(include={"reward", "curriculum"})) + secret_param_problems(self)
         if problems:
-            raise ValueError("\n".join(f"{_AT}{path}: {msg}" for path, msg in problems))
+            raise CrossFieldError(problems)
         return self
 
     # convenience -------------------------------------------------------------------------
@@ -502,7 +517,6 @@ class RunSpec(StrictModel):
 
 
 _UNION_TAGS = {"str", "list[str]", "int", "float", "none", "constrained-str", "list[constrained-str]"}
-_AT = "@"  # prefix of a cross-field problem line: "@curriculum[1].weights.foo: message"
 
 
 def _loc_to_path(loc: Sequence[Any]) -> str:
@@ -585,13 +599,11 @@ def problems_from_validation(err: ValidationError, source: str, prefix: str = ""
             msg = _type_message([expected], e.get("input"))
             if in_union:
                 unions[path] = (len(problems), [expected])
-        # a cross-field validator reports several problems, one "@path: message" per line
-        for line in msg.split("\n"):
-            sub = path
-            if line.startswith(_AT):
-                rel, line = line[len(_AT) :].split(": ", 1)
-                sub = f"{path}.{rel}" if path else rel
-            problems.append(Problem(source, sub, line))
+        cross = (e.get("ctx") or {}).get("error")
+        if isinstance(cross, CrossFieldError):  # several problems, each at its own path
+            problems += [Problem(source, f"{path}.{p.path}" if path else p.path, p.message) for p in cross.problems]
+            continue
+        problems += [Problem(source, path, line) for line in msg.split("\n")]
     # a union member that got inside the value (a list with one bad item, or too many) says
     # more than the member that refused its type: drop the latter
     drop = {index for path, (index, _) in unions.items()
@@ -611,9 +623,9 @@ def spec_from_mapping(data: Any, source: str = "<spec>") -> RunSpec:
     except ValidationError as err:
         problems = problems_from_validation(err, source)
         seen = {(p.path, p.message) for p in problems}
-        for path, message in _raw_cross_field_problems(data):
-            if (path, message) not in seen:
-                problems.append(Problem(source, path, message))
+        for p in cross_field_problems(data):
+            if (p.path, p.message) not in seen:
+                problems.append(Problem(source, p.path, p.message))
         raise SpecError(problems) from None
 
 

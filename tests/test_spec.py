@@ -170,6 +170,24 @@ def test_cross_field_problems_are_reported_with_field_errors(tmp_path):
     assert "did you mean 'semantic'" in info.value.lines()[1]
 
 
+def test_cross_field_problems_travel_as_structured_problems_not_as_text():
+    from pydantic import ValidationError
+
+    from semx.spec import CrossFieldError, FieldProblem
+
+    phases = [{"name": "a", "steps": 1, "weights": {"geometric": 1.0, "x: @y": 1.0}}, {"name": "a", "steps": 1}]
+    with pytest.raises(ValidationError) as info:
+        RunSpec.model_validate({"curriculum": phases})
+    cross = info.value.errors()[0]["ctx"]["error"]
+    assert isinstance(cross, CrossFieldError)
+    assert all(isinstance(p, FieldProblem) for p in cross.problems)
+    # a key with ": " or "@" in it stays in the path (no line is parsed back into a path)
+    assert [p.path for p in cross.problems] == ["curriculum[0].weights.x: @y", "curriculum"]
+    with pytest.raises(SpecError) as spec_info:
+        spec_from_mapping({"curriculum": phases})
+    assert [p.path for p in spec_info.value.problems] == ["curriculum[0].weights.x: @y", "curriculum"]
+
+
 # --------------------------------------------------------------------------------------------
 # Strict numbers, bounds and a safe, bounded YAML loader (issue 13)
 # --------------------------------------------------------------------------------------------
