@@ -139,7 +139,7 @@ def test_on_step_false_stops_after_that_step():
     assert (trainer.global_step, trainer.phase_index, trainer.phase_step) == (100, 1, 20)
 
 
-def test_packaged_quickstart_is_the_example_and_runs_three_phases():
+def test_packaged_quickstart_is_the_example_with_the_papers_three_phases():
     from pathlib import Path
 
     from semx.spec import load_spec, quickstart_path
@@ -156,6 +156,24 @@ def test_packaged_quickstart_is_the_example_and_runs_three_phases():
         {"geometric": 1.0}, {"geometric": 0.25, "objects": 0.75},
         {"geometric": 0.25, "objects": 0.75, "semantic": 2.0}]
     assert (paper.env.width, paper.env.height, paper.env.state_size) == (640, 480, 128)
+
+
+def test_packaged_quickstart_trains_its_three_phases_at_a_tiny_budget(tmp_path):
+    import json
+
+    from semx.training.lifecycle import train
+
+    tiny = ["env.width=32", "env.height=24", "env.state_size=16", "env.max_steps=5", "env.renderer=tiny",
+            "curriculum.0.steps=4", "curriculum.1.steps=4", "curriculum.2.steps=4",
+            "agent.learning_starts=2", "agent.batch_size=2", "agent.buffer_size=64",
+            "train.checkpoint_every=4", "train.tensorboard=false"]
+    run = train(None, name="quickstart", output_dir=tmp_path, overrides=tiny, handle_signals=False)
+    assert run.result is not None and not run.result.error and not run.result.interrupted
+    assert run.result.global_step == 12
+    assert [p.name for p in run.spec.curriculum] == ["geometric", "object-aware", "semantic"]
+    checkpoints = run.path / "checkpoints"
+    assert all((checkpoints / f"phase-{k}.pt").is_file() for k in (1, 2, 3))
+    assert json.loads((run.path / "metadata.json").read_text(encoding="utf-8"))["status"] == "completed"
 
 
 def test_trainer_puts_process_wide_settings_back_on_close():
