@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar, Mapping, Protocol, Sequence, runtime_checkable
 
 import numpy as np
@@ -95,6 +95,11 @@ class CameraIntrinsics:
     @property
     def cy(self) -> float:
         return (self.height - 1) / 2.0
+
+    def resized(self, width: int, height: int) -> CameraIntrinsics:
+        """The same camera (field of view, height, clip planes) for a frame of another size:
+        the one pinhole model every back-projection in semx uses."""
+        return replace(self, width=width, height=height)
 
 
 @dataclass(frozen=True)

@@ -64,9 +64,8 @@ def column_rays(
     d = np.asarray(depth, dtype=np.float64)
     h, w = d.shape
     # the frame may have been rendered at another size than the intrinsics say: rescale
-    fy = (h / 2.0) / math.tan(math.radians(camera.fov_deg) / 2.0)
-    fx = fy
-    cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
+    k = camera.resized(w, h)
+    fx, fy, cx, cy = k.fx, k.fy, k.cx, k.cy
     cols = np.unique(np.linspace(0, w - 1, min(w, max_columns)).round().astype(int))
     rows = np.unique(np.linspace(0, h - 1, min(h, max_rows)).round().astype(int))
     sub = d[np.ix_(rows, cols)]

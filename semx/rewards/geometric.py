@@ -100,9 +100,8 @@ def back_project(
     u = np.clip(xy[:, 0], 0, w - 1)
     v = np.clip(xy[:, 1], 0, h - 1)
     # Intrinsics follow the frame actually given (the camera's fov, the frame's size).
-    fy = (h / 2.0) / math.tan(math.radians(camera.fov_deg) / 2.0)
-    fx = fy
-    cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
+    k = camera.resized(w, h)
+    fx, fy, cx, cy = k.fx, k.fy, k.cx, k.cy
     z = depth[v, u].astype(np.float64)
     ok = np.isfinite(z) & (z > 0) & (z < min(camera.far * 0.999, max_depth_m))
     u, v, z = u[ok], v[ok], z[ok]

@@ -167,14 +167,13 @@ class SceneOracleBackend:
         cam: CameraIntrinsics | None = frame.camera or self.ctx.camera
         depth = frame.depth
         h, w = depth.shape[:2]
-        fov = cam.fov_deg if cam else self.params.fov_deg
+        k = cam.resized(w, h) if cam else CameraIntrinsics(w, h, self.params.fov_deg)
         far = cam.far if cam else math.inf
-        f = (h / 2.0) / math.tan(math.radians(fov) / 2.0)
         us = np.linspace(0, w - 1, 16).round().astype(int)
         vs = np.linspace(0, h - 1, 12).round().astype(int)
         uu, vv = np.meshgrid(us, vs)
         z = depth[vv, uu].astype(np.float64).ravel()
-        right = (uu.ravel() - (w - 1) / 2.0) * z / f
+        right = (uu.ravel() - k.cx) * z / k.fx
         ok = np.isfinite(z) & (z > 0) & (z < far * 0.999)
         if not ok.any():
             return set()
