@@ -15,7 +15,7 @@ They need nothing but semx itself: no trained agent, no GPU, no network.
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Any, NoReturn, Sequence
 
 import numpy as np
 
@@ -48,7 +48,7 @@ __all__ = [
 ]
 
 
-def _fail(what: str, message: str) -> None:
+def _fail(what: str, message: str) -> NoReturn:
     raise AssertionError(f"{what}: {message}")
 
 

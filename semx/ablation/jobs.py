@@ -16,9 +16,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-TrialFn = Callable[[Mapping[str, Any], Path, int], dict]
+TrialFn = Callable[[Mapping[str, Any], Path, int], dict[str, Any]]
 StartFn = Callable[["Job"], None]
-FinishFn = Callable[["Job", dict], None]
+FinishFn = Callable[["Job", dict[str, Any]], None]
 
 
 @dataclass(frozen=True)

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 from typing import Any, Literal, Sequence
 
 import numpy as np
+from numpy.typing import DTypeLike
 import torch
 
 from semx.rewards.stack import combine
@@ -68,7 +69,7 @@ class ReplayBuffer:
         term_names: Sequence[str] = ("reward",),
         *,
         final_capacity: int | None = None,
-        obs_dtype: str | np.dtype = np.float32,
+        obs_dtype: DTypeLike = np.float32,
         rng: np.random.Generator | None = None,
     ):
         if capacity < 2:

@@ -61,7 +61,8 @@ class OUNoise:
     def __call__(self, step: int) -> np.ndarray:
         dw = np.sqrt(self.dt) * self.rng.standard_normal(self.dim)
         self.x = self.x - self.theta * self.x * self.dt + self.sigma(step) * dw
-        return self.x.copy()
+        out: np.ndarray = self.x.copy()
+        return out
 
     def state_dict(self) -> dict[str, Any]:
         return {"rng": self.rng.bit_generator.state, "x": [float(v) for v in self.x]}

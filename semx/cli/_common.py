@@ -6,7 +6,7 @@ import errno
 import functools
 import os
 import sys
-from typing import Any, Callable, TypeVar
+from typing import Any, Callable, NoReturn, TypeVar
 
 import typer
 from rich.console import Console
@@ -88,7 +88,7 @@ def handles_errors(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
-def raise_unexpected(err: Exception) -> None:
+def raise_unexpected(err: Exception) -> NoReturn:
     """Re-raise ``err`` (CLI control, or SEMX_DEBUG set), else print one line and exit 1."""
     if _is_cli_control(err) or os.environ.get(DEBUG_ENV):
         raise err

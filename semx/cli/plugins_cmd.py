@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Iterable, Optional
 
 import typer
 from rich.markup import escape
@@ -10,7 +10,7 @@ from rich.table import Table
 from rich.text import Text
 
 from semx.cli._common import app, console, handles_errors
-from semx.registry import KINDS, Registry
+from semx.registry import KINDS, PluginStatus, Registry
 
 plugins_app = typer.Typer(help="Installed plugins: scenes, reward layers, detectors, VLM backends.",
                           no_args_is_help=True)
@@ -48,7 +48,7 @@ def check_plugins(kind: Optional[str] = typer.Option(None, "--kind", help=KIND_H
         raise typer.Exit(1)
 
 
-def status_cells(status) -> tuple[str, str, str, str]:
+def status_cells(status: PluginStatus) -> tuple[str, str, str, str]:
     """A plugin check as table cells, every text escaped (an origin holds ``[semx.scenes]``).
     A broken plugin's cell says so; its error follows the table (:func:`print_broken`)."""
     info = status.info
@@ -59,7 +59,7 @@ def status_cells(status) -> tuple[str, str, str, str]:
     return escape(info.kind), escape(info.name), escape(f"{info.dist} {info.version}"), state
 
 
-def print_broken(statuses) -> None:
+def print_broken(statuses: Iterable[PluginStatus]) -> None:
     """One unwrapped line per broken plugin, ``kind name: error``, as plain text."""
     for status in statuses:
         if not status.ok:

@@ -11,13 +11,13 @@ from rich.text import Text
 from semx.cli._common import app, console, handles_errors
 from semx.errors import SpecError, shorten
 from semx.registry import Registry, spec_plugin_problems
-from semx.spec import load_spec
+from semx.spec import RunSpec, load_spec
 
 #: phases named on the ok line; the rest are counted
 OK_LINE_PHASES = 10
 
 
-def ok_line(spec: Path | str, run_spec) -> Text:
+def ok_line(spec: Path | str, run_spec: RunSpec) -> Text:
     """``ok FILE: N phases: a (10 steps), ...``, bounded however long the names and lists are."""
     phases = run_spec.curriculum
     named = ", ".join(f"{shorten(p.name, 40)} ({p.steps} steps)" for p in phases[:OK_LINE_PHASES])

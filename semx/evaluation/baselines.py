@@ -262,7 +262,7 @@ def make_baseline(
     return BASELINES[name](step_size_m=step_size_m, rotation_deg=rotation_deg, camera=camera)
 
 
-def _wavefront(start: tuple[int, int], safe: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, tuple[int, ...] | None]:
+def _wavefront(start: tuple[int, int], safe: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, tuple[int, int] | None]:
     """Breadth-first levels from ``start`` over ``safe`` cells (-1: not reached) until a level
     touches ``goal``; the goal cell of that level nearest to ``start``, or None."""
     rr, cc = start
@@ -283,11 +283,12 @@ def _wavefront(start: tuple[int, int], safe: np.ndarray, goal: np.ndarray) -> tu
         if g.any():
             cand = np.argwhere(g)
             d2 = (cand[:, 0] - rr) ** 2 + (cand[:, 1] - cc) ** 2
-            return dist, tuple(int(v) for v in cand[int(np.argmin(d2))])
+            r, c = cand[int(np.argmin(d2))]
+            return dist, (int(r), int(c))
         wave = nxt
 
 
-def _trace_back(dist: np.ndarray, hit: tuple[int, ...], n: int) -> list[tuple[int, ...]]:
+def _trace_back(dist: np.ndarray, hit: tuple[int, int], n: int) -> list[tuple[int, int]]:
     """The path from the start (level 0) to ``hit``, stepping down one level at a time, straight moves preferred."""
     path = [hit]
     cur = hit

@@ -290,9 +290,9 @@ EPISODE_MEASURES: dict[str, str] = {
 }
 
 
-def group(records: Iterable[EpisodeRecord], *keys: str) -> dict[tuple, list[EpisodeRecord]]:
+def group(records: Iterable[EpisodeRecord], *keys: str) -> dict[tuple[Any, ...], list[EpisodeRecord]]:
     """Records grouped by the given attributes, in first-seen order."""
-    out: dict[tuple, list[EpisodeRecord]] = {}
+    out: dict[tuple[Any, ...], list[EpisodeRecord]] = {}
     for r in records:
         out.setdefault(tuple(getattr(r, k) for k in keys), []).append(r)
     return out

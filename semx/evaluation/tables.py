@@ -14,9 +14,12 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
 from semx.evaluation.metrics import EpisodeRecord, Estimate, format_estimate, group, overall_summary, scene_summary
+
+if TYPE_CHECKING:
+    from rich.table import Table as RichTable
 
 
 @dataclass(frozen=True)
@@ -238,7 +241,7 @@ def to_markdown(table: Table, with_title: bool = True) -> str:
     return "\n".join(lines) + "\n"
 
 
-def to_rich(table: Table, transpose: bool = False):
+def to_rich(table: Table, transpose: bool = False) -> RichTable:
     """A rich renderable of the table (the caller prints it).
 
     ``transpose`` puts the columns down the side (one column per row), which reads better in a

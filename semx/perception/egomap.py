@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from semx.perception.mapping import FREE, OCCUPIED, OccupancyMap, dilate
-from semx.protocols import CameraIntrinsics, Frame
+from semx.protocols import CameraIntrinsics, Frame, Pose
 
 SECTORS = 8
 #: values appended to the observation by ``env.observe_map``
@@ -83,7 +83,7 @@ class EgoMap:
             self.visits[r, c] += 1
         return self.features(pose)
 
-    def features(self, pose) -> np.ndarray:
+    def features(self, pose: Pose) -> np.ndarray:
         m = self.map
         assert m is not None and self.visits is not None
         k, n = self.k, m.n

@@ -81,7 +81,7 @@ class OracleSegDetector:
         d = max(0.0, float(obj.distance)) if math.isfinite(obj.distance) else math.inf
         f_dist = 1.0 / (1.0 + (d / p.distance_half_m) ** 2)
         total = obj.total_pixels if obj.total_pixels > 0 else obj.pixels
-        f_occl = min(1.0, obj.pixels / total) ** p.occlusion_power
+        f_occl: float = min(1.0, obj.pixels / total) ** p.occlusion_power
         x0, y0, x1, y1 = obj.bbox
         truncated = obj.truncated or x0 <= 0 or y0 <= 0 or x1 >= w or y1 >= h
         f_trunc = p.truncation_factor if truncated else 1.0
@@ -103,5 +103,6 @@ class OracleSegDetector:
             conf = float(np.clip(self.clean_confidence(obj, shape) + eps, 0.0, 1.0))
             if conf < p.report_threshold:
                 continue
-            out.append(Detection(obj.label, conf, tuple(int(v) for v in obj.bbox), obj.instance_id))
+            x0, y0, x1, y1 = obj.bbox
+            out.append(Detection(obj.label, conf, (int(x0), int(y0), int(x1), int(y1)), obj.instance_id))
         return out

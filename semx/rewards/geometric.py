@@ -20,7 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from semx.errors import SemxError
 from semx.perception.keypoints import KeypointExtractor
-from semx.protocols import CameraIntrinsics, Frame, LayerOutput, PluginContext, StepContext
+from semx.protocols import CameraIntrinsics, Frame, LayerOutput, PluginContext, Pose, StepContext
 
 
 class PixelNovelty:
@@ -84,7 +84,7 @@ class VoxelNovelty:
 
 
 def back_project(
-    points: np.ndarray, depth: np.ndarray, camera: CameraIntrinsics, pose, max_depth_m: float
+    points: np.ndarray, depth: np.ndarray, camera: CameraIntrinsics, pose: Pose, max_depth_m: float
 ) -> np.ndarray:
     """World ``(x, y, z)`` of keypoints ``(N, 2)`` using z-depth, a level camera and ``pose``.
 

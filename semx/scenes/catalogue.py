@@ -6,6 +6,8 @@ Like AI2-THOR's FloorPlans, each type has 30 rooms; ids 01–20 train, 21–22 v
 
 from __future__ import annotations
 
+from typing import Iterable
+
 from semx.scenes.vocabulary import ROOM_TYPES
 
 PER_TYPE = 30
@@ -14,7 +16,7 @@ VAL = range(21, 23)
 TEST = range(23, 31)
 
 
-def _ids(numbers) -> list[str]:
+def _ids(numbers: Iterable[int]) -> list[str]:
     return [f"{kind}-{i:02d}" for kind in ROOM_TYPES for i in numbers]
 
 

@@ -57,7 +57,9 @@ def gpu_device_present() -> bool:
 
 def _egl_plugin_file() -> str | None:
     loader = pkgutil.get_loader("eglRenderer")
-    return loader.get_filename() if loader is not None else None  # type: ignore[union-attr]
+    # typeshed types get_loader() as LoaderProtocol, which lacks get_filename; the eglRenderer
+    # extension module is loaded by an ExtensionFileLoader, which has it.
+    return loader.get_filename() if loader is not None else None  # type: ignore[attr-defined]
 
 
 def load_egl(client: int) -> int:

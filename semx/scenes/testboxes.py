@@ -72,5 +72,5 @@ class TestBoxesScene(BulletScene):
                           ceiling_texture="ceiling_tiles_1")
 
 
-def _overlap(a, b, margin: float) -> bool:
+def _overlap(a: Sequence[float], b: Sequence[float], margin: float) -> bool:
     return not (a[2] + margin <= b[0] or b[2] + margin <= a[0] or a[3] + margin <= b[1] or b[3] + margin <= a[1])

@@ -34,7 +34,7 @@ import sqlite3
 import threading
 import time
 from pathlib import Path
-from typing import Literal, Mapping
+from typing import Any, Literal, Mapping
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -146,12 +146,12 @@ class CachedBackend:
         if callable(close):
             close()
 
-    def state_dict(self) -> dict:
+    def state_dict(self) -> dict[str, Any]:
         """The cache's counters and the wrapped backend's state (when it has one), for checkpoints."""
         inner = getattr(self.inner, "state_dict", None)
         return {"counters": dict(self._c), "inner": inner() if callable(inner) else {}}
 
-    def load_state_dict(self, state: Mapping) -> None:
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
         for k, v in dict(state.get("counters", {})).items():
             if k in self._c:
                 self._c[k] = float(v)

@@ -244,7 +244,7 @@ class OpenAIBackend:
             return f"USD budget of {p.max_usd} used up ({self._c['cost_usd']:.4f} spent)"
         return None
 
-    def _messages(self, request: VlmRequest) -> list[dict]:
+    def _messages(self, request: VlmRequest) -> list[dict[str, Any]]:
         image: dict[str, Any] = {"url": encode_image(request.image, self.params.image_format, self.params.jpeg_quality)}
         if self.params.image_detail is not None:
             image["detail"] = self.params.image_detail
