@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any, ClassVar, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, ClassVar, Mapping, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -29,6 +29,9 @@ from semx.perception.egomap import EGOMAP_SIZE, EgoMap
 from semx.protocols import Action, CameraIntrinsics, Detection, Frame, PluginContext, StepContext, VlmResult
 from semx.seeding import derive
 from semx.spec import EnvSettings, RunSpec, apply_overrides, spec_from_mapping
+
+if TYPE_CHECKING:
+    from semx.rewards.stack import RewardStack
 
 ENV_ID = "semx/Explore-v0"
 
@@ -85,7 +88,8 @@ class ExploreEnv(gym.Env):
     a detector that raises is a :class:`~semx.errors.PluginError` naming the plugin.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 5}
+    # gymnasium annotates Env.metadata as an instance variable, though it is read from the class
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 5}  # type: ignore[misc]
 
     def __init__(
         self,
@@ -184,7 +188,7 @@ class ExploreEnv(gym.Env):
 
     # composition --------------------------------------------------------------------------
 
-    def _build_stack(self):
+    def _build_stack(self) -> RewardStack:
         from semx.rewards.stack import RewardStack
 
         s = self.run_spec
@@ -354,7 +358,9 @@ class ExploreEnv(gym.Env):
     _episode_seed = 0
     _last_detections: list[Detection] | None = None
 
-    def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: Mapping[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         if seed is None and not self._seeded:
             seed = derive(self.run_spec.seed, "env", self.env_index)
         super().reset(seed=seed)
@@ -405,7 +411,7 @@ class ExploreEnv(gym.Env):
             raise SemxError(f"action: expected 4 finite values, got shape {arr.shape}")
         return Action(int(np.argmax(arr)))
 
-    def step(self, action: Any):
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self.last_frame is None:
             raise SemxError("env: call reset() before step()")
         a = self._to_action(action)
@@ -466,7 +472,8 @@ class ExploreEnv(gym.Env):
         from semx.protocols import VlmRequest
 
         backend = self._ensure_vlm()
-        vlm: Any
+        vlm: object
+        failure: Exception | None
         try:
             vlm = backend.query(VlmRequest(image=frame.rgb, prompt=self._prompt_text(), frame=frame))
         except Exception as err:  # noqa: BLE001 - never an exception out of step for a query
@@ -494,10 +501,11 @@ class ExploreEnv(gym.Env):
                 extra[4] = float(frame.collided)
             parts.append(extra)
         if self.egomap is not None:
+            assert self._map_features is not None, "reset() sets the map features when there is an egomap"
             parts.append(self._map_features)
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         if self.last_frame is None:
             return None
         return self.last_frame.rgb

@@ -18,7 +18,7 @@ from typing import Any, Iterable, Mapping
 
 from pydantic import BaseModel, ValidationError
 
-from semx.errors import PluginError, PluginNotFoundError, SemxError, SpecError, did_you_mean, shorten
+from semx.errors import PluginError, PluginNotFoundError, Problem, SemxError, SpecError, did_you_mean, shorten
 from semx.protocols import ENTRY_POINT_GROUPS, PROTOCOLS, PluginContext
 
 KINDS = tuple(ENTRY_POINT_GROUPS)
@@ -270,7 +270,8 @@ class Registry:
         """Validate ``params`` against the plugin's ``Params``; errors name the plugin."""
         factory = self.load(kind, name)
         try:
-            return factory.Params.model_validate(dict(params or {}))
+            validated: BaseModel = factory.Params.model_validate(dict(params or {}))
+            return validated
         except ValidationError as err:
             from semx.spec import problems_from_validation
 
@@ -408,7 +409,7 @@ def _selectors(spec: Any) -> list[tuple[str, Any]]:
     return out
 
 
-def _scene_problems(spec: Any, registry: Registry, source: str) -> list:
+def _scene_problems(spec: Any, registry: Registry, source: str) -> list[Problem]:
     """Build the scene plugin and resolve every scene selector of the spec with it.
 
     Results are kept on the registry, so checking many specs with one scene (an ablation grid)
@@ -474,7 +475,7 @@ def _declares_identity(registry: Registry, vlm: Any) -> bool:
     return isinstance(getattr(factory, "backend_name", None), str) and isinstance(model, str)
 
 
-def _instance_problems(spec: Any, registry: Registry, source: str) -> list:
+def _instance_problems(spec: Any, registry: Registry, source: str) -> list[Problem]:
     """Build the reward layers, and the detector and VLM backend where a phase needs them, with
     the spec's params, as ``semx train`` would; each failure names its field."""
     from semx.errors import Problem
@@ -513,7 +514,7 @@ def _instance_problems(spec: Any, registry: Registry, source: str) -> list:
     return problems
 
 
-def spec_plugin_problems(spec: Any, registry: Registry, source: str = "<spec>", *, build: bool = False) -> list:
+def spec_plugin_problems(spec: Any, registry: Registry, source: str = "<spec>", *, build: bool = False) -> list[Problem]:
     """Load every plugin a :class:`~semx.spec.RunSpec` names and validate its params; build its
     scene plugin and resolve every scene selector (``scene.scenes``, each phase's ``scenes``,
     ``eval.scenes``) with it.

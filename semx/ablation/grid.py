@@ -366,8 +366,8 @@ def _combinations(grid: Grid) -> tuple[list[tuple[dict[str, Choice], str | None]
     """The chosen combinations (axis → choice) and each entry's own info, in order."""
     if grid.cells is None:
         combos: list[dict[str, Choice]] = [{}]
-        for axis in grid.axes:
-            combos = [{**c, axis.name: ch} for c in combos for ch in axis.choices]
+        for ax in grid.axes:
+            combos = [{**c, ax.name: ch} for c in combos for ch in ax.choices]
         return [(c, None) for c in combos], []
     by_name = {a.name: a for a in grid.axes}
     out, problems = [], []
@@ -439,10 +439,10 @@ def expand(grid: Grid) -> list[Cell]:
     return cells
 
 
-def _common_data(grid: Grid, problems: list[Problem]) -> dict:
+def _common_data(grid: Grid, problems: list[Problem]) -> dict[str, Any]:
     """What every cell shares: the defaults, the base, the grid's ``set`` and its ``eval``."""
     defaults = RunSpec().model_dump(mode="json")
-    common = _merge(defaults, grid.base)
+    common: dict[str, Any] = _merge(defaults, grid.base)
     for path, value in grid.sets.items():
         msg = set_path(common, path, value)
         if msg:
@@ -452,7 +452,7 @@ def _common_data(grid: Grid, problems: list[Problem]) -> dict:
     return common
 
 
-def _cell_data(grid: Grid, common: dict, combo: dict[str, Choice], problems: list[Problem]) -> dict:
+def _cell_data(grid: Grid, common: dict[str, Any], combo: dict[str, Choice], problems: list[Problem]) -> dict[str, Any]:
     """One cell's raw spec: ``common``, then each axis's choice in axis order, then the command line's overrides."""
     data = copy.deepcopy(common)
     for axis_name, choice in combo.items():
@@ -467,7 +467,7 @@ def _cell_data(grid: Grid, common: dict, combo: dict[str, Choice], problems: lis
     return data
 
 
-def _add_trials(grid: Grid, cell: Cell, data: dict, seeds: list[int], reported: set[tuple[str, str]],
+def _add_trials(grid: Grid, cell: Cell, data: dict[str, Any], seeds: list[int], reported: set[tuple[str, str]],
                 owner: dict[str, int], problems: list[Problem]) -> None:
     """Validate ``data`` once per seed and append the cell's trials; a spec problem is reported once
     across cells, and a spec another cell already resolves to is a problem of the grid."""

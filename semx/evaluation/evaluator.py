@@ -191,10 +191,12 @@ MAP_CELL_M = 0.1
 def scene_map(scene: Any) -> TopDownMap:
     """The loaded scene's top-down map at :data:`MAP_CELL_M` where the plugin takes a cell size
     (the built-in scenes do), else at the plugin's own resolution."""
+    top: TopDownMap
     try:
-        return scene.top_down(cell_size=MAP_CELL_M)
+        top = scene.top_down(cell_size=MAP_CELL_M)
     except TypeError:
-        return scene.top_down()
+        top = scene.top_down()
+    return top
 
 
 def run_episode(
@@ -287,7 +289,7 @@ def evaluate(
         plan = plan_from(spec, env, scenes, episodes, steps, seed)
         check_figure_scenes(figure_scenes, plan)
         # load every checkpoint first: a bad one fails before any episode runs
-        agents = {k: load_phase_agent(run_dir, k, env, spec) for k in phases} if phases else {}
+        agents = {k: load_phase_agent(run_dir, k, env, spec) for k in phases} if phases and run_dir is not None else {}
         measure = _MeasureDetector(env, spec) if plan.detections == "every_step" else None
         jobs = _policies(spec, env, phases, agents, baselines)
         records, maps = _run_jobs(env, jobs, plan, measure, progress)
@@ -326,7 +328,8 @@ def _run_jobs(env: Any, jobs: list[tuple[str, int | None, Any, Mapping[str, floa
             for ep in range(plan.episodes):
                 tick = None
                 if progress is not None:
-                    def tick(step: int, _l=label, _s=scene_id, _si=si, _e=ep, _d=done) -> None:
+                    def tick(step: int, _l: str = label, _s: str = scene_id, _si: int = si, _e: int = ep,
+                             _d: int = done) -> None:
                         progress(EvalProgress(_l, _s, _si, len(plan.scenes), _e, plan.episodes, step,
                                               plan.max_steps, _d, total))
                     tick(0)
@@ -444,7 +447,7 @@ def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, ep
     result = evaluate(spec, run_dir=run_dir, phases=phases, baselines=baselines, progress=progress,
                       episodes=episodes, steps=steps)
     out = write_outputs(run_dir / EVAL_DIR, result, merge=False)
-    t1 = out["tables"][0]
+    t1: Table = out["tables"][0]
     p = result.plan
     t1.note = (t1.note + f" {len(p.scenes)} scenes × {p.episodes} episode(s) × {p.max_steps} steps, evaluated "
                f"in {time.perf_counter() - t0:.0f} s; all tables in {run_dir / EVAL_DIR}.")

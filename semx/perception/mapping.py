@@ -157,7 +157,7 @@ UNKNOWN, FREE, OCCUPIED = 0, 1, 2
 
 def dilate(mask: np.ndarray, eight: bool = True) -> np.ndarray:
     """``mask`` grown by one cell (4- or 8-connected)."""
-    out = mask.copy()
+    out: np.ndarray = mask.copy()
     out[1:, :] |= mask[:-1, :]
     out[:-1, :] |= mask[1:, :]
     out[:, 1:] |= mask[:, :-1]
@@ -233,10 +233,10 @@ class OccupancyMap:
         """
         free = self.seen & (self.state == FREE)
         unknown = ~self.seen & (self.state != OCCUPIED)
-        front = free & dilate(unknown, eight=False) & ~self.ignored
+        front: np.ndarray = free & dilate(unknown, eight=False) & ~self.ignored
         if min_cells <= 1 or not front.any():
             return front
-        keep = np.zeros_like(front)
+        keep: np.ndarray = np.zeros_like(front)
         seen = np.zeros_like(front)
         for r0, c0 in zip(*np.nonzero(front)):
             if seen[r0, c0]:

@@ -8,12 +8,32 @@ curriculum phase changes the weights (:func:`combine` is the one formula both us
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from typing import Mapping, overload
 
 import numpy as np
 
 from semx.errors import PluginError, SemxError
 from semx.protocols import RewardLayer, StepContext
+
+
+@overload
+def combine(
+    terms: Mapping[str, float],
+    weights: Mapping[str, float],
+    collided: bool | np.ndarray,
+    collision_penalty: float,
+    names: list[str] | None = None,
+) -> float: ...
+
+
+@overload
+def combine(
+    terms: np.ndarray,
+    weights: Mapping[str, float] | np.ndarray,
+    collided: bool | np.ndarray,
+    collision_penalty: float,
+    names: list[str] | None = None,
+) -> np.ndarray: ...
 
 
 def combine(
@@ -22,12 +42,13 @@ def combine(
     collided: bool | np.ndarray,
     collision_penalty: float,
     names: list[str] | None = None,
-):
+) -> float | np.ndarray:
     """The reward of eq. 1/2 for one step (mappings) or a batch (arrays ``[B, L]``, ``[L]``).
 
     With arrays, ``names`` is not needed: ``terms[:, i]`` pairs with ``weights[i]``.
     """
     if isinstance(terms, Mapping):
+        assert isinstance(weights, Mapping), "a step's terms by name need weights by name"
         if collided:
             return float(collision_penalty)
         return float(sum(weights.get(k, 0.0) * float(v) for k, v in terms.items()))

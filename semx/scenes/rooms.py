@@ -90,13 +90,15 @@ class RoomsScene(BulletScene):
             moved = True
         if not moved:
             return layout
+        assert self.layout is not None, "randomize() runs on a built world"
         for new, old in zip(objects, self.layout.objects):
             if (new.x, new.y, new.z, new.yaw) != (old.x, old.y, old.z, old.yaw):
                 world.move_object(new)
         return layout.with_objects(objects)
 
 
-def _jitter_furniture(layout: RoomLayout, objects: list[Placed], rng, jitter: float, radius: float):
+def _jitter_furniture(layout: RoomLayout, objects: list[Placed], rng: np.random.Generator, jitter: float,
+                      radius: float) -> tuple[list[Placed], bool]:
     """Shift blocking furniture (and what stands on it) by up to ``jitter`` metres, keeping the
     room connected; a shift that breaks a rule is dropped."""
     from semx.scenes import generator as g
@@ -121,7 +123,7 @@ def _jitter_furniture(layout: RoomLayout, objects: list[Placed], rng, jitter: fl
     return out, moved
 
 
-def _replace_small(objects: list[Placed], rng) -> list[Placed]:
+def _replace_small(objects: list[Placed], rng: np.random.Generator) -> list[Placed]:
     """Re-draw where each small object stands on its support (same support, same class)."""
     out = list(objects)
     by_id = {o.instance_id: o for o in objects}

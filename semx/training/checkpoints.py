@@ -69,12 +69,14 @@ class _RecordingWriter:
     """A binary file for ``torch.save`` that keeps the first OSError its writes raised."""
 
     def __init__(self, fh: Any):
-        self.fh, self.error = fh, None
+        self.fh = fh
+        self.error: OSError | None = None
         self.name = getattr(fh, "name", "")
 
     def write(self, data: Any) -> int:
         try:
-            return self.fh.write(data)
+            written: int = self.fh.write(data)
+            return written
         except OSError as err:
             self.error = self.error or err
             raise

@@ -27,7 +27,7 @@ from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from semx.errors import RunError
+from semx.errors import CheckpointError, RunError
 from semx.spec import RunSpec, dump_spec, load_spec
 from semx.training import checkpoints as ckpt
 from semx.training.callbacks import Callback, StepEvent, TrainResult
@@ -252,7 +252,7 @@ class CheckpointCallback(Callback):
     def _guarded(self, write: Any, what: str) -> Path:
         self.writing = True  # left True when a StopNow (a BaseException) cuts the write short
         try:
-            path = write()
+            path: Path = write()
         except OSError as err:
             self.writing = False
             if err.errno not in DISK_ERRNOS:
@@ -510,7 +510,10 @@ def check_disk_space(folder: str | Path, trainer: Any, source: str = "", warn: A
     free = st.f_bavail * st.f_frsize
     last = estimate_checkpoint_bytes(trainer, at_end=True)
     t = trainer.spec.train
-    mb = lambda n: f"{n / 2**20:.1f} MB"  # noqa: E731
+
+    def mb(n: float) -> str:
+        return f"{n / 2**20:.1f} MB"
+
     if free < last + MIN_FREE_BYTES:
         raise RunError(f"{folder}: only {mb(free)} free on {target}; this run's last checkpoint needs about "
                         f"{mb(last)} (free space, or a smaller agent.buffer_size or train.save_buffer: false)")
@@ -577,22 +580,22 @@ def prepare_resume(run: RunFolder, trainer: Trainer, skipped: list[tuple[Path, s
     found = ckpt.load_latest(run.checkpoints, skipped)
     if found is None:
         if ckpt.step_checkpoints(run.checkpoints):
-            raise ckpt.CheckpointError(f"{run.checkpoints}: no readable checkpoint to resume from")
+            raise CheckpointError(f"{run.checkpoints}: no readable checkpoint to resume from")
         run.truncate_metrics(-1)  # stopped before its first checkpoint: start over, step-0 records too
         return None
     data, path = found
     env = trainer.env
     ckpt.check_fits(data, env.observation_space.shape, env.action_space.shape, source=str(path))
     if list(data["header"]["term_names"]) != list(trainer.term_names):
-        raise ckpt.CheckpointError(f"{path}: reward layers {data['header']['term_names']} differ "
+        raise CheckpointError(f"{path}: reward layers {data['header']['term_names']} differ "
                                    f"from the spec's {trainer.term_names}")
     later = _read_vlm_state(run)
     if later is not None and data.get("vlm"):
         data = {**data, "vlm": merge_counters(data["vlm"], later)}
     try:
         trainer.load_state_dict(data)  # all or nothing
-    except ckpt.CheckpointError as err:
-        raise ckpt.CheckpointError(f"{path}: {err}") from None
+    except CheckpointError as err:
+        raise CheckpointError(f"{path}: {err}") from None
     run.truncate_metrics(trainer.global_step)
     return path
 

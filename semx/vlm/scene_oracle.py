@@ -33,12 +33,12 @@ the same frames in the same order give the same scores.
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from typing import Any, Mapping
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from semx.protocols import CameraIntrinsics, PluginContext, VlmRequest, VlmResult
+from semx.protocols import CameraIntrinsics, Frame, PluginContext, VlmRequest, VlmResult
 
 #: raw values scored -1, 0 and +1: the 10th, 50th and 90th percentiles measured by
 #: ``python benchmarks/oracle_calibration.py`` (docs/vlm.md)
@@ -139,7 +139,7 @@ class SceneOracleBackend:
             sc = (raw - p.center) / (p.center - p.raw_low)
         return float(min(1.0, max(-1.0, sc)))
 
-    def raw_score(self, frame) -> tuple[float, dict]:
+    def raw_score(self, frame: Frame) -> tuple[float, dict[str, Any]]:
         """The uncalibrated desirability in [0, 1] and its parts; updates the episode's memory."""
         p = self.params
         h, w = frame.depth.shape[:2]
@@ -163,7 +163,7 @@ class SceneOracleBackend:
         return float(raw), {"new": new, "s_new": s_new, "open": s_open, "ahead_m": ahead,
                             "unexplored": s_unexplored}
 
-    def _cells_in_view(self, frame) -> set[tuple[int, int]]:
+    def _cells_in_view(self, frame: Frame) -> set[tuple[int, int]]:
         cam: CameraIntrinsics | None = frame.camera or self.ctx.camera
         depth = frame.depth
         h, w = depth.shape[:2]
