@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -31,6 +32,9 @@ from semx.scenes.vocabulary import CLASSES, ROOM_PRIORS, ROOM_TYPES, SUPPORT_TOP
 AGENT_RADIUS = 0.2
 MIN_FREE_FRACTION = 0.3
 CEILING_TEXTURES = ("ceiling_tiles_1", "ceiling_tile_noborder_1", "white_1")
+
+#: an axis-aligned box on the floor, ``(x0, y0, x1, y1)``
+Rect = tuple[float, float, float, float]
 
 
 def scene_rng(scene_id: str, *salt: str) -> np.random.Generator:
@@ -45,7 +49,7 @@ def room_type_of(scene_id: str) -> str:
     return kind
 
 
-def footprint(rng: np.random.Generator, sx: float, sy: float):
+def footprint(rng: np.random.Generator, sx: float, sy: float) -> tuple[list[Rect], list[tuple[float, float]]]:
     """``(rects, outline)``: a rectangle or an L-shape (disjoint rects, CCW outline)."""
     if rng.random() >= 0.4:
         return [(0.0, 0.0, sx, sy)], [(0.0, 0.0), (sx, 0.0), (sx, sy), (0.0, sy)]
@@ -77,7 +81,7 @@ class _Builder:
 
     # checks ------------------------------------------------------------------------------
 
-    def fits_floor(self, aabb) -> bool:
+    def fits_floor(self, aabb: Rect) -> bool:
         x0, y0, x1, y1 = aabb
         if x0 < 0 or y0 < 0:
             return False
@@ -88,7 +92,7 @@ class _Builder:
         return bool(self.floor[r0:r1, c0:c1].all()) and all(
             self.layout.inside(x, y) for x in (x0, x1) for y in (y0, y1))
 
-    def clear_of(self, aabb, margin: float, which=lambda o: o.blocks) -> bool:
+    def clear_of(self, aabb: Rect, margin: float, which: Callable[[Placed], bool] = lambda o: o.blocks) -> bool:
         return not any(_overlap(aabb, o.aabb, margin) for o in self.objects if which(o))
 
     def connected(self, extra: Placed) -> bool:
@@ -107,15 +111,17 @@ class _Builder:
         self.objects.append(o)
         return True
 
-    def make(self, label: str, x: float, y: float, yaw: float, size, z: float = 0.0, support: int = -1,
-             variant: int = 0) -> Placed:
+    def make(self, label: str, x: float, y: float, yaw: float, size: Sequence[float], z: float = 0.0,
+             support: int = -1, variant: int = 0) -> Placed:
         cls = CLASSES[label]
         color = cls.colors[int(self.rng.integers(len(cls.colors)))]
         blocks = cls.placement in ("wall", "free", "clutter")
+        sx, sy, sz = size
+        r, g, b = color
         return Placed(len(self.objects), label, float(x), float(y), float(z), float(yaw),
-                      tuple(float(v) for v in size), tuple(float(c) for c in color), blocks, support, variant)
+                      (float(sx), float(sy), float(sz)), (float(r), float(g), float(b)), blocks, support, variant)
 
-    def size_of(self, label: str):
+    def size_of(self, label: str) -> tuple[float, float, float]:
         cls = CLASSES[label]
         j = cls.jitter
         w, d, h = cls.size
@@ -321,10 +327,10 @@ def _snap(yaw: float) -> float:
     return (0.0, math.pi / 2, math.pi, -math.pi / 2)[q]
 
 
-def _overlap(a, b, margin: float) -> bool:
+def _overlap(a: Sequence[float], b: Sequence[float], margin: float) -> bool:
     return not (a[2] + margin <= b[0] or b[2] + margin <= a[0] or a[3] + margin <= b[1] or b[3] + margin <= a[1])
 
 
-def _grow(aabb, nx: float, ny: float, depth: float):
+def _grow(aabb: Rect, nx: float, ny: float, depth: float) -> Rect:
     x0, y0, x1, y1 = aabb
     return (min(x0, x0 + nx * depth), min(y0, y0 + ny * depth), max(x1, x1 + nx * depth), max(y1, y1 + ny * depth))

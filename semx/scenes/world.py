@@ -12,6 +12,7 @@ buffers it returns (no per-pixel Python).
 from __future__ import annotations
 
 import math
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -87,16 +88,20 @@ class BulletWorld:
         stride = len(self._lut) + 1
         self._keys = (self._rows.ravel() * stride, self._cols.ravel() * stride)
 
-    def _mesh_body(self, verts, idx, uvs, normals, texture: str) -> int:
+    def _mesh_body(self, verts: list[list[float]], idx: list[int], uvs: list[list[float]],
+                   normals: list[list[float]], texture: str) -> int:
         p, c = self.p, self.client
         vis = p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx, uvs=uvs, normals=normals,
                                   rgbaColor=[1, 1, 1, 1], physicsClientId=c)
-        uid = p.createMultiBody(0, -1, vis, [0, 0, 0], physicsClientId=c)
+        uid: int = p.createMultiBody(0, -1, vis, [0, 0, 0], physicsClientId=c)
         p.changeVisualShape(uid, -1, textureUniqueId=self.texture(texture), physicsClientId=c)
         return uid
 
     def _surface(self, layout: RoomLayout, texture: str, z: float, up: bool, tile: float) -> int:
-        verts, idx, uvs, normals = [], [], [], []
+        verts: list[list[float]] = []
+        uvs: list[list[float]] = []
+        normals: list[list[float]] = []
+        idx: list[int] = []
         for x0, y0, x1, y1 in layout.rects:
             b = len(verts)
             verts += [[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]]
@@ -106,7 +111,10 @@ class BulletWorld:
         return self._mesh_body(verts, idx, uvs, normals, texture)
 
     def _walls(self, layout: RoomLayout) -> int:
-        verts, idx, uvs, normals = [], [], [], []
+        verts: list[list[float]] = []
+        uvs: list[list[float]] = []
+        normals: list[list[float]] = []
+        idx: list[int] = []
         h = layout.wall_height
         run = 0.0
         for (x0, y0), (x1, y1), (nx, ny) in layout.walls():
@@ -123,14 +131,19 @@ class BulletWorld:
     def _visual(self, part: Part) -> int:
         p, c = self.p, self.client
         rgba = [*part.color, 1.0]
+        shape: int
         if part.shape == "box":
-            return p.createVisualShape(p.GEOM_BOX, halfExtents=[d / 2 for d in part.dims], rgbaColor=rgba, physicsClientId=c)
-        if part.shape == "cyl":
-            return p.createVisualShape(p.GEOM_CYLINDER, radius=part.dims[0], length=part.dims[2], rgbaColor=rgba, physicsClientId=c)
-        if part.shape == "sphere":
-            return p.createVisualShape(p.GEOM_SPHERE, radius=part.dims[0], rgbaColor=rgba, physicsClientId=c)
-        return p.createVisualShape(p.GEOM_MESH, fileName=part.mesh, meshScale=list(part.mesh_scale),
-                                   visualFrameOrientation=list(part.mesh_orn), rgbaColor=rgba, physicsClientId=c)
+            shape = p.createVisualShape(p.GEOM_BOX, halfExtents=[d / 2 for d in part.dims], rgbaColor=rgba,
+                                        physicsClientId=c)
+        elif part.shape == "cyl":
+            shape = p.createVisualShape(p.GEOM_CYLINDER, radius=part.dims[0], length=part.dims[2], rgbaColor=rgba,
+                                        physicsClientId=c)
+        elif part.shape == "sphere":
+            shape = p.createVisualShape(p.GEOM_SPHERE, radius=part.dims[0], rgbaColor=rgba, physicsClientId=c)
+        else:
+            shape = p.createVisualShape(p.GEOM_MESH, fileName=part.mesh, meshScale=list(part.mesh_scale),
+                                        visualFrameOrientation=list(part.mesh_orn), rgbaColor=rgba, physicsClientId=c)
+        return shape
 
     def _object(self, o: Placed, painting: str | None) -> int:
         p, c = self.p, self.client
@@ -138,7 +151,7 @@ class BulletWorld:
         vis = [self._visual(part) for part in plist]
         n = len(plist)
         orn = p.getQuaternionFromEuler([0, 0, o.yaw])
-        uid = p.createMultiBody(
+        uid: int = p.createMultiBody(
             baseMass=0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=-1,
             basePosition=[o.x, o.y, o.z], baseOrientation=orn,
             linkMasses=[0] * n, linkCollisionShapeIndices=[-1] * n, linkVisualShapeIndices=vis,
@@ -173,13 +186,15 @@ class BulletWorld:
 
     # rendering -------------------------------------------------------------------------------
 
-    def view_matrix(self, pose: Pose, height: float | None = None):
+    def view_matrix(self, pose: Pose, height: float | None = None) -> tuple[float, ...]:
         h = self.camera.height_m if height is None else height
         fx, fy = math.cos(pose.yaw), math.sin(pose.yaw)
-        return self.p.computeViewMatrix([pose.x, pose.y, h], [pose.x + fx, pose.y + fy, h], [0, 0, 1],
-                                        physicsClientId=self.client)
+        matrix: tuple[float, ...] = self.p.computeViewMatrix(
+            [pose.x, pose.y, h], [pose.x + fx, pose.y + fy, h], [0, 0, 1], physicsClientId=self.client)
+        return matrix
 
-    def render_raw(self, view, proj=None, width: int | None = None, height: int | None = None):
+    def render_raw(self, view: Sequence[float], proj: Sequence[float] | None = None, width: int | None = None,
+                   height: int | None = None) -> tuple[Any, Any, Any]:
         """One ``getCameraImage`` call: ``(rgba, depth buffer, seg)``."""
         w = width or self.camera.width
         h = height or self.camera.height
