@@ -152,6 +152,7 @@ class BulletScene(abc.ABC):
             raise SemxError("scene: load(scene_id) must be called before reset()")
         rng = np.random.default_rng(seed)
         if any(bool(v) for v in self.dr.values()):
+            assert self.base_layout is not None, "load() sets the base layout with the scene id"
             layout = self.randomize(self.base_layout, rng)
             if layout is not self.layout:
                 self._set_layout(layout)
@@ -163,6 +164,7 @@ class BulletScene(abc.ABC):
 
     def _sample_pose(self, rng: np.random.Generator) -> Pose:
         cells = self._reach_cells
+        assert cells is not None, "load() finds the reachable cells"
         for _ in range(200):
             r, c = cells[rng.integers(len(cells))]
             x = (c + rng.random()) * GRID_RES
@@ -217,19 +219,21 @@ class BulletScene(abc.ABC):
             raise SemxError("scene: load(scene_id) must be called before top_down()")
         res = float(cell_size or self.params.top_down_cell_m)
         layout = self.layout
+        fine_reach, fine_free = self._reach, self._free
+        assert fine_reach is not None and fine_free is not None, "load() builds the fine grids with the layout"
         rows, cols = layout.grid_shape(res)
         k = res / GRID_RES
         if abs(k - round(k)) < 1e-9:
             # a cell is reachable when the agent's centre can be somewhere inside it (pooled from
             # the fine grid), and occupied when it cannot stand anywhere inside it
             k = int(round(k))
-            reach = _pool_any(self._reach, k, rows, cols)
-            occupancy = ~_pool_any(self._free, k, rows, cols)
+            reach = _pool_any(fine_reach, k, rows, cols)
+            occupancy = ~_pool_any(fine_free, k, rows, cols)
         else:  # cell sizes off the fine grid: test cell centres
             free = layout.free_mask(res, self.radius, self._boxes)
-            ys = np.clip(((np.arange(rows) + 0.5) * res / GRID_RES).astype(int), 0, self._reach.shape[0] - 1)
-            xs = np.clip(((np.arange(cols) + 0.5) * res / GRID_RES).astype(int), 0, self._reach.shape[1] - 1)
-            reach = free & self._reach[np.ix_(ys, xs)]
+            ys = np.clip(((np.arange(rows) + 0.5) * res / GRID_RES).astype(int), 0, fine_reach.shape[0] - 1)
+            xs = np.clip(((np.arange(cols) + 0.5) * res / GRID_RES).astype(int), 0, fine_reach.shape[1] - 1)
+            reach = free & fine_reach[np.ix_(ys, xs)]
             occupancy = ~free
         reachable = reach & ~occupancy
         objects = [(o.instance_id, o.label, float(o.x), float(o.y)) for o in layout.objects]
@@ -245,11 +249,12 @@ def largest_component(mask: np.ndarray) -> np.ndarray:
     import cv2
 
     if not mask.any():
-        return mask.copy()
+        empty: np.ndarray = mask.copy()
+        return empty
     n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=4)
     sizes = np.bincount(labels.ravel(), minlength=n)
     sizes[0] = 0
-    return labels == int(np.argmax(sizes))
+    return np.asarray(labels == int(np.argmax(sizes)))
 
 
 def _pool_any(mask: np.ndarray, k: int, rows: int, cols: int) -> np.ndarray:
@@ -257,7 +262,7 @@ def _pool_any(mask: np.ndarray, k: int, rows: int, cols: int) -> np.ndarray:
     padded = np.zeros((rows * k, cols * k), dtype=bool)
     r, c = min(mask.shape[0], rows * k), min(mask.shape[1], cols * k)
     padded[:r, :c] = mask[:r, :c]
-    return padded.reshape(rows, k, cols, k).any(axis=(1, 3))
+    return np.asarray(padded.reshape(rows, k, cols, k).any(axis=(1, 3)))
 
 
 def wrap_angle(a: float) -> float:
