@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Mapping, Sequence, Union
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from semx.errors import Problem, SpecError, did_you_mean
 
@@ -338,6 +338,20 @@ class TrainSpec(StrictModel):
     save_buffer: bool = Field(True, description="Include the replay buffer in checkpoints.")
     log_every: int = Field(500, ge=1, le=MAX_STEPS, description="Write scalars every N env steps.")
     tensorboard: bool = Field(True, description="Write TensorBoard event files.")
+    env_workers: int | Literal["auto"] = Field(
+        0,
+        description="Env worker processes that step while the learner updates: 0 steps the env "
+        "in the training process (no overlap); N ≥ 1 overlaps env steps with updates, acting with "
+        "a policy N env steps' updates old; `auto`: one per core beside the learner's (docs/training.md).",
+    )
+
+
+    @field_validator("env_workers", mode="before")
+    @classmethod
+    def _workers_count_or_auto(cls, value: Any) -> Any:
+        if value == "auto" or (isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 64):
+            return value
+        raise ValueError(f"must be a whole number from 0 to 64 or 'auto', not {value!r}")
 
 
 class EvalSpec(StrictModel):

@@ -250,6 +250,12 @@ def set_rng_states(state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
 
 
+def _env_workers(spec: Any) -> int:
+    from semx.envpool import resolve_workers
+
+    return resolve_workers(getattr(getattr(spec, "train", None), "env_workers", 0))
+
+
 def _run_env(spec: Any, run_dir: str | None, registry: Any) -> Any:
     from semx.env import make_env  # here: the env imports the scene stack, the loop does not need it
 
@@ -270,7 +276,15 @@ class Trainer:
         if a.torch_threads:
             torch.set_num_threads(a.torch_threads)
         seed_everything(spec.seed)
-        self.env = env_factory(spec) if env_factory is not None else _run_env(spec, run_dir, registry)
+        #: env worker processes (``train.env_workers`` ≥ 1, :mod:`semx.workers`), else None
+        self.pool: Any = None
+        workers = _env_workers(spec)
+        if workers:
+            from semx.workers import start_pool
+
+            self.pool, self.env = start_pool(spec, workers, env_factory, run_dir)
+        else:
+            self.env = env_factory(spec) if env_factory is not None else _run_env(spec, run_dir, registry)
         base = getattr(self.env, "unwrapped", self.env)
         names = getattr(base, "reward_names", None)
         # a plain gymnasium env has one reward term, its reward, and no phase weights to apply
@@ -289,9 +303,14 @@ class Trainer:
         )
         noise = make_noise(a.noise, act_space.shape[0], generator(spec.seed, "noise"))
         epsilon = LinearSchedule(a.noise.epsilon, a.noise.epsilon_final, a.noise.decay_steps)
-        self.collector = Collector(self.env, self.agent, self.buffer, noise, seed=spec.seed,
-                                   learning_starts=a.learning_starts, term_names=self.term_names,
-                                   epsilon=epsilon if a.noise.epsilon > 0 or a.noise.epsilon_final > 0 else None)
+        collect = dict(seed=spec.seed, learning_starts=a.learning_starts, term_names=self.term_names,
+                       epsilon=epsilon if a.noise.epsilon > 0 or a.noise.epsilon_final > 0 else None)
+        if self.pool is not None:
+            from semx.workers import PipelinedCollector
+
+            self.collector = PipelinedCollector(self.pool, self.env, self.agent, self.buffer, noise, **collect)
+        else:
+            self.collector = Collector(self.env, self.agent, self.buffer, noise, **collect)
         self.learner = Learner(self.agent, self.buffer, batch_size=a.batch_size,
                                learning_starts=a.learning_starts, updates_per_step=a.updates_per_step)
         self.phase_index = 0  # the phase running now (= phases completed)
@@ -305,6 +324,8 @@ class Trainer:
     def _final_capacity(self) -> int:
         """Enough final-observation slots for every episode end alive in the ring."""
         n = self.spec.agent.buffer_size
+        if self.pool is not None and self.pool.n > 1:
+            return n  # interleaved episodes: every transition keeps its next obs apart (semx.workers)
         if self.spec.env.terminate_on_collision:
             return max(16, n // 4)
         shortest = min(self.spec.phase_max_steps(i) for i in range(len(self.spec.curriculum)))
@@ -355,6 +376,7 @@ class Trainer:
             self.between_steps = False  # set_phase and the buffer's relabelling are under way
             self._start_phase(index, fresh=self.phase_step == 0)
             self.between_steps = True
+            self.collector.phase_end = self.global_step + budget - self.phase_step  # no prefetch past it
             while self.phase_step < budget:
                 self.between_steps = False  # a StopNow from here to the flag leaves a torn step
                 result = self.collector.step(self.global_step, self.schedule_step)

@@ -1,0 +1,361 @@
+"""Environments in worker processes: :class:`EnvPool` for the trainer, :func:`to_sb3` for others.
+
+:class:`EnvPool` holds ``n`` worker processes, each with one env built by a picklable factory.
+Requests are sent without waiting (:meth:`EnvPool.send_step`, :meth:`EnvPool.send_reset`) and
+their replies received later (:meth:`EnvPool.receive`), so the caller can do other work (the
+learner's updates) while the envs render. Replies come back in the order the requests were
+sent, per worker; a control call (:meth:`EnvPool.call`) waits for the replies queued before it
+and keeps them for :meth:`receive`.
+
+Only env steps cross the pipe: observations, rewards, flags and the small part of ``info`` a
+collector reads (reward terms and metrics, collided, VLM result, detector flags, sanitised
+counts, scene id). Detections and frames stay in the worker. Policy weights never travel: the
+caller computes actions in its own process.
+
+Workers ignore SIGINT and SIGTERM (a Ctrl-C at the terminal reaches the whole process group;
+the parent decides when to stop) and exit when the parent closes the pool or disappears.
+
+:func:`to_sb3` wraps a ``gymnasium.vector.VectorEnv`` (``gymnasium.make_vec("semx/Explore-v0",
+num_envs=N, vectorization_mode="async", vector_kwargs={"autoreset_mode": SAME_STEP})``) as a
+stable-baselines3 ``VecEnv``.
+"""
+
+from __future__ import annotations
+
+import collections
+import multiprocessing as mp
+import os
+import pickle
+import signal
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from semx.errors import SemxError
+
+#: the keys of ``info`` a step reply carries (everything a collector reads)
+INFO_KEYS = ("reward_terms", "reward_metrics", "collided", "vlm_queried", "vlm", "detector_called",
+             "detector_ran", "sanitised", "scene_id", "action")
+
+
+def usable_cpus() -> int:
+    """Cores this process may run on (its affinity mask, else the machine's count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def resolve_workers(value: int | str, cpus: int | None = None) -> int:
+    """``env_workers`` as a count: ``auto`` is one worker per core beside the learner's (≥ 1, ≤ 16)."""
+    if value == "auto":
+        n = usable_cpus() if cpus is None else int(cpus)
+        return max(1, min(16, n - 1))
+    return int(value)
+
+
+def default_env(spec: Any, run_dir: str | None, index: int) -> Any:
+    """The factory a trainer's workers use: ``ExploreEnv(spec, run_dir=..., env_index=index)``."""
+    from semx.env import ExploreEnv
+
+    return ExploreEnv(spec, run_dir=run_dir, env_index=index)
+
+
+def _slim(info: Any) -> dict[str, Any]:
+    if not isinstance(info, dict):
+        return {}
+    return {k: info[k] for k in INFO_KEYS if k in info}
+
+
+def _portable(err: BaseException) -> BaseException:
+    """``err`` if it survives pickling, else a SemxError with its text."""
+    try:
+        return pickle.loads(pickle.dumps(err))
+    except Exception:  # noqa: BLE001 - an exception with an unpicklable signature or payload
+        return SemxError(f"{type(err).__name__}: {str(err)[:500]}")
+
+
+def _worker_main(conn: Any, factory: Callable[..., Any], args: tuple) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        env = factory(*args)
+        base = getattr(env, "unwrapped", env)
+        conn.send(("ok", {
+            "observation_space": env.observation_space, "action_space": env.action_space,
+            "reward_names": getattr(base, "reward_names", None), "renderer": getattr(base, "renderer", None),
+            "has_set_phase": hasattr(base, "set_phase"),
+        }))
+    except BaseException as err:  # noqa: BLE001 - reported to the parent, which raises it
+        conn.send(("err", _portable(err)))
+        return
+    vlm_before: Any = None  # the VLM state before the newest step (what a checkpoint taken then holds)
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):  # the parent is gone
+            break
+        kind = msg[0]
+        try:
+            if kind == "step":
+                get = getattr(base, "vlm_state_dict", None)
+                vlm_before = get() if callable(get) and getattr(base, "vlm", None) is not None else None
+                obs, reward, terminated, truncated, info = env.step(msg[1])
+                reply: Any = (obs, float(reward), bool(terminated), bool(truncated), _slim(info))
+            elif kind == "reset":
+                obs, info = env.reset(seed=msg[1])
+                reply = (obs, _slim(info))
+            elif kind == "call":
+                reply = getattr(base, msg[1])(*msg[2])
+            elif kind == "vlm_state":  # ("vlm_state", before_newest_step)
+                get = getattr(base, "vlm_state_dict", None)
+                now = get() if callable(get) else {}
+                reply = vlm_before if msg[1] and vlm_before is not None else now
+            elif kind == "vlm_stats":
+                vlm = getattr(base, "vlm", None)
+                stats = getattr(vlm, "stats", None)
+                reply = dict(stats()) if callable(stats) else None
+            elif kind == "close":
+                env.close()
+                conn.send(("ok", None))
+                break
+            else:
+                raise SemxError(f"env worker: unknown request {kind!r}")
+            conn.send(("ok", reply))
+        except BaseException as err:  # noqa: BLE001 - the parent raises it where it waits
+            conn.send(("err", _portable(err)))
+    conn.close()
+
+
+class EnvPool:
+    """``n`` env worker processes (see the module doc). ``args_for(i)`` are worker ``i``'s factory args."""
+
+    def __init__(self, factory: Callable[..., Any], n: int, args_for: Callable[[int], tuple],
+                 start_method: str = "spawn"):
+        if n < 1:
+            raise SemxError(f"env_workers: an env pool needs at least 1 worker, not {n}")
+        ctx = mp.get_context(start_method)
+        self.n = int(n)
+        self._conns: list[Any] = []
+        self._procs: list[Any] = []
+        self._queued: list[collections.deque] = [collections.deque() for _ in range(self.n)]
+        self._inbox: list[collections.deque] = [collections.deque() for _ in range(self.n)]
+        self.closed = False
+        try:
+            for i in range(self.n):
+                parent, child = ctx.Pipe()
+                proc = ctx.Process(target=_worker_main, args=(child, factory, args_for(i)),
+                                   name=f"semx-env-{i}", daemon=True)
+                proc.start()
+                child.close()
+                self._conns.append(parent)
+                self._procs.append(proc)
+            self.meta = [self._reply(i) for i in range(self.n)]
+        except BaseException:
+            self.close()
+            raise
+
+    # the wire ------------------------------------------------------------------------------
+
+    def _reply(self, i: int) -> Any:
+        try:
+            status, value = self._conns[i].recv()
+        except (EOFError, OSError):
+            code = self._procs[i].exitcode
+            raise SemxError(f"env worker {i} stopped (exit code {code}) before it replied") from None
+        if status == "err":
+            raise value
+        return value
+
+    def _send(self, i: int, msg: tuple, queued: str | None) -> None:
+        if self.closed:
+            raise SemxError("env pool: used after close()")
+        self._conns[i].send(msg)
+        if queued is not None:
+            self._queued[i].append(queued)
+
+    def send_step(self, i: int, action: np.ndarray) -> None:
+        self._send(i, ("step", action), "step")
+
+    def send_reset(self, i: int, seed: int | None) -> None:
+        self._send(i, ("reset", seed), "reset")
+
+    def pending(self, i: int) -> int:
+        """Requests sent to worker ``i`` whose replies :meth:`receive` has not returned yet."""
+        return len(self._queued[i]) + len(self._inbox[i])
+
+    def receive(self, i: int) -> tuple[str, Any]:
+        """The oldest outstanding step or reset reply of worker ``i``: ``(kind, value)``."""
+        if self._inbox[i]:
+            return self._inbox[i].popleft()
+        if not self._queued[i]:
+            raise SemxError(f"env pool: nothing outstanding on worker {i}")
+        kind = self._queued[i].popleft()
+        return kind, self._reply(i)
+
+    def call(self, i: int, msg: tuple) -> Any:
+        """A control request answered at once (earlier step replies are kept for :meth:`receive`)."""
+        self._send(i, msg, None)
+        while self._queued[i]:
+            kind = self._queued[i].popleft()
+            self._inbox[i].append((kind, self._reply(i)))
+        return self._reply(i)
+
+    def call_all(self, method: str, *args: Any) -> list[Any]:
+        return [self.call(i, ("call", method, args)) for i in range(self.n)]
+
+    def drain(self) -> None:
+        """Receive and drop every outstanding reply (a step in flight when the run stops)."""
+        for i in range(self.n):
+            while self.pending(i):
+                self.receive(i)
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        for i, conn in enumerate(self._conns):
+            try:
+                if self._procs[i].is_alive():
+                    conn.send(("close",))
+            except (OSError, BrokenPipeError):
+                pass
+        for i, proc in enumerate(self._procs):
+            proc.join(timeout=10)
+            if proc.is_alive():
+                proc.kill()
+                proc.join(timeout=5)
+        for conn in self._conns:
+            conn.close()
+
+
+class RemoteEnv:
+    """What a :class:`~semx.train.Trainer` needs of its env, answered by an :class:`EnvPool`.
+
+    Spaces, reward names and the renderer come from worker 0; ``set_phase`` and the VLM state
+    go to every worker. ``vlm`` is a stand-in whose ``stats()`` sums the workers' backends.
+    """
+
+    def __init__(self, pool: EnvPool):
+        self.pool = pool
+        meta = pool.meta[0]
+        self.observation_space = meta["observation_space"]
+        self.action_space = meta["action_space"]
+        self.renderer = meta["renderer"]
+        self.unwrapped = self
+        names = meta["reward_names"]
+        if names is not None:
+            self.reward_names = list(names)
+        if meta["has_set_phase"]:
+            self.set_phase = self._set_phase
+        self.vlm = _RemoteVlm(pool)
+
+    def _set_phase(self, weights: Any, scenes: Any = None, max_steps: Any = None,
+                   collision_penalty: Any = None) -> None:
+        self.pool.call_all("set_phase", dict(weights), scenes, max_steps, collision_penalty)
+
+    def vlm_state_dict(self) -> dict[str, Any]:
+        """Worker 0's VLM state with one worker; ``{"workers": [...]}`` with several.
+
+        A step in flight is not in it: each worker answers with its state before that step."""
+        states = [self.pool.call(i, ("vlm_state", self.pool.pending(i) > 0)) or {} for i in range(self.pool.n)]
+        if self.pool.n == 1:
+            return dict(states[0])
+        return {"workers": states} if any(states) else {}
+
+    def load_vlm_state(self, state: Any) -> None:
+        if not state:
+            return
+        states = list(state["workers"]) if "workers" in state else [state] * self.pool.n
+        for i, s in enumerate(states[: self.pool.n]):
+            self.pool.call(i, ("call", "load_vlm_state", (s,)))
+
+    def close(self) -> None:
+        self.pool.close()
+
+
+class _RemoteVlm:
+    def __init__(self, pool: EnvPool):
+        self.pool = pool
+
+    def stats(self) -> dict[str, float]:
+        total: dict[str, float] = {}
+        for i in range(self.pool.n):
+            for k, v in dict(self.pool.call(i, ("vlm_stats",)) or {}).items():
+                try:
+                    total[k] = total.get(k, 0.0) + float(v)
+                except (TypeError, ValueError):
+                    continue
+        return total
+
+
+# --------------------------------------------------------------------------------------------
+# gymnasium vector envs for stable-baselines3
+# --------------------------------------------------------------------------------------------
+
+
+def to_sb3(venv: Any, seed: int = 0) -> Any:
+    """A stable-baselines3 ``VecEnv`` over a gymnasium ``VectorEnv`` built with
+    ``autoreset_mode=SAME_STEP`` (SB3 expects the reset observation in the step that ended an
+    episode, and the last one in ``info["terminal_observation"]``).
+
+    The first reset is seeded (``seed``, ``seed + 1``, ... per sub-env, or what ``seed()`` set),
+    so that the sub-envs, built from one spec, do not all play the same episodes.
+    """
+    from gymnasium.vector import AutoresetMode
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+    mode = getattr(venv, "metadata", {}).get("autoreset_mode")
+    if mode is not None and mode != AutoresetMode.SAME_STEP:
+        raise SemxError("to_sb3: build the vector env with vector_kwargs={'autoreset_mode': "
+                        "gymnasium.vector.AutoresetMode.SAME_STEP}")
+
+    class _GymVectorAsSB3(VecEnv):
+        def __init__(self) -> None:
+            super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+            self.venv = venv
+            self._seed: int | None = seed
+            self._actions: np.ndarray | None = None
+
+        def reset(self):
+            obs, _ = self.venv.reset(seed=self._seed)
+            self._seed = None
+            return obs
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self._actions = actions
+
+        def step_wait(self):
+            obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
+            dones = np.logical_or(terminated, truncated)
+            infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+            final = info.get("final_obs") if isinstance(info, dict) else None
+            for i in np.flatnonzero(dones):
+                if final is not None:
+                    infos[i]["terminal_observation"] = final[i]
+                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            return obs, rewards.astype(np.float32), dones, infos
+
+        def close(self) -> None:
+            self.venv.close()
+
+        def seed(self, seed: int | None = None) -> Sequence[None]:
+            self._seed = seed
+            return [None] * self.num_envs
+
+        def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+            return list(self.venv.get_attr(attr_name))
+
+        def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+            self.venv.set_attr(attr_name, value)
+
+        def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list[Any]:
+            return list(self.venv.call(method_name, *args, **kwargs))
+
+        def env_is_wrapped(self, wrapper_class: Any, indices: Any = None) -> list[bool]:
+            return [False] * self.num_envs
+
+        def get_images(self) -> Sequence[np.ndarray | None]:
+            return list(self.venv.render() or [None] * self.num_envs)
+
+    return _GymVectorAsSB3()
