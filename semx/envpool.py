@@ -312,8 +312,8 @@ def to_sb3(venv: Any, seed: int = 0) -> Any:
 
     class _GymVectorAsSB3(VecEnv):
         def __init__(self) -> None:
+            self.venv = venv  # before VecEnv.__init__, which asks it for render_mode
             super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
-            self.venv = venv
             self._seed: int | None = seed
             self._actions: np.ndarray | None = None
 
