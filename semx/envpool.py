@@ -230,7 +230,7 @@ class EnvPool:
 
 
 class RemoteEnv:
-    """What a :class:`~semx.train.Trainer` needs of its env, answered by an :class:`EnvPool`.
+    """What a :class:`~semx.training.trainer.Trainer` needs of its env, answered by an :class:`EnvPool`.
 
     Spaces, reward names and the renderer come from worker 0; ``set_phase`` and the VLM state
     go to every worker. ``vlm`` is a stand-in whose ``stats()`` sums the workers' backends.

@@ -12,10 +12,10 @@ import torch
 import yaml
 
 import semx.env  # noqa: F401  (registers semx/Explore-v0)
-from semx import checkpoint as ckpt
+from semx.training import checkpoints as ckpt
 from semx.envpool import resolve_workers, to_sb3
 from semx.spec import spec_from_mapping
-from semx.train import Callback, Trainer
+from semx.training.trainer import Callback, Trainer
 
 torch.set_num_threads(1)
 

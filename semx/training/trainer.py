@@ -276,11 +276,11 @@ class Trainer:
         if a.torch_threads:
             torch.set_num_threads(a.torch_threads)
         seed_everything(spec.seed)
-        #: env worker processes (``train.env_workers`` ≥ 1, :mod:`semx.workers`), else None
+        #: env worker processes (``train.env_workers`` ≥ 1, :mod:`semx.training.workers`), else None
         self.pool: Any = None
         workers = _env_workers(spec)
         if workers:
-            from semx.workers import start_pool
+            from semx.training.workers import start_pool
 
             self.pool, self.env = start_pool(spec, workers, env_factory, run_dir)
         else:
@@ -306,7 +306,7 @@ class Trainer:
         collect = dict(seed=spec.seed, learning_starts=a.learning_starts, term_names=self.term_names,
                        epsilon=epsilon if a.noise.epsilon > 0 or a.noise.epsilon_final > 0 else None)
         if self.pool is not None:
-            from semx.workers import PipelinedCollector
+            from semx.training.workers import PipelinedCollector
 
             self.collector = PipelinedCollector(self.pool, self.env, self.agent, self.buffer, noise, **collect)
         else:
@@ -325,7 +325,7 @@ class Trainer:
         """Enough final-observation slots for every episode end alive in the ring."""
         n = self.spec.agent.buffer_size
         if self.pool is not None and self.pool.n > 1:
-            return n  # interleaved episodes: every transition keeps its next obs apart (semx.workers)
+            return n  # interleaved episodes: every transition keeps its next obs apart (semx.training.workers)
         if self.spec.env.terminate_on_collision:
             return max(16, n // 4)
         shortest = min(self.spec.phase_max_steps(i) for i in range(len(self.spec.curriculum)))

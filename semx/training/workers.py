@@ -1,7 +1,7 @@
 """A collector whose envs step in worker processes while the learner updates.
 
-:class:`PipelinedCollector` has the :class:`~semx.train.Collector` interface (``step``,
-``end_episode``, ``state_dict``), so :class:`~semx.train.Trainer`'s loop is unchanged: it
+:class:`PipelinedCollector` has the :class:`~semx.training.trainer.Collector` interface (``step``,
+``end_episode``, ``state_dict``), so :class:`~semx.training.trainer.Trainer`'s loop is unchanged: it
 alternates one collector step and the learner's updates for that step. The difference is when
 the env work happens. With ``N`` env workers, global step ``k`` is played by worker
 ``k mod N``; when step ``k`` returns, that worker is already sent step ``k + N`` (its action
@@ -47,9 +47,9 @@ from semx.agent.ddpg import DDPG
 from semx.agent.noise import GaussianNoise, LinearSchedule, OUNoise
 from semx.envpool import EnvPool
 from semx.seeding import derive, generator
-from semx.train import Collector, EpisodeStats, StepResult, _terms_vector
+from semx.training.trainer import Collector, EpisodeStats, StepResult, _terms_vector
 
-#: the per-episode counters of :class:`~semx.train.Collector`, kept once per worker here
+#: the per-episode counters of :class:`~semx.training.trainer.Collector`, kept once per worker here
 _EPISODE_FIELDS = ("obs", "ep_index", "ep_len", "ep_reward", "ep_terms", "ep_collisions", "ep_queries", "ep_detector",
                    "ep_vlm_failures", "ep_scene", "ep_layers")
 
