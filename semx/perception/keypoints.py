@@ -60,5 +60,9 @@ class KeypointExtractor:
         kps = self._det.detect(gray, None)
         if not kps:
             return np.zeros((0, 2), dtype=np.float32)
-        kps = sorted(kps, key=lambda k: -k.response)[: self.max_features]
-        return np.array([k.pt for k in kps], dtype=np.float32)
+        # strongest first (a stable sort, so ties keep OpenCV's order), in NumPy: the Python
+        # sort and list of points took a third of this call at 320x240
+        pts = cv2.KeyPoint_convert(kps).reshape(-1, 2).astype(np.float32, copy=False)
+        response = np.fromiter((k.response for k in kps), dtype=np.float32, count=len(kps))
+        order = np.argsort(-response, kind="stable")[: self.max_features]
+        return pts[order]
