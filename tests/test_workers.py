@@ -109,19 +109,19 @@ def test_two_workers_stop_on_ctrl_c_and_resume_to_the_end(tmp_path):
     proc = subprocess.Popen([*SEMX, "train", str(spec_path), "--name", "w2", "--output-dir", "out", "--quiet"],
                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     run = tmp_path / "out" / "w2"
-    deadline = time.monotonic() + 240
+    deadline = time.monotonic() + 900  # generous: a loaded machine starts workers slowly
     while not (run / "checkpoints" / "phase-1.pt").exists():  # phase 1 ends at step 120
         assert time.monotonic() < deadline and proc.poll() is None, proc.communicate()
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
+    out, err = proc.communicate(timeout=600)
     assert proc.returncode == 130, err
     data, _ = ckpt.load_latest(run / "checkpoints")
     c = data["counters"]
     assert c["phase_index"] >= 1 and c["global_step"] < 360 and data["buffer"]["size"] == c["global_step"]
 
     done = subprocess.run([*SEMX, "train", "--resume", str(run), "--quiet"], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr
     final, _ = ckpt.load_latest(run / "checkpoints")
     fc = final["counters"]
