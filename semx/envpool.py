@@ -27,7 +27,7 @@ import multiprocessing as mp
 import os
 import pickle
 import signal
-from typing import Any, Callable, Sequence
+from typing import Any, Callable
 
 import numpy as np
 
@@ -296,66 +296,19 @@ class _RemoteVlm:
 
 def to_sb3(venv: Any, seed: int = 0) -> Any:
     """A stable-baselines3 ``VecEnv`` over a gymnasium ``VectorEnv`` built with
-    ``autoreset_mode=SAME_STEP`` (SB3 expects the reset observation in the step that ended an
-    episode, and the last one in ``info["terminal_observation"]``).
+    ``autoreset_mode=SAME_STEP`` (:class:`semx.sb3.GymVectorAsSB3`; needs stable-baselines3).
 
     The first reset is seeded (``seed``, ``seed + 1``, ... per sub-env, or what ``seed()`` set),
     so that the sub-envs, built from one spec, do not all play the same episodes.
     """
     from gymnasium.vector import AutoresetMode
-    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
     mode = getattr(venv, "metadata", {}).get("autoreset_mode")
     if mode is not None and mode != AutoresetMode.SAME_STEP:
         raise SemxError("to_sb3: build the vector env with vector_kwargs={'autoreset_mode': "
                         "gymnasium.vector.AutoresetMode.SAME_STEP}")
-
-    class _GymVectorAsSB3(VecEnv):
-        def __init__(self) -> None:
-            self.venv = venv  # before VecEnv.__init__, which asks it for render_mode
-            super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
-            self._seed: int | None = seed
-            self._actions: np.ndarray | None = None
-
-        def reset(self):
-            obs, _ = self.venv.reset(seed=self._seed)
-            self._seed = None
-            return obs
-
-        def step_async(self, actions: np.ndarray) -> None:
-            self._actions = actions
-
-        def step_wait(self):
-            obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
-            dones = np.logical_or(terminated, truncated)
-            infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-            final = info.get("final_obs") if isinstance(info, dict) else None
-            for i in np.flatnonzero(dones):
-                if final is not None:
-                    infos[i]["terminal_observation"] = final[i]
-                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-            return obs, rewards.astype(np.float32), dones, infos
-
-        def close(self) -> None:
-            self.venv.close()
-
-        def seed(self, seed: int | None = None) -> Sequence[None]:
-            self._seed = seed
-            return [None] * self.num_envs
-
-        def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
-            return list(self.venv.get_attr(attr_name))
-
-        def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
-            self.venv.set_attr(attr_name, value)
-
-        def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list[Any]:
-            return list(self.venv.call(method_name, *args, **kwargs))
-
-        def env_is_wrapped(self, wrapper_class: Any, indices: Any = None) -> list[bool]:
-            return [False] * self.num_envs
-
-        def get_images(self) -> Sequence[np.ndarray | None]:
-            return list(self.venv.render() or [None] * self.num_envs)
-
-    return _GymVectorAsSB3()
+    try:
+        from semx.sb3 import GymVectorAsSB3
+    except ImportError as err:
+        raise SemxError(f"to_sb3 needs stable-baselines3 ({err}); pip install stable-baselines3") from None
+    return GymVectorAsSB3(venv, seed)
