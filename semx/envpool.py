@@ -70,12 +70,13 @@ def _slim(info: Any) -> dict[str, Any]:
 def _portable(err: BaseException) -> BaseException:
     """``err`` if it survives pickling, else a SemxError with its text."""
     try:
-        return pickle.loads(pickle.dumps(err))
+        restored: BaseException = pickle.loads(pickle.dumps(err))
+        return restored
     except Exception:  # noqa: BLE001 - an exception with an unpicklable signature or payload
         return SemxError(f"{type(err).__name__}: {str(err)[:500]}")
 
 
-def _worker_main(conn: Any, factory: Callable[..., Any], args: tuple) -> None:
+def _worker_main(conn: Any, factory: Callable[..., Any], args: tuple[Any, ...]) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     try:
@@ -130,16 +131,16 @@ def _worker_main(conn: Any, factory: Callable[..., Any], args: tuple) -> None:
 class EnvPool:
     """``n`` env worker processes (see the module doc). ``args_for(i)`` are worker ``i``'s factory args."""
 
-    def __init__(self, factory: Callable[..., Any], n: int, args_for: Callable[[int], tuple],
+    def __init__(self, factory: Callable[..., Any], n: int, args_for: Callable[[int], tuple[Any, ...]],
                  start_method: str = "spawn"):
         if n < 1:
             raise SemxError(f"env_workers: an env pool needs at least 1 worker, not {n}")
-        ctx = mp.get_context(start_method)
+        ctx: Any = mp.get_context(start_method)
         self.n = int(n)
         self._conns: list[Any] = []
         self._procs: list[Any] = []
-        self._queued: list[collections.deque] = [collections.deque() for _ in range(self.n)]
-        self._inbox: list[collections.deque] = [collections.deque() for _ in range(self.n)]
+        self._queued: list[collections.deque[Any]] = [collections.deque() for _ in range(self.n)]
+        self._inbox: list[collections.deque[Any]] = [collections.deque() for _ in range(self.n)]
         self.closed = False
         try:
             for i in range(self.n):
@@ -167,7 +168,7 @@ class EnvPool:
             raise value
         return value
 
-    def _send(self, i: int, msg: tuple, queued: str | None) -> None:
+    def _send(self, i: int, msg: tuple[Any, ...], queued: str | None) -> None:
         if self.closed:
             raise SemxError("env pool: used after close()")
         self._conns[i].send(msg)
@@ -187,13 +188,14 @@ class EnvPool:
     def receive(self, i: int) -> tuple[str, Any]:
         """The oldest outstanding step or reset reply of worker ``i``: ``(kind, value)``."""
         if self._inbox[i]:
-            return self._inbox[i].popleft()
+            reply: tuple[str, Any] = self._inbox[i].popleft()
+            return reply
         if not self._queued[i]:
             raise SemxError(f"env pool: nothing outstanding on worker {i}")
         kind = self._queued[i].popleft()
         return kind, self._reply(i)
 
-    def call(self, i: int, msg: tuple) -> Any:
+    def call(self, i: int, msg: tuple[Any, ...]) -> Any:
         """A control request answered at once (earlier step replies are kept for :meth:`receive`)."""
         self._send(i, msg, None)
         while self._queued[i]:
@@ -220,7 +222,7 @@ class EnvPool:
                     conn.send(("close",))
             except (OSError, BrokenPipeError):
                 pass
-        for i, proc in enumerate(self._procs):
+        for proc in self._procs:
             proc.join(timeout=10)
             if proc.is_alive():
                 proc.kill()

@@ -23,7 +23,7 @@ class GymVectorAsSB3(VecEnv):
         self._seed: int | None = seed
         self._actions: np.ndarray | None = None
 
-    def reset(self):
+    def reset(self) -> Any:
         obs, _ = self.venv.reset(seed=self._seed)
         self._seed = None
         return obs
@@ -31,7 +31,7 @@ class GymVectorAsSB3(VecEnv):
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
 
-    def step_wait(self):
+    def step_wait(self) -> Any:
         obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
         dones = np.logical_or(terminated, truncated)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]

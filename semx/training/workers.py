@@ -47,7 +47,8 @@ from semx.agent.ddpg import DDPG
 from semx.agent.noise import GaussianNoise, LinearSchedule, OUNoise
 from semx.envpool import EnvPool
 from semx.seeding import derive, generator
-from semx.training.trainer import Collector, EpisodeStats, StepResult, _terms_vector
+from semx.training.callbacks import EpisodeStats, StepResult
+from semx.training.trainer import Collector, _terms_vector
 
 #: the per-episode counters of :class:`~semx.training.trainer.Collector`, kept once per worker here
 _EPISODE_FIELDS = ("obs", "ep_index", "ep_len", "ep_reward", "ep_terms", "ep_collisions", "ep_queries", "ep_detector",
@@ -99,6 +100,7 @@ class PipelinedCollector(Collector):
     def _choose(self, global_step: int, at: int) -> np.ndarray:
         if global_step < self.learning_starts or self._explore_at_random(at):
             return self.random_action()
+        assert self.obs is not None, "an episode is running"
         return self.agent.act(self.obs, self.noise(at))
 
     def _launch(self, j: int, global_step: int, at: int) -> None:
@@ -171,6 +173,7 @@ class PipelinedCollector(Collector):
         queried = bool(info.get("vlm_queried", False))
         # with several workers the next ring slot is another episode's: keep next_obs apart
         stored_end = truncated or self.n > 1
+        assert self.obs is not None, "an episode is running"
         self.buffer.add(self.obs, action, float(reward), next_obs, terminated, stored_end, terms, collided)
         self.ep_len += 1
         self.ep_reward += float(reward)
