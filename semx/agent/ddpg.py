@@ -60,6 +60,10 @@ def mlp(sizes: Sequence[int]) -> nn.Sequential:
 class Actor(nn.Module):
     """``μ(s) = bias + scale · tanh(MLP(s))``: a deterministic policy inside the action box."""
 
+    # registered buffers (nn.Module's attribute lookup types them as Tensor | Module)
+    scale: torch.Tensor
+    bias: torch.Tensor
+
     def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], low: np.ndarray, high: np.ndarray):
         super().__init__()
         self.net = mlp([obs_dim, *hidden, act_dim])
@@ -83,7 +87,8 @@ class Critic(nn.Module):
         self.net = mlp([obs_dim + act_dim, *hidden, 1])
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        return self.net(torch.cat([obs, action], dim=-1)).squeeze(-1)
+        q: torch.Tensor = self.net(torch.cat([obs, action], dim=-1)).squeeze(-1)
+        return q
 
 
 def polyak(target: nn.Module, source: nn.Module, tau: float) -> None:
@@ -189,7 +194,8 @@ class DDPG:
         action = self.actor(x)[0].cpu().numpy()
         if noise is not None:
             action = action + noise.astype(np.float32) * (self.high - self.low) / 2.0
-        return np.clip(action, self.low, self.high).astype(np.float32)
+        clipped: np.ndarray = np.clip(action, self.low, self.high).astype(np.float32)
+        return clipped
 
     # -- learning -------------------------------------------------------------------------
 
@@ -212,7 +218,7 @@ class DDPG:
         q = self.critic(batch.obs, self._critic_input(batch.actions))
         critic_loss = F.mse_loss(q, target)
         self.critic_opt.zero_grad()
-        critic_loss.backward()
+        critic_loss.backward()  # type: ignore[no-untyped-call]  # torch leaves Tensor.backward unannotated
         _guard_finite("critic", critic_loss, self.critic)  # before the step: nothing has changed yet
         self.critic_opt.step()
 
@@ -221,7 +227,7 @@ class DDPG:
         if self.action_l2 > 0.0:
             actor_loss = actor_loss + self.action_l2 * pre.pow(2).mean()
         self.actor_opt.zero_grad()
-        actor_loss.backward()
+        actor_loss.backward()  # type: ignore[no-untyped-call]  # torch leaves Tensor.backward unannotated
         _guard_finite("actor", actor_loss, self.actor)
         self.actor_opt.step()
 
@@ -250,7 +256,8 @@ class DDPG:
                 eye = torch.eye(self.act_dim, device=obs.device, dtype=obs.dtype)
                 q_all = torch.stack([self.critic(obs, eye[k].expand(len(obs), -1)) for k in range(self.act_dim)], -1)
             return (torch.softmax(action / ONEHOT_TEMPERATURE, dim=-1) * q_all).sum(-1)
-        return self.critic(obs, self._critic_input(action, straight_through=True))
+        q: torch.Tensor = self.critic(obs, self._critic_input(action, straight_through=True))
+        return q
 
     def _critic_input(self, action: torch.Tensor, straight_through: bool = False) -> torch.Tensor:
         """What the critic sees of an action vector.
