@@ -153,10 +153,18 @@ class Collector:
         else:
             action = self.agent.act(self.obs, self.noise(at))
         next_obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._account(action, next_obs, float(reward), bool(terminated), bool(truncated), info,
+                             stored_end=bool(truncated), episode_index=self.episodes - 1)
+
+    def _account(self, action: np.ndarray, next_obs: np.ndarray, reward: float, terminated: bool, truncated: bool,
+                 info: dict[str, Any], *, stored_end: bool, episode_index: int) -> StepResult:
+        """Store one transition (``stored_end``: its ``truncated`` flag in the buffer) and add it
+        to the running episode's counters; the in-process and worker collectors share this."""
+        assert self.obs is not None, "an episode is running"
         terms = _terms_vector(info, self.term_names, float(reward))
         collided = bool(info.get("collided", False))
         queried = bool(info.get("vlm_queried", False))
-        self.buffer.add(self.obs, action, float(reward), next_obs, terminated, truncated, terms, collided)
+        self.buffer.add(self.obs, action, float(reward), next_obs, terminated, stored_end, terms, collided)
         self.ep_len += 1
         self.ep_reward += float(reward)
         self.ep_terms += terms
@@ -172,7 +180,7 @@ class Collector:
         episode = None
         if terminated or truncated:
             episode = EpisodeStats(
-                index=self.episodes - 1, phase=self.phase, length=self.ep_len, reward=self.ep_reward,
+                index=episode_index, phase=self.phase, length=self.ep_len, reward=self.ep_reward,
                 terms={n: float(v) for n, v in zip(self.term_names, self.ep_terms)},
                 collisions=self.ep_collisions, vlm_queries=self.ep_queries,
                 detector_calls=self.ep_detector, terminated=bool(terminated), scene=self.ep_scene,

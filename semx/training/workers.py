@@ -47,8 +47,8 @@ from semx.agent.ddpg import DDPG
 from semx.agent.noise import GaussianNoise, LinearSchedule, OUNoise
 from semx.envpool import EnvPool
 from semx.seeding import derive, generator
-from semx.training.callbacks import EpisodeStats, StepResult
-from semx.training.trainer import Collector, _terms_vector
+from semx.training.callbacks import StepResult
+from semx.training.trainer import Collector
 
 #: the per-episode counters of :class:`~semx.training.trainer.Collector`, kept once per worker here
 _EPISODE_FIELDS = ("obs", "ep_index", "ep_len", "ep_reward", "ep_terms", "ep_collisions", "ep_queries", "ep_detector",
@@ -168,39 +168,9 @@ class PipelinedCollector(Collector):
     def _record(self, action: np.ndarray, next_obs: np.ndarray, reward: float, terminated: bool,
                 truncated: bool, info: dict[str, Any]) -> StepResult:
         """Account one step of the current slot, as :meth:`Collector.step` does after ``env.step``."""
-        terms = _terms_vector(info, self.term_names, float(reward))
-        collided = bool(info.get("collided", False))
-        queried = bool(info.get("vlm_queried", False))
         # with several workers the next ring slot is another episode's: keep next_obs apart
-        stored_end = truncated or self.n > 1
-        assert self.obs is not None, "an episode is running"
-        self.buffer.add(self.obs, action, float(reward), next_obs, terminated, stored_end, terms, collided)
-        self.ep_len += 1
-        self.ep_reward += float(reward)
-        self.ep_terms += terms
-        self.ep_collisions += int(collided)
-        self.ep_queries += int(queried)
-        self.ep_detector += int(bool(info.get("detector_called", False)))
-        vlm_error = self._count_vlm(info)
-        sanitised = self._count_sanitised(info)
-        for key, value in dict(info.get("reward_metrics") or {}).items():
-            acc = self.ep_layers.setdefault(str(key), [0.0, 0])
-            acc[0] += float(value)
-            acc[1] += 1
-        episode = None
-        if terminated or truncated:
-            episode = EpisodeStats(
-                index=self.ep_index, phase=self.phase, length=self.ep_len, reward=self.ep_reward,
-                terms={n: float(v) for n, v in zip(self.term_names, self.ep_terms)},
-                collisions=self.ep_collisions, vlm_queries=self.ep_queries,
-                detector_calls=self.ep_detector, terminated=bool(terminated), scene=self.ep_scene,
-                layers={k: {"sum": total, "mean": total / n} for k, (total, n) in sorted(self.ep_layers.items())},
-                vlm_failures=self.ep_vlm_failures,
-            )
-            self.obs = None
-        else:
-            self.obs = next_obs
-        return StepResult(float(reward), collided, queried, episode, vlm_error, sanitised)
+        return self._account(action, next_obs, float(reward), bool(terminated), bool(truncated), info,
+                             stored_end=bool(truncated) or self.n > 1, episode_index=self.ep_index)
 
     def end_episode(self) -> None:
         """Cut every worker's running episode (phase change, stop); requests in flight are dropped."""
