@@ -13,6 +13,7 @@ from semx.protocols import PluginContext, VlmBackend, VlmRequest, VlmResult
 if TYPE_CHECKING:
     from semx.registry import Registry
     from semx.spec import VlmSpec
+    from semx.vlm.cache import CachedBackend
 
 #: environment variables whose names contain one of these are treated as secrets
 _SECRET_WORDS = ("KEY", "TOKEN", "SECRET", "PASSWORD")
@@ -226,7 +227,7 @@ def _declared_identity(registry: Registry, spec: VlmSpec) -> tuple[str, str] | N
 
 def build_backend(
     spec: VlmSpec, registry: Registry, ctx: PluginContext, run_dir: str | Path | None = None
-) -> VlmBackend:
+) -> VlmBackend | UnbuiltBackend | CachedBackend:
     """Create the spec's VLM backend through the registry, wrapped in the cache it asks for.
 
     In ``replay`` mode a backend that declares its identity (see :class:`UnbuiltBackend`) is not
@@ -239,12 +240,14 @@ def build_backend(
         raise SpecError([Problem("<spec>", "vlm.cache.path", "needs a path when there is no run folder")])
 
     def build() -> VlmBackend:
-        return registry.create("vlm_backend", spec.plugin, spec.params, ctx, path="vlm.params")
+        created: VlmBackend = registry.create("vlm_backend", spec.plugin, spec.params, ctx, path="vlm.params")
+        return created
 
     identity = _declared_identity(registry, spec) if spec.cache.mode == "replay" else None
-    backend: VlmBackend = UnbuiltBackend(*identity, build) if identity else build()
+    backend: VlmBackend | UnbuiltBackend = UnbuiltBackend(*identity, build) if identity else build()
     if spec.cache.mode == "off":
         return backend
     from semx.vlm.cache import CachedBackend
 
+    assert path is not None, "checked above: a cache needs a path"
     return CachedBackend(backend, path=path, mode=spec.cache.mode)

@@ -34,13 +34,16 @@ import sqlite3
 import threading
 import time
 from pathlib import Path
-from typing import Any, Literal, Mapping
+from typing import TYPE_CHECKING, Any, Literal, Mapping
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from semx.errors import SemxError
 from semx.protocols import PluginContext, VlmBackend, VlmRequest, VlmResult
+
+if TYPE_CHECKING:
+    from semx.vlm import UnbuiltBackend
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS answers (
@@ -85,7 +88,7 @@ class CachedBackend:
         path: str = Field("vlm_cache.sqlite", min_length=1, description="SQLite file of the cache.")
         mode: Literal["off", "record", "replay"] = Field("record", description="Cache mode.")
 
-    def __init__(self, backend: VlmBackend, path: str | Path, mode: str = "record",
+    def __init__(self, backend: VlmBackend | UnbuiltBackend, path: str | Path, mode: str = "record",
                  ctx: PluginContext | None = None, *, timeout_s: float = 30.0):
         if mode not in ("off", "record", "replay"):
             raise SemxError(f"vlm.cache.mode: {mode!r} is not one of off, record, replay")
