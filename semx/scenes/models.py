@@ -37,15 +37,15 @@ class Part:
 Y_UP_TO_Z_UP = (math.sin(math.pi / 4), 0.0, 0.0, math.cos(math.pi / 4))  # +90° about x
 
 
-def box(x, y, z, sx, sy, sz, color, texture=None) -> Part:
+def box(x: float, y: float, z: float, sx: float, sy: float, sz: float, color: RGB, texture: str | None = None) -> Part:
     return Part("box", (x, y, z), (sx, sy, sz), color, texture)
 
 
-def cyl(x, y, z, r, length, color, texture=None) -> Part:
+def cyl(x: float, y: float, z: float, r: float, length: float, color: RGB, texture: str | None = None) -> Part:
     return Part("cyl", (x, y, z), (r, r, length), color, texture)
 
 
-def sphere(x, y, z, r, color) -> Part:
+def sphere(x: float, y: float, z: float, r: float, color: RGB) -> Part:
     return Part("sphere", (x, y, z), (r, r, r), color)
 
 
@@ -63,6 +63,18 @@ def _mesh(path: str, size: tuple[float, float, float], color: RGB, texture: str 
     return Part("mesh", (cx, cy, cz), size, color, texture, path, (sx, sy, sz))
 
 
+def _scaled(color: RGB, k: float) -> RGB:
+    """``color`` with each channel times ``k``."""
+    r, g, b = color
+    return (r * k, g * k, b * k)
+
+
+def _lightened(color: RGB, k: float) -> RGB:
+    """``color`` with each channel times ``k``, at most 1."""
+    r, g, b = color
+    return (min(1.0, r * k), min(1.0, g * k), min(1.0, b * k))
+
+
 def _raised(part: Part, dz: float) -> Part:
     return replace(part, pos=(part.pos[0], part.pos[1], part.pos[2] + dz))
 
@@ -71,7 +83,7 @@ def _pb(name: str) -> str:
     return str(assets.pybullet_data_dir() / name)
 
 
-def _mw(name: str, size, color, fallback):
+def _mw(name: str, size: tuple[float, float, float], color: RGB, fallback: list[Part]) -> list[Part]:
     found = assets.miniworld_mesh(name)
     if found is None:
         return fallback
@@ -79,7 +91,7 @@ def _mw(name: str, size, color, fallback):
     return [_mesh(obj, size, (1.0, 1.0, 1.0) if png else color, png, y_up=True)]
 
 
-def _legs(w, d, h, r, color, inset=0.06):
+def _legs(w: float, d: float, h: float, r: float, color: RGB, inset: float = 0.06) -> list[Part]:
     return [cyl(sx * (w / 2 - inset), sy * (d / 2 - inset), h / 2, r, h, color)
             for sx in (-1, 1) for sy in (-1, 1)]
 
@@ -87,20 +99,20 @@ def _legs(w, d, h, r, color, inset=0.06):
 # Builders: one per object class (or family of classes), all with the signature
 # (label, width, depth, height, color, painting) -> parts in the local frame.
 
-def _fridge(n, w, d, h, c, painting):
+def _fridge(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [box(0, 0, h / 2, w, d, h, c), box(0, d / 2 + 0.005, h * 0.62, w * 0.96, 0.01, 0.008, DARK),
             box(w * 0.38, d / 2 + 0.02, h * 0.78, 0.03, 0.03, 0.3, DARK),
             box(w * 0.38, d / 2 + 0.02, h * 0.42, 0.03, 0.03, 0.3, DARK)]
 
 
-def _stove(n, w, d, h, c, painting):
+def _stove(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     out = [box(0, 0, (h - 0.02) / 2, w, d, h - 0.02, c), box(0, 0, h - 0.01, w, d, 0.02, DARK),
            box(0, d / 2 + 0.005, h * 0.45, w * 0.8, 0.01, h * 0.45, DARK)]
     out += [cyl(sx * w / 4, sy * d / 4, h + 0.002, 0.08, 0.006, (0.3, 0.3, 0.3)) for sx in (-1, 1) for sy in (-1, 1)]
     return out
 
 
-def _cabinet(n, w, d, h, c, painting):
+def _cabinet(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     top = 0.04
     body_color = c
     out = [box(0, 0, (h - top) / 2, w, d, h - top, body_color, "wood_2" if sum(c) < 1.8 else None)]
@@ -110,7 +122,7 @@ def _cabinet(n, w, d, h, c, painting):
     for i in range(doors):
         x = (i + 0.5) * w / doors - w / 2
         out.append(box(x, d / 2 + 0.004, (h - top) / 2, w / doors - 0.04, 0.008, h - top - 0.08,
-                       tuple(min(1.0, v * 1.15) for v in body_color)))
+                       _lightened(body_color, 1.15)))
         out.append(box(x + (0.35 if i else -0.35) * w / doors * (1 if doors > 1 else 0), d / 2 + 0.015,
                        h * 0.7, 0.02, 0.02, 0.12, DARK))
     if n in ("sink", "vanity"):
@@ -119,33 +131,33 @@ def _cabinet(n, w, d, h, c, painting):
     return out
 
 
-def _table(n, w, d, h, c, painting):
+def _table(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     tex = _pb("table/table.png")
     return [box(0, 0, h - 0.02, w, d, 0.04, (1, 1, 1), tex)] + _legs(w, d, h - 0.04, 0.025, DARK if n == "coffee_table" else c)
 
 
-def _chair(n, w, d, h, c, painting):
+def _chair(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [box(0, 0, 0.45, w, d, 0.05, c), box(0, -d / 2 + 0.025, 0.68, w, 0.04, 0.45, c)] + _legs(w, d, 0.43, 0.018, DARK, 0.04)
 
 
-def _office_chair(n, w, d, h, c, painting):
+def _office_chair(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return _mw("office_chair", (w, d, h), c, [cyl(0, 0, 0.23, 0.04, 0.45, DARK), box(0, 0, 0.47, w * 0.8, d * 0.8, 0.08, c),
                                              box(0, -d * 0.35, 0.75, w * 0.75, 0.06, 0.5, c), cyl(0, 0, 0.03, w * 0.4, 0.05, DARK)])
 
 
-def _sofa(n, w, d, h, c, painting):
+def _sofa(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     arm = 0.16
-    return [box(0, 0.05, 0.22, w, d - 0.1, 0.3, c), box(0, 0.08, 0.42, w - 2 * arm, d - 0.26, 0.12, tuple(v * 1.1 for v in c)),
+    return [box(0, 0.05, 0.22, w, d - 0.1, 0.3, c), box(0, 0.08, 0.42, w - 2 * arm, d - 0.26, 0.12, _scaled(c, 1.1)),
             box(0, -d / 2 + 0.1, h / 2 + 0.05, w, 0.2, h - 0.1, c),
             box(-w / 2 + arm / 2, 0.05, 0.33, arm, d - 0.1, 0.5, c), box(w / 2 - arm / 2, 0.05, 0.33, arm, d - 0.1, 0.5, c)]
 
 
-def _bed(n, w, d, h, c, painting):
+def _bed(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [box(0, 0, 0.15, w, d, 0.3, WOOD, "wood_2"), box(0, 0.02, 0.42, w - 0.06, d - 0.06, 0.24, WHITE),
             box(0, 0.25, 0.55, w - 0.02, d * 0.68, 0.03, c), box(0, -d / 2 + 0.04, h / 2, w + 0.04, 0.08, h, WOOD, "wood_2")]
 
 
-def _shelf(n, w, d, h, c, painting):
+def _shelf(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     out = [box(0, 0, h / 2, w, d, h, c, "wood_2" if sum(c) < 1.8 else None)]
     if n == "wardrobe":
         out += [box(0, d / 2 + 0.004, h / 2, 0.01, 0.01, h - 0.1, DARK),
@@ -160,9 +172,9 @@ def _shelf(n, w, d, h, c, painting):
     return out
 
 
-def _books(w, d, z, i):
+def _books(w: float, d: float, z: float, i: int) -> list[Part]:
     """The books standing on shelf level ``i`` (at height ``z``) of a bookshelf of width ``w``."""
-    out = []
+    out: list[Part] = []
     for j in range(int((w - 0.1) / 0.06)):
         if (j * 7 + i * 3) % 5 == 0:
             continue
@@ -171,33 +183,33 @@ def _books(w, d, z, i):
     return out
 
 
-def _tv(n, w, d, h, c, painting):
+def _tv(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [box(0, 0, 0.015, w * 0.35, d * 2, 0.03, DARK), box(0, 0, 0.08, 0.06, 0.04, 0.12, DARK),
             box(0, 0, 0.14 + (h - 0.14) / 2, w, 0.05, h - 0.14, DARK),
             box(0, 0.027, 0.14 + (h - 0.14) / 2, w - 0.04, 0.004, h - 0.18, (0.12, 0.16, 0.22))]
 
 
-def _toilet(n, w, d, h, c, painting):
+def _toilet(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [box(0, -d / 2 + 0.09, 0.6, w, 0.18, 0.4, c), cyl(0, 0.07, 0.2, w * 0.3, 0.4, c),
             cyl(0, 0.1, 0.41, w * 0.46, 0.04, c), cyl(0, 0.1, 0.432, w * 0.34, 0.006, (0.7, 0.8, 0.85))]
 
 
-def _bathtub(n, w, d, h, c, painting):
+def _bathtub(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [box(0, 0, h / 2, w, d, h, c), box(0, 0, h + 0.002, w - 0.16, d - 0.16, 0.004, (0.65, 0.78, 0.85)),
             cyl(-w / 2 + 0.15, -d / 2 + 0.05, h + 0.1, 0.02, 0.2, STEEL)]
 
 
-def _floor_lamp(n, w, d, h, c, painting):
+def _floor_lamp(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [cyl(0, 0, 0.02, w * 0.4, 0.04, DARK), cyl(0, 0, h / 2, 0.015, h, c),
             cyl(0, 0, h - 0.15, w / 2, 0.3, (0.95, 0.9, 0.75))]
 
 
-def _table_lamp(n, w, d, h, c, painting):
+def _table_lamp(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [cyl(0, 0, 0.02, w * 0.3, 0.04, c), cyl(0, 0, h * 0.35, 0.012, h * 0.6, STEEL),
             cyl(0, 0, h * 0.78, w / 2, h * 0.42, (0.95, 0.9, 0.75))]
 
 
-def _plant(n, w, d, h, c, painting):
+def _plant(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     fallback = [cyl(0, 0, 0.15, w * 0.3, 0.3, (0.6, 0.35, 0.2)), sphere(0, 0, 0.3 + (h - 0.3) / 2, min(w, h - 0.3) / 2, c)]
     found = assets.miniworld_mesh("tree")
     if found is None:
@@ -205,63 +217,63 @@ def _plant(n, w, d, h, c, painting):
     return [cyl(0, 0, 0.14, w * 0.28, 0.28, (0.6, 0.35, 0.2)), _raised(_mesh(found[0], (w, d, h - 0.22), c, None, True), 0.22)]
 
 
-def _barrel(n, w, d, h, c, painting):
+def _barrel(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return _mw("barrel", (w, d, h), c, [cyl(0, 0, h / 2, w / 2, h, c)])
 
 
-def _trash_can(n, w, d, h, c, painting):
+def _trash_can(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [cyl(0, 0, h / 2, w / 2, h, c), cyl(0, 0, h + 0.01, w / 2 + 0.01, 0.02, DARK)]
 
 
-def _basket(n, w, d, h, c, painting):
+def _basket(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [box(0, 0, h / 2, w, d, h, c), box(0, 0, h - 0.005, w - 0.04, d - 0.04, 0.012, (0.3, 0.25, 0.2))]
 
 
-def _rug(n, w, d, h, c, painting):
-    return [box(0, 0, h / 2, w, d, h, c), box(0, 0, h + 0.001, w - 0.2, d - 0.2, 0.002, tuple(v * 0.7 for v in c))]
+def _rug(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
+    return [box(0, 0, h / 2, w, d, h, c), box(0, 0, h + 0.001, w - 0.2, d - 0.2, 0.002, _scaled(c, 0.7))]
 
 
-def _framed(n, w, d, h, c, painting):
+def _framed(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     frame = WOOD if n == "painting" else STEEL
     inner = (1, 1, 1) if painting else (0.75, 0.82, 0.88)
     return [box(0, d / 2, h / 2, w, d, h, frame), box(0, d + 0.002, h / 2, w - 0.08, 0.004, h - 0.08, inner, painting)]
 
 
-def _towel(n, w, d, h, c, painting):
+def _towel(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [box(0, 0.04, h, w + 0.1, 0.025, 0.025, STEEL), box(0, 0.04, h / 2, w, 0.03, h, c)]
 
 
-def _mug(n, w, d, h, c, painting):
+def _mug(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [_mesh(_pb("objects/mug.obj"), (0.11, 0.09, h), c, None, False)]
 
 
-def _tray(n, w, d, h, c, painting):
+def _tray(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [_mesh(_pb("tray/tray_textured.obj"), (w, d, h), c, None, False)]
 
 
-def _teddy_bear(n, w, d, h, c, painting):
+def _teddy_bear(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [_mesh(_pb("teddy2_VHACD_CHs.obj"), (w, d, h), c, None, False)]
 
 
-def _rubber_duck(n, w, d, h, c, painting):
+def _rubber_duck(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [_mesh(_pb("duck.obj"), (w, d, h), (1, 1, 1), _pb("duckCM.png"), True)]
 
 
-def _ball(n, w, d, h, c, painting):
+def _ball(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [_mesh(_pb("soccerball.obj"), (w, d, h), (1, 1, 1), None, False)]
 
 
-def _microwave(n, w, d, h, c, painting):
+def _microwave(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [box(0, 0, h / 2, w, d, h, c), box(-w * 0.12, d / 2 + 0.003, h / 2, w * 0.65, 0.006, h * 0.75, DARK),
             box(w * 0.36, d / 2 + 0.003, h / 2, w * 0.15, 0.006, h * 0.7, (0.3, 0.3, 0.3))]
 
 
-def _laptop(n, w, d, h, c, painting):
+def _laptop(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [box(0, 0, 0.01, w, d, 0.02, c), box(0, -d / 2 + 0.01, 0.02 + (h - 0.02) / 2, w, 0.012, h - 0.02, c),
             box(0, -d / 2 + 0.018, 0.02 + (h - 0.02) / 2, w - 0.03, 0.003, h - 0.05, (0.2, 0.3, 0.5))]
 
 
-def _vessel(n, w, d, h, c, painting):
+def _vessel(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     out = [cyl(0, 0, h * 0.4, w / 2, h * 0.8, c)]
     if n in ("bottle", "soap_bottle", "vase"):
         out.append(cyl(0, 0, h * 0.9, w / 5, h * 0.2, c if n != "soap_bottle" else WHITE))
@@ -270,32 +282,32 @@ def _vessel(n, w, d, h, c, painting):
     return out
 
 
-def _dish(n, w, d, h, c, painting):
+def _dish(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     out = [cyl(0, 0, h / 2, w / 2, h, c)]
     if n == "pan":
         out.append(box(w / 2 + 0.08, 0, h * 0.7, 0.16, 0.03, 0.02, DARK))
     return out
 
 
-def _apple(n, w, d, h, c, painting):
+def _apple(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [sphere(0, 0, h / 2, h / 2, c)]
 
 
-def _coffee_machine(n, w, d, h, c, painting):
+def _coffee_machine(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [box(0, -d * 0.2, h / 2, w, d * 0.6, h, c), box(0, d * 0.2, 0.02, w, d * 0.6, 0.04, c),
             box(0, d * 0.3, h * 0.85, w, d * 0.4, h * 0.3, c), cyl(0, d * 0.25, 0.1, 0.04, 0.1, WHITE)]
 
 
-def _toaster(n, w, d, h, c, painting):
+def _toaster(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [box(0, 0, h / 2, w, d, h, c), box(-w * 0.2, 0, h + 0.002, w * 0.35, 0.03, 0.004, DARK),
             box(w * 0.2, 0, h + 0.002, w * 0.35, 0.03, 0.004, DARK)]
 
 
-def _alarm_clock(n, w, d, h, c, painting):
+def _alarm_clock(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     return [box(0, 0, h / 2, w, d, h, c), box(0, d / 2 + 0.002, h / 2, w * 0.7, 0.004, h * 0.6, (0.1, 0.8, 0.3))]
 
 
-def _plain_box(n, w, d, h, c, painting):
+def _plain_box(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -> list[Part]:
     """Pillows, cushions, books, remotes, towel stacks and any class without a builder of its own."""
     return [box(0, 0, h / 2, w, d, h, c)]
 
