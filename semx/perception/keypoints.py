@@ -7,12 +7,15 @@ most ``max_features`` of them. Every method is deterministic for a given image.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import cv2
 import numpy as np
 
 from semx.errors import SemxError
+
+#: OpenCV's stubs leave out the feature-detector factories and KeyPoint_convert
+_cv2: Any = cv2
 
 KeypointMethod = Literal["orb", "fast", "gftt", "sift"]
 METHODS: tuple[str, ...] = ("orb", "fast", "gftt", "sift")
@@ -38,13 +41,13 @@ class KeypointExtractor:
         self.method = method
         self.max_features = int(max_features)
         if method == "orb":
-            self._det = cv2.ORB_create(nfeatures=self.max_features)
+            self._det = _cv2.ORB_create(nfeatures=self.max_features)
         elif method == "fast":
-            self._det = cv2.FastFeatureDetector_create(threshold=int(fast_threshold), nonmaxSuppression=True)
+            self._det = _cv2.FastFeatureDetector_create(threshold=int(fast_threshold), nonmaxSuppression=True)
         elif method == "gftt":
-            self._det = cv2.GFTTDetector_create(maxCorners=self.max_features, qualityLevel=0.01, minDistance=3)
+            self._det = _cv2.GFTTDetector_create(maxCorners=self.max_features, qualityLevel=0.01, minDistance=3)
         else:
-            self._det = cv2.SIFT_create(nfeatures=self.max_features)
+            self._det = _cv2.SIFT_create(nfeatures=self.max_features)
 
     def __call__(self, rgb: np.ndarray) -> np.ndarray:
         """``(N, 2)`` float32 array of ``(x, y)`` keypoint positions, strongest first."""
@@ -62,7 +65,8 @@ class KeypointExtractor:
             return np.zeros((0, 2), dtype=np.float32)
         # strongest first (a stable sort, so ties keep OpenCV's order), in NumPy: the Python
         # sort and list of points took a third of this call at 320x240
-        pts = cv2.KeyPoint_convert(kps).reshape(-1, 2).astype(np.float32, copy=False)
+        pts = _cv2.KeyPoint_convert(kps).reshape(-1, 2).astype(np.float32, copy=False)
         response = np.fromiter((k.response for k in kps), dtype=np.float32, count=len(kps))
         order = np.argsort(-response, kind="stable")[: self.max_features]
-        return pts[order]
+        strongest: np.ndarray = pts[order]
+        return strongest

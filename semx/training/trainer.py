@@ -82,6 +82,9 @@ class Collector:
         self.episodes = 0  # episodes started
         self.phase = 0
         self.obs: np.ndarray | None = None
+        #: the global step at which the running phase ends (set by the trainer); a collector that
+        #: works ahead must not start a step past it
+        self.phase_end: int | None = None
         #: run totals of what went wrong without stopping the run (checkpointed): VLM queries and
         #: failures by kind (``internal``: the backend raised), observations the env repaired
         self.health: dict[str, Any] = new_health()
@@ -134,7 +137,8 @@ class Collector:
 
     def random_action(self) -> np.ndarray:
         space = self.env.action_space
-        return self.rng.uniform(space.low, space.high).astype(np.float32)
+        action: np.ndarray = self.rng.uniform(space.low, space.high).astype(np.float32)
+        return action
 
     def _explore_at_random(self, global_step: int) -> bool:
         if self.epsilon is None:
@@ -151,6 +155,7 @@ class Collector:
         if global_step < self.learning_starts or self._explore_at_random(at):
             action = self.random_action()
         else:
+            assert self.obs is not None, "begin_episode() set it"
             action = self.agent.act(self.obs, self.noise(at))
         next_obs, reward, terminated, truncated, info = self.env.step(action)
         return self._account(action, next_obs, float(reward), bool(terminated), bool(truncated), info,
@@ -280,7 +285,7 @@ class Trainer:
         a = spec.agent
         # process-wide: torch's thread count and the global RNGs (network init draws from torch's);
         # held for this Trainer's life and put back by close()
-        self._saved_globals = (torch.get_num_threads(), rng_states())
+        self._saved_globals: tuple[int, dict[str, Any]] | None = (torch.get_num_threads(), rng_states())
         if a.torch_threads:
             torch.set_num_threads(a.torch_threads)
         seed_everything(spec.seed)
@@ -316,7 +321,8 @@ class Trainer:
         if self.pool is not None:
             from semx.training.workers import PipelinedCollector
 
-            self.collector = PipelinedCollector(self.pool, self.env, self.agent, self.buffer, noise, **collect)
+            self.collector: Collector = PipelinedCollector(self.pool, self.env, self.agent, self.buffer, noise,
+                                                           **collect)
         else:
             self.collector = Collector(self.env, self.agent, self.buffer, noise, **collect)
         self.learner = Learner(self.agent, self.buffer, batch_size=a.batch_size,
@@ -331,12 +337,12 @@ class Trainer:
 
     def _final_capacity(self) -> int:
         """Enough final-observation slots for every episode end alive in the ring."""
-        n = self.spec.agent.buffer_size
+        n = int(self.spec.agent.buffer_size)
         if self.pool is not None and self.pool.n > 1:
             return n  # interleaved episodes: every transition keeps its next obs apart (semx.training.workers)
         if self.spec.env.terminate_on_collision:
             return max(16, n // 4)
-        shortest = min(self.spec.phase_max_steps(i) for i in range(len(self.spec.curriculum)))
+        shortest = min(int(self.spec.phase_max_steps(i)) for i in range(len(self.spec.curriculum)))
         return min(n, -(-n // shortest) + len(self.spec.curriculum) + 16)
 
     @property
@@ -418,11 +424,11 @@ class Trainer:
             for cb in self.callbacks:
                 cb.on_phase_end(self, index)
         self.stopped = interrupted
-        result = TrainResult(self.global_step, self.phase_index, self.completed, interrupted,
-                             self.collector.episodes, time.perf_counter() - t0, error)
+        outcome = TrainResult(self.global_step, self.phase_index, self.completed, interrupted,
+                              self.collector.episodes, time.perf_counter() - t0, error)
         for cb in self.callbacks:
-            cb.on_train_end(self, result)
-        return result
+            cb.on_train_end(self, outcome)
+        return outcome
 
     def close(self) -> None:
         close = getattr(self.env, "close", None)
