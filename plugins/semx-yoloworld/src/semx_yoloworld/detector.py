@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from semx.errors import PluginError
 from semx.protocols import Detection, Frame, PluginContext
+from semx.spec import CrossFieldError, FieldProblem
 
 
 _WEIGHTS_HELP = ("required: set it to the local path of a YOLO-World .pt file, e.g. "
@@ -51,13 +52,13 @@ class YoloWorldDetector:
         @model_validator(mode="before")
         @classmethod
         def _weights_given(cls, data: Any) -> Any:
-            # "@weights: ..." puts the message on the field (semx's per-field problem lines)
+            # a CrossFieldError puts each message on its field (semx's per-field problem lines)
             if isinstance(data, dict):
                 w = data.get("weights")
                 if "weights" not in data or w is None or (isinstance(w, str) and not w.strip()):
-                    raise ValueError(f"@weights: {_WEIGHTS_HELP}")
+                    raise CrossFieldError([FieldProblem("weights", _WEIGHTS_HELP)])
                 if isinstance(w, str) and w.strip().startswith("<") and w.strip().endswith(">"):
-                    raise ValueError(f"@weights: {w.strip()} is a placeholder; {_WEIGHTS_HELP}")
+                    raise CrossFieldError([FieldProblem("weights", f"{w.strip()} is a placeholder; {_WEIGHTS_HELP}")])
             return data
 
     def __init__(self, params: "YoloWorldDetector.Params", ctx: PluginContext | None = None, *, model: Any = None):
