@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# A test run started in the background without job control (`bash .ci/run &`, a nohup'd job)
+# inherits SIGINT ignored, and so would every `semx` it starts: semx keeps an ignored signal
+# ignored, as a background job expects, so the tests that press Ctrl-C on a child would see it
+# run to the end. A Python-level handler here is reset to the default in every child at exec.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _tiny_quickstart(tmp: Path, steps: int = 40, max_steps: int = 20, buffer_size: int = 500) -> Path:

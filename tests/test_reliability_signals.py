@@ -105,9 +105,6 @@ def one_line(output):
     return lines[0]
 
 
-# slow tier: in the full CI suite from a clean clone these failed (the signal arrived after the
-# run had finished); alone, and in the full dev-tree suite, they pass (docs/reliability.md)
-@pytest.mark.slow
 def test_a_second_signal_after_the_first_stops_at_once_and_writes_a_quick_checkpoint(tmp_path, monkeypatch):
     # the first SIGINT at step 30 asks for a stop; the second comes before the stop's checkpoint
     # is begun, at a step boundary: the checkpoint is small, so it is still written
@@ -126,9 +123,6 @@ def test_a_second_signal_after_the_first_stops_at_once_and_writes_a_quick_checkp
     assert data["counters"]["global_step"] == 30 and data["buffer"]["size"] == 30
 
 
-# slow tier: in the full CI suite from a clean clone these failed (the signal arrived after the
-# run had finished); alone, and in the full dev-tree suite, they pass (docs/reliability.md)
-@pytest.mark.slow
 def test_a_second_signal_during_the_checkpoint_write_keeps_the_earlier_ones(tmp_path, monkeypatch):
     import semx.training.checkpoints as checkpoint_module
 
@@ -167,9 +161,6 @@ def test_a_second_signal_during_the_checkpoint_write_keeps_the_earlier_ones(tmp_
     assert final["counters"]["global_step"] == 120 and meta(run)["status"] == "completed"
 
 
-# slow tier: in the full CI suite from a clean clone these failed (the signal arrived after the
-# run had finished); alone, and in the full dev-tree suite, they pass (docs/reliability.md)
-@pytest.mark.slow
 def test_a_second_signal_mid_step_writes_no_checkpoint_and_says_so(tmp_path, monkeypatch):
     # a third-party backend that blocks without looking at the stop request: the first SIGINT
     # cannot end its query, the second stops in the middle of the step
@@ -200,9 +191,6 @@ def test_a_second_signal_mid_step_writes_no_checkpoint_and_says_so(tmp_path, mon
     assert m["status"] == "interrupted" and m["stopped"] == "at once" and m["checkpoint"] is None
 
 
-# slow tier: in the full CI suite from a clean clone these failed (the signal arrived after the
-# run had finished); alone, and in the full dev-tree suite, they pass (docs/reliability.md)
-@pytest.mark.slow
 def test_vlm_requests_after_the_last_checkpoint_are_kept_across_a_stop_at_once(tmp_path, monkeypatch):
     """Requests sent after the last checkpoint were paid for: a stop that writes no checkpoint
     keeps them in vlm_state.json, and the resumed run counts them in its budget and cost."""
@@ -245,9 +233,6 @@ def test_vlm_requests_after_the_last_checkpoint_are_kept_across_a_stop_at_once(t
         assert KEY not in (run / "vlm_state.json").read_text()
 
 
-# slow tier: in the full CI suite from a clean clone these failed (the signal arrived after the
-# run had finished); alone, and in the full dev-tree suite, they pass (docs/reliability.md)
-@pytest.mark.slow
 @pytest.mark.parametrize("stall_s", [30.0])
 def test_ctrl_c_does_not_wait_for_a_stalled_vlm_request(tmp_path, stall_s):
     env = {**os.environ, KEY_ENV: KEY}
