@@ -534,6 +534,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     tb.add_argument("--check", action="store_true", help="exit 1 if they differ from the records")
     sub.add_parser("figures", help="draw docs/img/results/*.png from results/")
     args = ap.parse_args(argv)
+    try:
+        return _run(args)
+    except FileNotFoundError as err:
+        print(f"{err.filename}: missing", file=sys.stderr)
+    except (OSError, json.JSONDecodeError, KeyError) as err:
+        print(f"error: {err}", file=sys.stderr)
+    except subprocess.CalledProcessError as err:
+        print(f"error: {' '.join(err.cmd[2:4])} exited with {err.returncode}", file=sys.stderr)
+    return 1
+
+
+def _run(args: argparse.Namespace) -> int:
     if args.cmd == "collect":
         print(collect(args.config, args.runs, args.commit))
     elif args.cmd == "trajectories":

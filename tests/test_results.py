@@ -102,3 +102,9 @@ def test_table3_agrees_with_the_one_semx_ablate_wrote():
         for key in ("max_pl", "tdo", "tdc"):
             assert ours[row["id"]][key]["mean"] == pytest.approx(row[key]["mean"]), (row["id"], key)
             assert ours[row["id"]][key]["ci95"] == pytest.approx(row[key]["ci95"]), (row["id"], key)
+
+
+def test_a_missing_input_is_one_line_naming_the_file(tmp_path, capsys):
+    assert results.main(["collect-ablation", str(tmp_path)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"{tmp_path / 'grid.json'}: missing"]
