@@ -69,7 +69,7 @@ def map_figure(td, pose, path: Path) -> None:
     ax.arrow(pose.x, pose.y, 0.4 * math.cos(pose.yaw), 0.4 * math.sin(pose.yaw), width=0.05, color="tab:red")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"occupancy (grey), reachable 0.25 m cells (green), agent (red)", fontsize=8)
+    ax.set_title("occupancy (grey), reachable 0.25 m cells (green), agent (red)", fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
