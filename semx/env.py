@@ -99,6 +99,7 @@ class ExploreEnv(gym.Env):
         run_dir: str | None = None,
         render_mode: str | None = "rgb_array",
         env_index: int = 0,
+        env_count: int = 1,
         overrides: Sequence[str] = (),
     ):
         from semx.registry import Registry
@@ -111,6 +112,8 @@ class ExploreEnv(gym.Env):
         self.registry = registry if registry is not None else Registry()
         self.run_dir = run_dir
         self.env_index = int(env_index)
+        #: how many envs of one run share its budgets (env workers); this env is ``env_index`` of them
+        self.env_count = max(1, int(env_count))
         e = s.env
         self.camera = CameraIntrinsics(width=e.width, height=e.height, fov_deg=e.fov_deg, height_m=e.camera_height_m)
         self.state_size = e.state_size
@@ -175,6 +178,10 @@ class ExploreEnv(gym.Env):
         self.max_steps = s.phase_max_steps(0)
         self._scene_ids = self.scene.resolve(s.phase_scenes(0))
         self.stack.set_weights(s.curriculum[0].weights)
+        # a layer that no phase weights is never scored (its keypoints, say, would cost time and
+        # every weighting makes its term 0); set_phase() weighting it scores it again
+        self.stack.set_idle(n for n in self.stack.names
+                            if all(float(p.weights.get(n, 0.0)) == 0.0 for p in s.curriculum))
         self.stack.collision_penalty = s.phase_collision_penalty(0)
         # Build the detector and the VLM now if any phase will need them, so that a bad config
         # (a missing API key, an unreadable replay cache) fails here, not in step() hours later.
@@ -185,6 +192,32 @@ class ExploreEnv(gym.Env):
         # (a term of 0 because no detector ran would be relabelled as "nothing new in view").
         # The VLM is not called for this: its answers cost money (docs/rewards.md).
         self._detect_always = s.agent.relabel == "relabel" and "detections" in planned
+        self._update_channels()
+
+    #: render the segmentation (and ground-truth objects) even when no detector or VLM of this
+    #: phase can read it; the evaluator sets it when it measures detections on every frame
+    _force_segmentation = False
+
+    @property
+    def force_segmentation(self) -> bool:
+        return self._force_segmentation
+
+    @force_segmentation.setter
+    def force_segmentation(self, on: bool) -> None:
+        self._force_segmentation = bool(on)
+        self._update_channels()
+
+    @property
+    def segmentation_needed(self) -> bool:
+        """Whether a frame's segmentation can be read this phase: a detector or a VLM can run
+        (the built-in detector and VLM oracles read the ground truth the segmentation gives)."""
+        detector, vlm = self._needs(self.stack.requires)
+        return self._force_segmentation or detector or vlm or self._detect_always
+
+    def _update_channels(self) -> None:
+        """Tell a scene that has the ``segmentation`` hook whether to render that channel."""
+        if hasattr(self.scene, "segmentation"):
+            self.scene.segmentation = self.segmentation_needed
 
     # composition --------------------------------------------------------------------------
 
@@ -295,7 +328,9 @@ class ExploreEnv(gym.Env):
             from semx.vlm import build_backend
 
             s = self.run_spec
-            ctx = PluginContext(seed=derive(s.seed, "vlm", self.env_index), camera=self.camera, run_dir=self.run_dir)
+            extras = {"budget_share": (self.env_index, self.env_count)} if self.env_count > 1 else {}
+            ctx = PluginContext(seed=derive(s.seed, "vlm", self.env_index), camera=self.camera, run_dir=self.run_dir,
+                                extras=extras)
             self.vlm = build_backend(s.vlm, self.registry, ctx, self.run_dir)
             self.vlm.reset(derive(self._episode_seed, "vlm"))
             if self._vlm_state:
@@ -340,6 +375,7 @@ class ExploreEnv(gym.Env):
         except KeyError as err:
             raise SemxError(f"weights: {err.args[0]}; layers: {', '.join(self.reward_names) or 'none'}") from None
         self._build_needed(self.stack.requires)
+        self._update_channels()
         if scenes is not None:
             self._scene_ids = self.scene.resolve(scenes)
         if collision_penalty is not None:
@@ -525,7 +561,7 @@ def make_env(spec: RunSpec, run_dir: str | Path | None = None, registry: Any = N
     return ExploreEnv(spec, run_dir=str(run_dir) if run_dir is not None else None, registry=registry)
 
 
-_ENV_KWARGS = frozenset({"registry", "run_dir", "render_mode", "env_index", "overrides"})
+_ENV_KWARGS = frozenset({"registry", "run_dir", "render_mode", "env_index", "env_count", "overrides"})
 
 
 def make(spec: RunSpec | EnvSettings | Mapping[str, Any] | None = None, **kwargs: Any) -> ExploreEnv:

@@ -47,18 +47,22 @@ def usable_cpus() -> int:
 
 
 def resolve_workers(value: int | str, cpus: int | None = None) -> int:
-    """``env_workers`` as a count: ``auto`` is one worker per core beside the learner's (≥ 1, ≤ 16)."""
+    """``env_workers`` as a count: ``auto`` is one worker per core and one more (≤ 16).
+
+    A worker waits for its next action while the learner updates, so one per core leaves a core
+    idle part of the time; the extra one keeps every core rendering (benchmarks.md)."""
     if value == "auto":
         n = usable_cpus() if cpus is None else int(cpus)
-        return max(1, min(16, n - 1))
+        return max(1, min(16, n + 1))
     return int(value)
 
 
-def default_env(spec: Any, run_dir: str | None, index: int) -> Any:
-    """The factory a trainer's workers use: ``ExploreEnv(spec, run_dir=..., env_index=index)``."""
+def default_env(spec: Any, run_dir: str | None, index: int, count: int = 1) -> Any:
+    """The factory a trainer's workers use: ``ExploreEnv(spec, run_dir=..., env_index=index,
+    env_count=count)`` (the count gives each worker's VLM backend its share of a budget)."""
     from semx.env import ExploreEnv
 
-    return ExploreEnv(spec, run_dir=run_dir, env_index=index)
+    return ExploreEnv(spec, run_dir=run_dir, env_index=index, env_count=count)
 
 
 def _slim(info: Any) -> dict[str, Any]:

@@ -129,6 +129,9 @@ class Frame:
     * ``depth``: float32, H×W, metres along the optical axis (z-depth), ``far`` where empty.
     * ``seg``: int32, H×W; the instance id of each pixel, ``-1`` for structure/background.
     * ``objects``: ground truth of the instances in view.
+
+    While the env has turned a scene's ``segmentation`` off (see :class:`Scene`), ``seg`` is all
+    ``-1`` and ``objects`` is empty.
     """
 
     rgb: np.ndarray
@@ -284,6 +287,12 @@ class Scene(Protocol):
 
     Load a scene once with :meth:`load`, then :meth:`reset` the agent inside it as often as
     needed; rebuilding the world every episode is what leaks memory in pybullet.
+
+    Optional hook: a scene with a writable boolean ``segmentation`` attribute lets the env turn
+    the segmentation channel off while no detector or VLM can read it (a geometry-only
+    phase). While it is False, frames may carry an all-``-1`` ``seg`` and no ``objects``; the
+    built-in scenes then skip that channel in the renderer. A scene without the attribute
+    always renders it.
     """
 
     Params: ClassVar[type[BaseModel]]

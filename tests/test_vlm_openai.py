@@ -17,7 +17,7 @@ from _chat_server import ChatServer  # noqa: E402
 from semx.errors import PluginError
 from semx.protocols import VlmRequest
 from semx.registry import Registry
-from semx.vlm.openai_backend import OpenAIBackend, parse_reply, ReplyError
+from semx.vlm.openai_backend import OpenAIBackend, ReplyError, budget_share, parse_reply
 from semx.vlm.prompt import DEFAULT_PROMPT
 
 KEY = "sk-test-SECRET-0123456789"
@@ -179,6 +179,25 @@ def test_query_budget_stops_requests_reaching_the_server():
         assert s["failures_budget"] == 3 and s["requests"] == 2 and s["queries"] == 5
 
 
+def test_env_workers_split_the_budget_so_the_run_never_spends_more():
+    """Worker i of 3 with max_queries 5 may send 2, 2, 1 queries; max_usd is split in thirds."""
+    from semx.protocols import PluginContext
+
+    with ChatServer([{"content": GOOD}]) as srv:
+        params = OpenAIBackend.Params(base_url=srv.base_url, api_key_env="SEMX_TEST_KEY", timeout_s=0.2,
+                                      max_retries=0, max_queries=5)
+        sent = []
+        for i in range(3):
+            b = OpenAIBackend(params, PluginContext(extras={"budget_share": (i, 3)}))
+            results = [ask(b, seed=k) for k in range(4)]
+            sent.append(sum(r.ok for r in results))
+            refused = [r for r in results if not r.ok]
+            assert all(r.error == "budget" and f"env worker {i}'s share of 3" in r.reason for r in refused)
+        assert sent == [2, 2, 1] and srv.count == 5
+    assert budget_share(None, 0.9, (2, 3)) == (None, pytest.approx(0.3), " (env worker 2's share of 3)")
+    assert budget_share(7, None, None) == (7, None, "") and budget_share(7, 1.0, (0, 1)) == (7, 1.0, "")
+
+
 def test_usd_budget_stops_requests_reaching_the_server():
     # 100k prompt tokens at $2.5/M = $0.25 per query; a $0.4 budget allows two.
     with ChatServer([{"content": GOOD, "prompt_tokens": 100_000, "completion_tokens": 0}]) as srv:
@@ -267,3 +286,19 @@ def test_params_are_strict_and_bounded():
         with pytest.raises(ValidationError):
             OpenAIBackend.Params(**bad)
     assert OpenAIBackend.Params(timeout_s=5).timeout_s == 5.0  # a float field takes an int
+
+
+def test_an_env_worker_builds_its_backend_with_its_share(tiny_spec_dict):
+    """The trainer's worker factory passes (index, count); the env hands it to the VLM backend."""
+    from semx.envpool import default_env
+
+    tiny_spec_dict["vlm"] = {"plugin": "openai", "params": {"base_url": "http://127.0.0.1:9/v1", "api_key_env": None,
+                                                             "max_queries": 5, "max_usd": 0.9}}
+    env = default_env(tiny_spec_dict, None, 1, 3)
+    try:
+        env._ensure_vlm()
+        backend = getattr(env.vlm, "backend", env.vlm)
+        assert isinstance(backend, OpenAIBackend)
+        assert (backend._max_queries, backend._max_usd) == (2, pytest.approx(0.3))
+    finally:
+        env.close()

@@ -99,8 +99,9 @@ def test_same_seed_and_worker_count_give_the_same_run(two_workers):
 
 
 def test_env_workers_auto_fits_the_cores():
-    assert resolve_workers("auto", cpus=2) == 1 and resolve_workers("auto", cpus=1) == 1
-    assert resolve_workers("auto", cpus=8) == 7 and resolve_workers(0) == 0
+    assert resolve_workers("auto", cpus=2) == 3 and resolve_workers("auto", cpus=1) == 2
+    assert resolve_workers("auto", cpus=8) == 9 and resolve_workers("auto", cpus=64) == 16
+    assert resolve_workers(0) == 0
 
 
 def test_two_workers_stop_on_ctrl_c_and_resume_to_the_end(tmp_path):

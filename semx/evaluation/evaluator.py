@@ -285,16 +285,23 @@ def evaluate(
     own_env = env is None
     env = env if env is not None else make_env(spec, run_dir)
     threads = _torch_threads(spec.agent.torch_threads or 1) if phases else None
+    measure: _MeasureDetector | None = None
+    forced: bool | None = None
     try:
         plan = plan_from(spec, env, scenes, episodes, steps, seed)
         check_figure_scenes(figure_scenes, plan)
         # load every checkpoint first: a bad one fails before any episode runs
         agents = {k: load_phase_agent(run_dir, k, env, spec) for k in phases} if phases and run_dir is not None else {}
         measure = _MeasureDetector(env, spec) if plan.detections == "every_step" else None
+        forced = getattr(env, "force_segmentation", None)
+        if measure is not None and forced is not None:
+            env.force_segmentation = True  # the measuring detector reads every frame
         jobs = _policies(spec, env, phases, agents, baselines)
         records, maps = _run_jobs(env, jobs, plan, measure, progress)
         return EvalResult(plan, records, maps)
     finally:
+        if measure is not None and forced is not None:
+            env.force_segmentation = forced
         if threads is not None:
             _torch_threads(threads)
         if own_env:

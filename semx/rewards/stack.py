@@ -8,7 +8,7 @@ curriculum phase changes the weights (:func:`combine` is the one formula both us
 from __future__ import annotations
 
 import math
-from typing import Mapping, overload
+from typing import Iterable, Mapping, overload
 
 import numpy as np
 
@@ -73,6 +73,9 @@ class RewardStack:
         self.origins: dict[str, str] = dict(origins or {})
         self.collision_penalty = float(collision_penalty)
         self.weights: dict[str, float] = {}
+        #: layers that are not scored (term 0, no metrics, no work): the env marks those that no
+        #: phase of the run weights (:meth:`set_idle`); weighting one scores it again
+        self.idle: frozenset[str] = frozenset()
         self.set_weights(weights or {})
 
     @property
@@ -96,6 +99,16 @@ class RewardStack:
         if unknown:
             raise KeyError(f"weights for unconfigured layers: {', '.join(unknown)}")
         self.weights = {name: float(weights.get(name, 0.0)) for name in self.layers}
+        self.idle = frozenset(n for n in self.idle if self.weights[n] == 0.0)
+
+    def set_idle(self, names: Iterable[str]) -> None:
+        """Stop scoring ``names`` (those weighted now are kept): a layer that no phase weights
+        only costs time, and its term of 0 is what every weighting makes of it anyway."""
+        names = list(names)
+        unknown = sorted(set(names) - set(self.layers))
+        if unknown:
+            raise KeyError(f"idle layers that are not configured: {', '.join(unknown)}")
+        self.idle = frozenset(n for n in names if self.weights[n] == 0.0)
 
     def weight_vector(self) -> np.ndarray:
         return np.array([self.weights[n] for n in self.layers], dtype=np.float32)
@@ -119,13 +132,17 @@ class RewardStack:
         """``(reward, raw terms by layer, metrics by "layer/metric")`` for one step.
 
         Every layer scores every step, even on a collision or at weight 0, so its per-episode
-        memory (seen keypoints, seen classes) stays true to what the agent saw. A layer that
+        memory (seen keypoints, seen classes) stays true to what the agent saw, except an
+        :attr:`idle` one (weighted in no phase), whose term is 0 without a call. A layer that
         raises, or returns a value that is not a finite number, is a
         :class:`~semx.errors.PluginError` naming the layer and its plugin.
         """
         terms: dict[str, float] = {}
         metrics: dict[str, float] = {}
         for name, layer in self.layers.items():
+            if name in self.idle:
+                terms[name] = 0.0
+                continue
             try:
                 out = layer.score(step)
                 value = float(out.value)

@@ -100,6 +100,19 @@ class BulletScene(abc.ABC):
         self._free: np.ndarray | None = None
         self._reach_cells: np.ndarray | None = None
 
+    @property
+    def segmentation(self) -> bool:
+        """Whether frames carry the segmentation channel and ground-truth objects.
+
+        The env turns it off while nothing can read them (no detector or VLM can run), and the
+        renderer then skips that channel; see the ``segmentation`` hook in :mod:`semx.protocols`.
+        """
+        return self.world.segmentation
+
+    @segmentation.setter
+    def segmentation(self, on: bool) -> None:
+        self.world.segmentation = bool(on)
+
     # subclasses ----------------------------------------------------------------------------
 
     @abc.abstractmethod

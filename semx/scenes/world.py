@@ -11,6 +11,7 @@ buffers it returns (no per-pixel Python).
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any, Sequence
 
@@ -26,8 +27,27 @@ FLOOR_TILE_M = 1.0
 CEILING_TILE_M = 1.2
 
 
+#: the room's shell (floor, ceiling, walls) is built of quads at most this many metres on a side
+SHELL_QUAD_M = 1.0
+
+
+def _cuts(a: float, b: float, step: float) -> list[float]:
+    """``a``, ``b`` and evenly spaced cuts between them, no piece longer than ``step``.
+
+    TinyRenderer tests every pixel of a triangle's screen bounding box, and a large triangle that
+    reaches behind the camera spans the whole screen; metre-sized quads keep those boxes tight
+    (the image is the same: texture coordinates run on across the cuts)."""
+    n = max(1, math.ceil((b - a) / step - 1e-9))
+    return [a + (b - a) * i / n for i in range(n + 1)]
+
+
 class BulletWorld:
     """The pybullet side of a scene plugin: build a layout, render a pose."""
+
+    #: the room's shell is built of quads at most this long on a side (see :func:`_cuts`)
+    shell_quad_m: float = SHELL_QUAD_M
+    #: build the furniture before the shell (see :meth:`build`)
+    furniture_first: bool = True
 
     def __init__(self, camera: CameraIntrinsics, renderer: str = "auto"):
         p = rendering.import_pybullet()
@@ -50,6 +70,11 @@ class BulletWorld:
         h, w = camera.height, camera.width
         self._rows = np.broadcast_to(np.arange(h, dtype=np.intp)[:, None], (h, w))
         self._cols = np.broadcast_to(np.arange(w, dtype=np.intp)[None, :], (h, w))
+        #: render the segmentation channel (and so ``Frame.seg`` / ``Frame.objects``); when off,
+        #: every frame has an all-background seg (one shared read-only array) and no objects
+        self.segmentation = True
+        self._no_seg = np.full((h, w), -1, dtype=np.int32)
+        self._no_seg.flags.writeable = False
 
     # building --------------------------------------------------------------------------------
 
@@ -70,23 +95,33 @@ class BulletWorld:
             pass
         self.layout = layout
         self.light_direction = layout.light_direction
+        # Furniture first: TinyRenderer draws bodies in the order they were made and tests depth
+        # before it shades a pixel, and furniture always stands in front of the room's shell, so
+        # the shell's pixels behind it are never shaded (benchmarks.md, "Rendering").
+        if self.furniture_first:
+            self.bodies = self._furniture(layout, paintings)
         self.structure = {
             "floor": self._surface(layout, layout.floor_texture, 0.0, up=True, tile=FLOOR_TILE_M),
             "ceiling": self._surface(layout, layout.ceiling_texture, layout.wall_height, up=False, tile=CEILING_TILE_M),
             "walls": self._walls(layout),
         }
-        self.bodies = {}
-        for o in layout.objects:
-            painting = None
-            if o.label == "painting" and paintings:
-                painting = paintings[o.variant % len(paintings)]
-            self.bodies[o.instance_id] = self._object(o, painting)
+        if not self.furniture_first:
+            self.bodies = self._furniture(layout, paintings)
         top = max([*self.bodies.values(), *self.structure.values()]) + 2
         self._lut = np.full(top + 1, -1, dtype=np.int32)
         for iid, uid in self.bodies.items():
             self._lut[uid + 1] = iid
         stride = len(self._lut) + 1
         self._keys = (self._rows.ravel() * stride, self._cols.ravel() * stride)
+
+    def _furniture(self, layout: RoomLayout, paintings: list[str] | None) -> dict[int, int]:
+        bodies = {}
+        for o in layout.objects:
+            painting = None
+            if o.label == "painting" and paintings:
+                painting = paintings[o.variant % len(paintings)]
+            bodies[o.instance_id] = self._object(o, painting)
+        return bodies
 
     def _mesh_body(self, verts: list[list[float]], idx: list[int], uvs: list[list[float]],
                    normals: list[list[float]], texture: str) -> int:
@@ -102,12 +137,16 @@ class BulletWorld:
         uvs: list[list[float]] = []
         normals: list[list[float]] = []
         idx: list[int] = []
-        for x0, y0, x1, y1 in layout.rects:
-            b = len(verts)
-            verts += [[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]]
-            uvs += [[x0 / tile, y0 / tile], [x1 / tile, y0 / tile], [x1 / tile, y1 / tile], [x0 / tile, y1 / tile]]
-            normals += [[0, 0, 1 if up else -1]] * 4
-            idx += [b, b + 1, b + 2, b, b + 2, b + 3] if up else [b, b + 2, b + 1, b, b + 3, b + 2]
+        for rx0, ry0, rx1, ry1 in layout.rects:
+            xs, ys = _cuts(rx0, rx1, self.shell_quad_m), _cuts(ry0, ry1, self.shell_quad_m)
+            for x0, x1 in itertools.pairwise(xs):
+                for y0, y1 in itertools.pairwise(ys):
+                    b = len(verts)
+                    verts += [[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]]
+                    uvs += [[x0 / tile, y0 / tile], [x1 / tile, y0 / tile], [x1 / tile, y1 / tile],
+                            [x0 / tile, y1 / tile]]
+                    normals += [[0, 0, 1 if up else -1]] * 4
+                    idx += [b, b + 1, b + 2, b, b + 2, b + 3] if up else [b, b + 2, b + 1, b, b + 3, b + 2]
         return self._mesh_body(verts, idx, uvs, normals, texture)
 
     def _walls(self, layout: RoomLayout) -> int:
@@ -119,12 +158,18 @@ class BulletWorld:
         run = 0.0
         for (x0, y0), (x1, y1), (nx, ny) in layout.walls():
             length = math.hypot(x1 - x0, y1 - y0)
-            b = len(verts)
-            verts += [[x0, y0, 0], [x1, y1, 0], [x1, y1, h], [x0, y0, h]]
-            u0, u1 = run / WALL_TILE_M, (run + length) / WALL_TILE_M
-            uvs += [[u0, 0], [u1, 0], [u1, h / WALL_TILE_M], [u0, h / WALL_TILE_M]]
-            normals += [[nx, ny, 0]] * 4
-            idx += [b, b + 2, b + 1, b, b + 3, b + 2]
+            for s0, s1 in itertools.pairwise(_cuts(0.0, length, self.shell_quad_m)):  # metres along the wall
+                a0, a1 = s0 / length, s1 / length
+                ax, ay = x0 + (x1 - x0) * a0, y0 + (y1 - y0) * a0
+                bx, by = x0 + (x1 - x0) * a1, y0 + (y1 - y0) * a1
+                u0, u1 = (run + s0) / WALL_TILE_M, (run + s1) / WALL_TILE_M
+                for z0, z1 in itertools.pairwise(_cuts(0.0, h, self.shell_quad_m)):
+                    b = len(verts)
+                    verts += [[ax, ay, z0], [bx, by, z0], [bx, by, z1], [ax, ay, z1]]
+                    v0, v1 = z0 / WALL_TILE_M, z1 / WALL_TILE_M
+                    uvs += [[u0, v0], [u1, v0], [u1, v1], [u0, v1]]
+                    normals += [[nx, ny, 0]] * 4
+                    idx += [b, b + 2, b + 1, b, b + 3, b + 2]
             run += length
         return self._mesh_body(verts, idx, uvs, normals, layout.wall_texture)
 
@@ -194,25 +239,30 @@ class BulletWorld:
         return matrix
 
     def render_raw(self, view: Sequence[float], proj: Sequence[float] | None = None, width: int | None = None,
-                   height: int | None = None) -> tuple[Any, Any, Any]:
-        """One ``getCameraImage`` call: ``(rgba, depth buffer, seg)``."""
+                   height: int | None = None, segmentation: bool = True) -> tuple[Any, Any, Any]:
+        """One ``getCameraImage`` call: ``(rgba, depth buffer, seg)``; without ``segmentation``
+        the renderer skips that channel (``ER_NO_SEGMENTATION_MASK``) and ``seg`` is meaningless."""
         w = width or self.camera.width
         h = height or self.camera.height
         out = self.p.getCameraImage(
             w, h, view, proj or self._proj, renderer=self._renderer_flag, shadow=0,
             lightDirection=list(self.light_direction), lightAmbientCoeff=0.55, lightDiffuseCoeff=0.55,
-            lightSpecularCoeff=0.02, physicsClientId=self.client,
+            lightSpecularCoeff=0.02, flags=0 if segmentation else self.p.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=self.client,
         )
         return out[2], out[3], out[4]
 
     def frame(self, pose: Pose, collided: bool, scene_id: str) -> Frame:
-        rgba, zbuf, seg = self.render_raw(self.view_matrix(pose))
+        rgba, zbuf, seg = self.render_raw(self.view_matrix(pose), segmentation=self.segmentation)
         cam = self.camera
         h, w = cam.height, cam.width
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
         zbuf = np.asarray(zbuf, dtype=np.float32).reshape(h, w)
         near, far = np.float32(cam.near), np.float32(cam.far)
         depth = (far * near) / (far - (far - near) * zbuf)  # GL depth buffer → metres along the axis
+        if not self.segmentation:
+            return Frame(rgb=rgb, depth=depth, seg=self._no_seg, pose=pose, collided=collided, objects=[],
+                         scene_id=scene_id, camera=cam)
         seg_arr = np.asarray(seg, dtype=np.int32).reshape(h, w)
         inst = self._lut[seg_arr + 1]  # seg holds body uids (< len(lut) - 1) or -1
         return Frame(rgb=rgb, depth=depth, seg=inst, pose=pose, collided=collided,

@@ -199,11 +199,11 @@ def start_pool(spec: Any, workers: int, env_factory: Any, run_dir: str | None) -
     """Start ``workers`` env processes for ``spec``; ``(pool, the trainer's stand-in env)``.
 
     Worker ``i`` builds ``env_factory(spec)`` (it must then be picklable), or
-    ``ExploreEnv(spec, run_dir=run_dir, env_index=i)``."""
+    ``ExploreEnv(spec, run_dir=run_dir, env_index=i, env_count=workers)``."""
     from semx.envpool import RemoteEnv, default_env
 
     if env_factory is not None:
         pool = EnvPool(env_factory, workers, lambda i: (spec,))
     else:
-        pool = EnvPool(default_env, workers, lambda i: (spec, run_dir, i))
+        pool = EnvPool(default_env, workers, lambda i: (spec, run_dir, i, workers))
     return pool, RemoteEnv(pool)

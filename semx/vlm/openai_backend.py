@@ -14,6 +14,8 @@ Other 4xx are not retried. ``query`` never raises: every outcome is a score or a
 A budget (``max_queries`` and/or ``max_usd`` per run) makes later queries fail fast with
 ``error="budget"`` without sending anything. The counters it is checked against travel in
 checkpoints (:meth:`OpenAIBackend.state_dict`), so a resumed run keeps what it already spent.
+With ``N`` env workers each worker's backend keeps to its share (:func:`budget_share`), so the
+run's total stays within the budget.
 
 The API key is read from the environment variable named by ``api_key_env`` and handed to the
 client only; it is never stored in params, results, stats, reprs or error strings.
@@ -49,6 +51,24 @@ class ReplyError(ValueError):
     def __init__(self, kind: str, message: str):
         self.kind = kind
         super().__init__(message)
+
+
+def budget_share(max_queries: int | None, max_usd: float | None,
+                 share: Any) -> tuple[int | None, float | None, str]:
+    """This backend's part of a per-run budget, and how a message names it.
+
+    With ``N`` env workers each worker has its own backend, and the host passes
+    ``PluginContext.extras["budget_share"] = (i, N)``: worker ``i`` may spend ``1/N`` of
+    ``max_usd`` and ``max_queries // N`` queries, the first ``max_queries % N`` workers one more,
+    so that the run as a whole never spends more than its budget."""
+    if not share:
+        return max_queries, max_usd, ""
+    i, n = int(share[0]), int(share[1])
+    if n <= 1:
+        return max_queries, max_usd, ""
+    queries = None if max_queries is None else max_queries // n + (1 if i < max_queries % n else 0)
+    usd = None if max_usd is None else max_usd / n
+    return queries, usd, f" (env worker {i}'s share of {n})"
 
 
 def parse_reply(text: str | None) -> tuple[float, str]:
@@ -183,6 +203,8 @@ class OpenAIBackend:
             "latency_max_s": 0.0, "live_queries": 0,
         }
         self._fail_kinds: dict[str, int] = {}
+        self._max_queries, self._max_usd, self._share = budget_share(
+            params.max_queries, params.max_usd, (ctx.extras if ctx is not None else {}).get("budget_share"))
 
     def __repr__(self) -> str:
         p = self.params
@@ -237,11 +259,10 @@ class OpenAIBackend:
                          retries=retries, prompt_tokens=pt, completion_tokens=ct, cost_usd=cost)
 
     def _over_budget(self) -> str | None:
-        p = self.params
-        if p.max_queries is not None and self._c["live_queries"] >= p.max_queries:
-            return f"query budget of {p.max_queries} used up"
-        if p.max_usd is not None and self._c["cost_usd"] >= p.max_usd:
-            return f"USD budget of {p.max_usd} used up ({self._c['cost_usd']:.4f} spent)"
+        if self._max_queries is not None and self._c["live_queries"] >= self._max_queries:
+            return f"query budget of {self._max_queries}{self._share} used up"
+        if self._max_usd is not None and self._c["cost_usd"] >= self._max_usd:
+            return f"USD budget of {self._max_usd:g}{self._share} used up ({self._c['cost_usd']:.4f} spent)"
         return None
 
     def _messages(self, request: VlmRequest) -> list[dict[str, Any]]:
