@@ -5,19 +5,24 @@ Both train on ``semx/Explore-v0`` (``rooms``, scene set ``train``) with actor an
 the geometric + objects layers with the oracle detector. Both play the **same actions**: each
 computes its own policy's action (so acting costs what it costs) and then executes the next
 action of one fixed random sequence instead, and both reset episode ``k`` with the seed semx
-uses, ``derive(seed, "episode", k)``. So both render the same frames and score the same
-steps; the script checks that the executed actions match.
+uses, ``derive(seed, "episode", k)``. In-process and with one env worker both render the same
+frames and score the same steps, and the script checks that the executed actions match. With
+``N ≥ 2`` workers the sequence is dealt out to ``N`` envs that play episodes side by side (the
+same reset seeds, the same count of each action, so the same number of renders and queries,
+though not the same frames), and the script checks the action mix.
 
 Rows, alternating A/B/C per repeat (the median over repeats is reported):
 
 * ``sb3``: stable-baselines3 ``DDPG``, env in the process;
 * ``semx-0``: ``semx`` with ``train.env_workers: 0`` (env in the process);
-* ``semx-N``: ``semx`` with ``train.env_workers: N`` (``--workers``, default ``auto``).
+* ``semx-N``: ``semx`` with ``train.env_workers: N`` (``--workers``, default ``auto``);
+* with ``--scan 1,2,4``: one more ``semx-N`` row per count, reported but not judged.
 
 Only the training loop is timed (``learn()`` / ``Trainer.run()``), not building the env or
 starting the workers. Target: semx-N ≥ 1.5 × sb3 at every resolution.
 
     python benchmarks/train_throughput.py                      # 640x480 and 320x240, 400 steps, 3 repeats
+    python benchmarks/train_throughput.py --scan 1,2,4         # and a row for each of 1, 2 and 4 workers
     python benchmarks/train_throughput.py --quick              # 160x120, 150 steps, 1 repeat (a check)
 """
 
@@ -53,6 +58,20 @@ def spec_data(width: int, height: int, steps: int, workers: int | str) -> dict:
 
 def fixed_actions(n: int) -> np.ndarray:
     return np.random.default_rng(1234).uniform(-1.0, 1.0, size=(n, 4)).astype(np.float32)
+
+
+def same_work(actions: np.ndarray, reference: np.ndarray, workers: int) -> bool:
+    """Whether a row executed the reference's env work.
+
+    In-process and with one worker the transitions are stored in the order they were played, so
+    the executed actions must be the very sequence. With ``N ≥ 2`` workers the fixed sequence is
+    dealt out to ``N`` envs in the order their actions were asked for (a worker whose episode
+    ended waits for its reset first) and the buffer holds the steps in the order they
+    returned, so the check is the action mix: every discrete action executed as often."""
+    a, ref = actions.argmax(1), reference.argmax(1)
+    if workers <= 1:
+        return bool(np.array_equal(a, ref))
+    return bool(np.array_equal(np.bincount(a, minlength=4), np.bincount(ref, minlength=4)))
 
 
 def run_semx(width: int, height: int, steps: int, workers: int | str) -> tuple[float, np.ndarray]:
@@ -127,7 +146,8 @@ def main() -> int:
     ap.add_argument("--sizes", default="640x480,320x240", help="comma-separated WxH rows")
     ap.add_argument("--steps", type=int, default=400, help="env steps per timed run")
     ap.add_argument("--repeats", type=int, default=3, help="A/B/C rounds (the median is reported)")
-    ap.add_argument("--workers", default="auto", help="train.env_workers of the semx-N row")
+    ap.add_argument("--workers", default="auto", help="train.env_workers of the semx-N row (the one judged)")
+    ap.add_argument("--scan", default="", help="more worker counts, comma-separated, each an extra row (not judged)")
     ap.add_argument("--quick", action="store_true", help="160x120, 150 steps, 1 repeat: checks the script")
     args = ap.parse_args()
     if args.quick:
@@ -148,6 +168,13 @@ def main() -> int:
     except ValueError:
         print(f"--workers: expected a count or 'auto', not {args.workers!r}", file=sys.stderr)
         return 2
+    try:
+        scan = [int(v) for v in args.scan.split(",") if v.strip()]
+        assert all(n >= 0 for n in scan)
+    except (ValueError, AssertionError):
+        print(f"--scan: expected worker counts such as 1,2,4, not {args.scan!r}", file=sys.stderr)
+        return 2
+    scan = [n for n in dict.fromkeys(scan) if n not in (0, workers)]
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"{usable_cpus()} CPUs, load {load:.2f}; {args.steps} steps per run, {args.repeats} repeat(s), "
           f"semx-N = {workers} env worker(s)")
@@ -155,21 +182,24 @@ def main() -> int:
     ratios = []
     for w, h in sizes:
         rates: dict[str, list[float]] = {"sb3": [], "semx-0": [], f"semx-{workers}": []}
+        rates.update({f"semx-{n}": [] for n in scan})
         same = True
         for _ in range(args.repeats):
             r, sb3_actions = run_sb3(w, h, args.steps)
             rates["sb3"].append(r)
             r, a0 = run_semx(w, h, args.steps, 0)
             rates["semx-0"].append(r)
-            r, an = run_semx(w, h, args.steps, workers)
-            rates[f"semx-{workers}"].append(r)
-            same &= bool((sb3_actions.argmax(1) == a0.argmax(1)).all() and (an.argmax(1) == a0.argmax(1)).all())
+            same &= same_work(sb3_actions, a0, 0)
+            for n in (workers, *scan):
+                r, an = run_semx(w, h, args.steps, n)
+                rates[f"semx-{n}"].append(r)
+                same &= same_work(an, a0, n)
         med = {k: statistics.median(v) for k, v in rates.items()}
         for k, v in rates.items():
             print(f"{f'{w}x{h}':>10} {k:>8} {' '.join(f'{x:6.1f}' for x in v):>28} {med[k]:8.1f}")
         ratio = med[f"semx-{workers}"] / med["sb3"]
         ratios.append((f"{w}x{h}", ratio, med["semx-0"] / med["sb3"]))
-        print(f"{f'{w}x{h}':>10} same executed actions in every row: {same}")
+        print(f"{f'{w}x{h}':>10} same env work in every row (executed actions; their mix with 2+ workers): {same}")
         if not same:
             print("FAIL  the rows did not do the same env work", file=sys.stderr)
             return 1

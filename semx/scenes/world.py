@@ -11,6 +11,7 @@ buffers it returns (no per-pixel Python).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from typing import Any, Sequence
@@ -39,6 +40,64 @@ def _cuts(a: float, b: float, step: float) -> list[float]:
     (the image is the same: texture coordinates run on across the cuts)."""
     n = max(1, math.ceil((b - a) / step - 1e-9))
     return [a + (b - a) * i / n for i in range(n + 1)]
+
+
+#: vertices, indices, uvs, normals of one mesh
+Mesh = tuple[list[list[float]], list[int], list[list[float]], list[list[float]]]
+
+
+# pybullet's createVisualShape keeps a reference to every vertex, uv and normal list it is given
+# and never lets go, even after resetSimulation (tracemalloc shows the lists of every build
+# alive), so a shell rebuilt from new lists at every room switch grows the process without end.
+# Built once per shell geometry and handed over again at every build, the same lists are all
+# that is ever held: the memory is bounded by the number of distinct rooms
+# (benchmarks/env_step.py's soak).
+@functools.cache
+def surface_mesh(rects: tuple[tuple[float, float, float, float], ...], z: float, up: bool, tile: float,
+                 quad: float) -> Mesh:
+    """The floor (``up``) or ceiling at height ``z`` over ``rects``, in quads at most ``quad`` on
+    a side, with one texture repeat per ``tile`` metres."""
+    verts: list[list[float]] = []
+    uvs: list[list[float]] = []
+    normals: list[list[float]] = []
+    idx: list[int] = []
+    for rx0, ry0, rx1, ry1 in rects:
+        for x0, x1 in itertools.pairwise(_cuts(rx0, rx1, quad)):
+            for y0, y1 in itertools.pairwise(_cuts(ry0, ry1, quad)):
+                b = len(verts)
+                verts += [[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]]
+                uvs += [[x0 / tile, y0 / tile], [x1 / tile, y0 / tile], [x1 / tile, y1 / tile], [x0 / tile, y1 / tile]]
+                normals += [[0, 0, 1 if up else -1]] * 4
+                idx += [b, b + 1, b + 2, b, b + 2, b + 3] if up else [b, b + 2, b + 1, b, b + 3, b + 2]
+    return verts, idx, uvs, normals
+
+
+@functools.cache
+def walls_mesh(walls: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...],
+               height: float, quad: float) -> Mesh:
+    """The walls ``(start, end, inward normal)`` up to ``height``, in quads at most ``quad`` on a
+    side; the texture runs on around the room, one repeat per :data:`WALL_TILE_M`."""
+    verts: list[list[float]] = []
+    uvs: list[list[float]] = []
+    normals: list[list[float]] = []
+    idx: list[int] = []
+    run = 0.0
+    for (x0, y0), (x1, y1), (nx, ny) in walls:
+        length = math.hypot(x1 - x0, y1 - y0)
+        for s0, s1 in itertools.pairwise(_cuts(0.0, length, quad)):  # metres along the wall
+            a0, a1 = s0 / length, s1 / length
+            ax, ay = x0 + (x1 - x0) * a0, y0 + (y1 - y0) * a0
+            bx, by = x0 + (x1 - x0) * a1, y0 + (y1 - y0) * a1
+            u0, u1 = (run + s0) / WALL_TILE_M, (run + s1) / WALL_TILE_M
+            for z0, z1 in itertools.pairwise(_cuts(0.0, height, quad)):
+                b = len(verts)
+                verts += [[ax, ay, z0], [bx, by, z0], [bx, by, z1], [ax, ay, z1]]
+                v0, v1 = z0 / WALL_TILE_M, z1 / WALL_TILE_M
+                uvs += [[u0, v0], [u1, v0], [u1, v1], [u0, v1]]
+                normals += [[nx, ny, 0]] * 4
+                idx += [b, b + 2, b + 1, b, b + 3, b + 2]
+        run += length
+    return verts, idx, uvs, normals
 
 
 class BulletWorld:
@@ -133,45 +192,12 @@ class BulletWorld:
         return uid
 
     def _surface(self, layout: RoomLayout, texture: str, z: float, up: bool, tile: float) -> int:
-        verts: list[list[float]] = []
-        uvs: list[list[float]] = []
-        normals: list[list[float]] = []
-        idx: list[int] = []
-        for rx0, ry0, rx1, ry1 in layout.rects:
-            xs, ys = _cuts(rx0, rx1, self.shell_quad_m), _cuts(ry0, ry1, self.shell_quad_m)
-            for x0, x1 in itertools.pairwise(xs):
-                for y0, y1 in itertools.pairwise(ys):
-                    b = len(verts)
-                    verts += [[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]]
-                    uvs += [[x0 / tile, y0 / tile], [x1 / tile, y0 / tile], [x1 / tile, y1 / tile],
-                            [x0 / tile, y1 / tile]]
-                    normals += [[0, 0, 1 if up else -1]] * 4
-                    idx += [b, b + 1, b + 2, b, b + 2, b + 3] if up else [b, b + 2, b + 1, b, b + 3, b + 2]
-        return self._mesh_body(verts, idx, uvs, normals, texture)
+        rects = tuple(tuple(r) for r in layout.rects)
+        return self._mesh_body(*surface_mesh(rects, z, up, tile, self.shell_quad_m), texture)
 
     def _walls(self, layout: RoomLayout) -> int:
-        verts: list[list[float]] = []
-        uvs: list[list[float]] = []
-        normals: list[list[float]] = []
-        idx: list[int] = []
-        h = layout.wall_height
-        run = 0.0
-        for (x0, y0), (x1, y1), (nx, ny) in layout.walls():
-            length = math.hypot(x1 - x0, y1 - y0)
-            for s0, s1 in itertools.pairwise(_cuts(0.0, length, self.shell_quad_m)):  # metres along the wall
-                a0, a1 = s0 / length, s1 / length
-                ax, ay = x0 + (x1 - x0) * a0, y0 + (y1 - y0) * a0
-                bx, by = x0 + (x1 - x0) * a1, y0 + (y1 - y0) * a1
-                u0, u1 = (run + s0) / WALL_TILE_M, (run + s1) / WALL_TILE_M
-                for z0, z1 in itertools.pairwise(_cuts(0.0, h, self.shell_quad_m)):
-                    b = len(verts)
-                    verts += [[ax, ay, z0], [bx, by, z0], [bx, by, z1], [ax, ay, z1]]
-                    v0, v1 = z0 / WALL_TILE_M, z1 / WALL_TILE_M
-                    uvs += [[u0, v0], [u1, v0], [u1, v1], [u0, v1]]
-                    normals += [[nx, ny, 0]] * 4
-                    idx += [b, b + 2, b + 1, b, b + 3, b + 2]
-            run += length
-        return self._mesh_body(verts, idx, uvs, normals, layout.wall_texture)
+        walls = tuple((tuple(a), tuple(b), tuple(n)) for a, b, n in layout.walls())
+        return self._mesh_body(*walls_mesh(walls, layout.wall_height, self.shell_quad_m), layout.wall_texture)
 
     def _visual(self, part: Part) -> int:
         p, c = self.p, self.client
