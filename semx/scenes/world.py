@@ -16,6 +16,7 @@ import itertools
 import math
 from typing import Any, Sequence
 
+import cv2
 import numpy as np
 
 from semx.protocols import CameraIntrinsics, Frame, Pose, VisibleObject
@@ -282,7 +283,7 @@ class BulletWorld:
         rgba, zbuf, seg = self.render_raw(self.view_matrix(pose), segmentation=self.segmentation)
         cam = self.camera
         h, w = cam.height, cam.width
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
+        rgb = cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4), cv2.COLOR_RGBA2RGB)  # a new array
         zbuf = np.asarray(zbuf, dtype=np.float32).reshape(h, w)
         near, far = np.float32(cam.near), np.float32(cam.far)
         depth = (far * near) / (far - (far - near) * zbuf)  # GL depth buffer → metres along the axis
@@ -290,7 +291,7 @@ class BulletWorld:
             return Frame(rgb=rgb, depth=depth, seg=self._no_seg, pose=pose, collided=collided, objects=[],
                          scene_id=scene_id, camera=cam)
         seg_arr = np.asarray(seg, dtype=np.int32).reshape(h, w)
-        inst = self._lut[seg_arr + 1]  # seg holds body uids (< len(lut) - 1) or -1
+        inst = np.take(self._lut, seg_arr + 1)  # seg holds body uids (< len(lut) - 1) or -1
         return Frame(rgb=rgb, depth=depth, seg=inst, pose=pose, collided=collided,
                      objects=self.visible_objects(inst, depth), scene_id=scene_id, camera=cam)
 
@@ -301,14 +302,16 @@ class BulletWorld:
             return []
         n = len(self._lut)  # instance ids < number of objects < len(lut)
         flat = inst.ravel() + 1
-        counts = np.bincount(flat, minlength=n + 1)
+        h, w = inst.shape
+        # pixels per instance and row, and per instance and column, via one bincount each (no
+        # per-id scans); the pixel counts are the row counts summed
+        row_keys, col_keys = self._keys
+        per_row = np.bincount(row_keys + flat, minlength=h * (n + 1)).reshape(h, n + 1)
+        counts = per_row.sum(axis=0)
         ids = np.nonzero(counts[1:])[0]
         if ids.size == 0:
             return []
-        h, w = inst.shape
-        # which rows / columns each instance occupies, via one bincount each (no per-id scans)
-        row_keys, col_keys = self._keys
-        rows = np.bincount(row_keys + flat, minlength=h * (n + 1)).reshape(h, n + 1).T > 0
+        rows = per_row.T > 0
         cols = np.bincount(col_keys + flat, minlength=w * (n + 1)).reshape(w, n + 1).T > 0
         # median depth on a stride-2 subsample (a quarter of the work); exact for small objects
         sub_i = inst[::2, ::2]
