@@ -47,13 +47,13 @@ def usable_cpus() -> int:
 
 
 def resolve_workers(value: int | str, cpus: int | None = None) -> int:
-    """``env_workers`` as a count: ``auto`` is one worker per core and one more (≤ 16).
+    """``env_workers`` as a count: ``auto`` is one worker per core and two more (≤ 16).
 
-    A worker waits for its next action while the learner updates, so one per core leaves a core
-    idle part of the time; the extra one keeps every core rendering (benchmarks.md)."""
+    A worker waits for its next action while the learner updates, so one per core leaves the
+    cores idle part of the time; two more keep them rendering (benchmarks.md)."""
     if value == "auto":
         n = usable_cpus() if cpus is None else int(cpus)
-        return max(1, min(16, n + 1))
+        return max(1, min(16, n + 2))
     return int(value)
 
 

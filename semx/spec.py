@@ -342,7 +342,7 @@ class TrainSpec(StrictModel):
         0,
         description="Env worker processes that step while the learner updates: 0 steps the env "
         "in the training process (no overlap); N ≥ 1 overlaps env steps with updates, acting with "
-        "a policy N env steps' updates old; `auto`: one per core and one more, at most 16 (docs/training.md).",
+        "a policy N env steps' updates old; `auto`: one per core and two more, at most 16 (docs/training.md).",
     )
 
 

@@ -99,8 +99,8 @@ def test_same_seed_and_worker_count_give_the_same_run(two_workers):
 
 
 def test_env_workers_auto_fits_the_cores():
-    assert resolve_workers("auto", cpus=2) == 3 and resolve_workers("auto", cpus=1) == 2
-    assert resolve_workers("auto", cpus=8) == 9 and resolve_workers("auto", cpus=64) == 16
+    assert resolve_workers("auto", cpus=2) == 4 and resolve_workers("auto", cpus=1) == 3
+    assert resolve_workers("auto", cpus=8) == 10 and resolve_workers("auto", cpus=64) == 16
     assert resolve_workers(0) == 0
 
 
