@@ -73,7 +73,7 @@ def step_rate(width: int, height: int, steps: int, blocks: int, full: bool = Fal
     return statistics.median(env_rates), statistics.median(raw_rates), renderer
 
 
-def soak(resets: int) -> tuple[float, float, float]:
+def soak(resets: int) -> tuple[float, float, float, list[float]]:
     import psutil
 
     from semx.env import ExploreEnv
@@ -85,12 +85,15 @@ def soak(resets: int) -> tuple[float, float, float]:
     for i, sid in enumerate(ids):
         env.reset(seed=i, options={"scene_id": sid})
     base = proc.memory_info().rss
+    trace = []  # RSS after each tenth: the allocator swings it by several per cent either way
     for i in range(resets):
         env.reset(seed=warm + i)
         env.step(np.array([0.0, 1.0, 0.0, 0.0], dtype=np.float32))
+        if (i + 1) % max(1, resets // 10) == 0:
+            trace.append(proc.memory_info().rss / 2**20)
     end = proc.memory_info().rss
     env.close()
-    return base / 2**20, end / 2**20, 100.0 * (end - base) / base
+    return base / 2**20, end / 2**20, 100.0 * (end - base) / base, trace
 
 
 def main() -> None:
@@ -115,8 +118,9 @@ def main() -> None:
                   f"{raw_rate:14.1f} {env_rate / raw_rate:6.3f}")
             if full:
                 full_ratios.append((f"{w}x{h}", env_rate / raw_rate))
-    base, end, growth = soak(args.resets)
-    print(f"soak: {args.resets} resets across scenes, RSS {base:.1f} MiB -> {end:.1f} MiB ({growth:+.2f} %)")
+    base, end, growth, trace = soak(args.resets)
+    print(f"soak: {args.resets} resets across scenes, RSS {base:.1f} MiB -> {end:.1f} MiB ({growth:+.2f} %); "
+          f"after each tenth: {' '.join(f'{m:.0f}' for m in trace)} MiB")
     ok = all(r >= TARGET_FULL for _, r in full_ratios)
     print("ratio full stack / raw render: " + ", ".join(f"{s} {r:.3f}" for s, r in full_ratios)
           + f"  {'PASS' if ok else 'FAIL'} (target >= {TARGET_FULL})")
