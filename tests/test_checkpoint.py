@@ -18,6 +18,9 @@ from semx.training.runs import RunFolder, prepare_resume, run_callbacks
 from semx.spec import spec_from_mapping
 from semx.training.trainer import Trainer
 
+sys.path.insert(0, str(Path(__file__).parent))
+from _trainer import run_trainer  # noqa: E402
+
 torch.set_num_threads(1)
 
 SPEC = {
@@ -87,11 +90,7 @@ def test_sigkill_mid_phase_then_resume_matches_an_uninterrupted_run(tmp_path):
 
     # the uninterrupted run of the same spec ends on the same counters and buffer size
     spec = spec_from_mapping(yaml.safe_load(spec_path.read_text()))
-    trainer = Trainer(spec)
-    try:
-        result = trainer.run()
-    finally:
-        trainer.close()
+    trainer, result = run_trainer(spec)
     assert (result.global_step, trainer.phase_index, len(trainer.buffer)) == (600, 3, 600)
     # what the resumed run wrote depends on the resume being right, not only on the step budget:
     # the transitions saved before the kill are kept as they were (their raw terms, actions,

@@ -7,14 +7,18 @@ Slow tier, and only when asked for: ``python -m pytest -m slow tests/test_reliab
 from __future__ import annotations
 
 import os
+import sys
 import time
+from pathlib import Path
 
 import pytest
 import torch
 
 from semx.spec import spec_from_mapping
 from semx.training.callbacks import Callback
-from semx.training.trainer import Trainer
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _trainer import run_trainer  # noqa: E402
 
 EPISODES = 1000
 EPISODE_STEPS = 10
@@ -67,11 +71,7 @@ def test_a_thousand_episodes_across_scenes_keep_memory_bounded(request):
     sampler = Sampler()
     t0 = time.perf_counter()
     start = rss_mb()
-    trainer = Trainer(spec, callbacks=[sampler])
-    try:
-        result = trainer.run()
-    finally:
-        trainer.close()
+    trainer, result = run_trainer(spec, sampler)
     wall = time.perf_counter() - t0
     assert result.completed and result.episodes >= EPISODES
     warm = next(rss for ep, rss, _ in sampler.samples if ep >= WARMUP_EPISODES)

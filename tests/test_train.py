@@ -1,5 +1,8 @@
 """The curriculum runner on the fast test scene: three phases, relabelling, determinism."""
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -8,6 +11,9 @@ from semx.rewards.stack import combine
 from semx.spec import spec_from_mapping
 from semx.training.callbacks import Callback
 from semx.training.trainer import Trainer
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _trainer import run_trainer  # noqa: E402
 
 torch.set_num_threads(1)
 
@@ -53,11 +59,7 @@ class Recorder(Callback):
 
 def train(spec):
     rec = Recorder()
-    trainer = Trainer(spec, callbacks=[rec])
-    try:
-        result = trainer.run()
-    finally:
-        trainer.close()
+    trainer, result = run_trainer(spec, rec)
     return trainer, result, rec
 
 

@@ -4,6 +4,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -15,7 +16,10 @@ import semx.env  # noqa: F401  (registers semx/Explore-v0)
 from semx.training import checkpoints as ckpt
 from semx.envpool import resolve_workers, to_sb3
 from semx.spec import spec_from_mapping
-from semx.training.trainer import Callback, Trainer
+from semx.training.trainer import Callback
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _trainer import run_trainer  # noqa: E402
 
 torch.set_num_threads(1)
 
@@ -52,11 +56,7 @@ class Steps(Callback):
 def train(workers, **agent):
     data = {**SPEC, "agent": {**SPEC["agent"], **agent}, "train": {**SPEC["train"], "env_workers": workers}}
     rec = Steps()
-    trainer = Trainer(spec_from_mapping(data), callbacks=[rec])
-    try:
-        result = trainer.run()
-    finally:
-        trainer.close()
+    trainer, result = run_trainer(spec_from_mapping(data), rec)
     return trainer, result, rec
 
 
