@@ -67,6 +67,14 @@ class RoomLayout:
     ceiling_texture: str = "ceiling_tiles_1"
     light_direction: tuple[float, float, float] = (0.4, 0.3, 1.0)
 
+    @classmethod
+    def probe(cls) -> RoomLayout:
+        """A small furnished room for renderer self-checks: 2.4 m × 2 m, one textured cabinet
+        against the far wall (seen from (0.6, 1.0) looking along +x)."""
+        cabinet = Placed(0, "cabinet", 2.05, 1.0, 0.0, math.pi / 2, (0.8, 0.5, 0.9), (0.45, 0.3, 0.2), True)
+        return cls(scene_id="probe", room_type="kitchen", rects=[(0.0, 0.0, 2.4, 2.0)],
+                   outline=[(0.0, 0.0), (2.4, 0.0), (2.4, 2.0), (0.0, 2.0)], objects=[cabinet])
+
     # geometry ------------------------------------------------------------------------------
 
     @property

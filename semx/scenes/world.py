@@ -19,8 +19,9 @@ from typing import Any, Sequence
 import cv2
 import numpy as np
 
+from semx.errors import SemxError
 from semx.protocols import CameraIntrinsics, Frame, Pose, VisibleObject
-from semx.scenes import assets, rendering
+from semx.scenes import assets, meshfiles, rendering
 from semx.scenes.layout import Placed, RoomLayout
 from semx.scenes.models import Part, parts
 
@@ -101,6 +102,25 @@ def walls_mesh(walls: tuple[tuple[tuple[float, float], tuple[float, float], tupl
     return verts, idx, uvs, normals
 
 
+@functools.cache
+def surface_obj(rects: tuple[tuple[float, float, float, float], ...], z: float, up: bool, tile: float,
+                quad: float, texture: str) -> str:
+    """:func:`surface_mesh` as an OBJ file with ``texture`` (for EGL, see :mod:`meshfiles`)."""
+    return meshfiles.mesh_obj(surface_mesh(rects, z, up, tile, quad), texture)
+
+
+@functools.cache
+def walls_obj(walls: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...],
+              height: float, quad: float, texture: str) -> str:
+    """:func:`walls_mesh` as an OBJ file with ``texture`` (for EGL, see :mod:`meshfiles`)."""
+    return meshfiles.mesh_obj(walls_mesh(walls, height, quad), texture)
+
+
+def _path(texture: str) -> str:
+    """A texture name (:func:`semx.scenes.assets.texture_path`) or file path, as a file path."""
+    return texture if "/" in texture else assets.texture_path(texture)
+
+
 class BulletWorld:
     """The pybullet side of a scene plugin: build a layout, render a pose."""
 
@@ -114,9 +134,14 @@ class BulletWorld:
 
         self.p = p
         self.camera = camera
-        self.client = p.connect(p.DIRECT)
-        self.renderer, self._plugin = rendering.choose(self.client, renderer)
+        self.client, self.choice, self._plugin = rendering.open_client(renderer, camera.width, camera.height)
+        self.renderer = self.choice.name
         self._renderer_flag = p.ER_BULLET_HARDWARE_OPENGL if self.renderer == "egl" else p.ER_TINY_RENDERER
+        #: one line when ``auto`` fell back to TinyRenderer because EGL failed its self-check
+        self.fallback: str | None = None
+        #: textured surfaces come from OBJ files whose material names the texture (EGL draws
+        #: no vertex-list meshes and cannot retexture reliably; see :mod:`semx.scenes.meshfiles`)
+        self.mesh_files = self.renderer == "egl"
         self._proj = p.computeProjectionMatrixFOV(
             camera.fov_deg, camera.width / camera.height, camera.near, camera.far, physicsClientId=self.client
         )
@@ -135,11 +160,63 @@ class BulletWorld:
         self.segmentation = True
         self._no_seg = np.full((h, w), -1, dtype=np.int32)
         self._no_seg.flags.writeable = False
+        problem = self.self_check()
+        if problem is not None:
+            if renderer != "auto" or self.renderer == "tiny":
+                self.close()
+                raise SemxError(f"renderer {self.renderer!r} draws blank frames: {problem}")
+            self._fall_back(problem)
+
+    # the renderer's self-check ----------------------------------------------------------------
+
+    def self_check(self) -> str | None:
+        """Render a probe room (a textured floor and wall from OBJ-or-vertex meshes, as the shell
+        is built, and a box of furniture) and say what is wrong with the frame, or None.
+
+        A frame that is all far plane, or all one colour, or that lacks the furniture's segment
+        is wrong: a renderer that draws it would train an agent on blank frames."""
+        from semx.scenes.layout import RoomLayout
+
+        layout = RoomLayout.probe()
+        self.build(layout)
+        cam = self.camera
+        pose = Pose(0.6, 1.0, 0.0)
+        rgba, zbuf, seg = self.render_raw(self.view_matrix(pose))
+        h, w = cam.height, cam.width
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3]
+        zbuf = np.asarray(zbuf, dtype=np.float32).reshape(h, w)
+        seg_ids = set(np.unique(np.asarray(seg, dtype=np.int64)).tolist())
+        self.p.resetSimulation(physicsClientId=self.client)
+        self._textures.clear()
+        self.layout = None
+        if float((zbuf < 0.99999).mean()) < 0.5:
+            return f"{100 * float((zbuf >= 0.99999).mean()):.0f} % of a probe room's pixels are at the far plane"
+        if int(rgb.reshape(-1, 3).std(axis=0).max()) == 0:
+            return "a probe room's frame is all one colour"
+        if not set(self.bodies.values()) <= seg_ids:
+            return "a probe room's furniture is missing from the segmentation"
+        return None
+
+    def _fall_back(self, problem: str) -> None:
+        """``auto`` chose EGL and EGL failed its self-check: TinyRenderer instead, with one line."""
+        p = self.p
+        rendering.disconnect(self.client)  # a client that had the plugin cannot use TinyRenderer
+        self.client, self._plugin = p.connect(p.DIRECT), -1
+        self.fallback = f"renderer: EGL ({self.choice.device or 'unnamed device'}) failed its self-check " \
+                        f"({problem}); using TinyRenderer"
+        self.choice = rendering.Choice("tiny", f"auto: TinyRenderer, as EGL failed its self-check ({problem})")
+        self.renderer = "tiny"
+        self._renderer_flag = p.ER_TINY_RENDERER
+        self.mesh_files = False
+        problem_again = self.self_check()
+        if problem_again is not None:
+            self.close()
+            raise SemxError(f"renderer 'tiny' draws blank frames: {problem_again}")
 
     # building --------------------------------------------------------------------------------
 
     def texture(self, path_or_name: str) -> int:
-        path = path_or_name if "/" in path_or_name else assets.texture_path(path_or_name)
+        path = _path(path_or_name)
         tex = self._textures.get(path)
         if tex is None:
             tex = self.p.loadTexture(path, physicsClientId=self.client)
@@ -161,12 +238,16 @@ class BulletWorld:
         if self.furniture_first:
             self.bodies = self._furniture(layout, paintings)
         self.structure = {
-            "floor": self._surface(layout, layout.floor_texture, 0.0, up=True, tile=FLOOR_TILE_M),
-            "ceiling": self._surface(layout, layout.ceiling_texture, layout.wall_height, up=False, tile=CEILING_TILE_M),
-            "walls": self._walls(layout),
+            "floor": self._surface(layout.floor_texture, 0.0, up=True, tile=FLOOR_TILE_M),
+            "ceiling": self._surface(layout.ceiling_texture, layout.wall_height, up=False, tile=CEILING_TILE_M),
+            "walls": self._walls(layout.wall_texture),
         }
         if not self.furniture_first:
             self.bodies = self._furniture(layout, paintings)
+        self._index()
+
+    def _index(self) -> None:
+        """The body uid → instance id table that turns segmentation into instance ids."""
         top = max([*self.bodies.values(), *self.structure.values()]) + 2
         self._lut = np.full(top + 1, -1, dtype=np.int32)
         for iid, uid in self.bodies.items():
@@ -183,28 +264,48 @@ class BulletWorld:
             bodies[o.instance_id] = self._object(o, painting)
         return bodies
 
-    def _mesh_body(self, verts: list[list[float]], idx: list[int], uvs: list[list[float]],
-                   normals: list[list[float]], texture: str) -> int:
+    def _mesh_body(self, mesh: Mesh | str, texture: str) -> int:
+        """A static body showing ``mesh``: vertex lists (TinyRenderer) or an OBJ file (EGL)."""
         p, c = self.p, self.client
+        if isinstance(mesh, str):
+            vis = p.createVisualShape(p.GEOM_MESH, fileName=mesh, rgbaColor=[1, 1, 1, 1], physicsClientId=c)
+            uid: int = p.createMultiBody(0, -1, vis, [0, 0, 0], physicsClientId=c)
+            return uid
+        verts, idx, uvs, normals = mesh
         vis = p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx, uvs=uvs, normals=normals,
                                   rgbaColor=[1, 1, 1, 1], physicsClientId=c)
-        uid: int = p.createMultiBody(0, -1, vis, [0, 0, 0], physicsClientId=c)
+        uid = p.createMultiBody(0, -1, vis, [0, 0, 0], physicsClientId=c)
         p.changeVisualShape(uid, -1, textureUniqueId=self.texture(texture), physicsClientId=c)
         return uid
 
-    def _surface(self, layout: RoomLayout, texture: str, z: float, up: bool, tile: float) -> int:
-        rects = tuple(tuple(r) for r in layout.rects)
-        return self._mesh_body(*surface_mesh(rects, z, up, tile, self.shell_quad_m), texture)
+    def _surface(self, texture: str, z: float, up: bool, tile: float) -> int:
+        assert self.layout is not None, "build() sets the layout first"
+        rects = tuple(tuple(r) for r in self.layout.rects)
+        if self.mesh_files:
+            return self._mesh_body(surface_obj(rects, z, up, tile, self.shell_quad_m, _path(texture)), texture)
+        return self._mesh_body(surface_mesh(rects, z, up, tile, self.shell_quad_m), texture)
 
-    def _walls(self, layout: RoomLayout) -> int:
+    def _walls(self, texture: str) -> int:
+        layout = self.layout
+        assert layout is not None, "build() sets the layout first"
         walls = tuple((tuple(a), tuple(b), tuple(n)) for a, b, n in layout.walls())
-        return self._mesh_body(*walls_mesh(walls, layout.wall_height, self.shell_quad_m), layout.wall_texture)
+        if self.mesh_files:
+            return self._mesh_body(walls_obj(walls, layout.wall_height, self.shell_quad_m, _path(texture)), texture)
+        return self._mesh_body(walls_mesh(walls, layout.wall_height, self.shell_quad_m), texture)
 
     def _visual(self, part: Part) -> int:
         p, c = self.p, self.client
         rgba = [*part.color, 1.0]
         shape: int
-        if part.shape == "box":
+        if self.mesh_files and part.texture and part.shape in ("box", "mesh"):
+            # under EGL the texture travels in the mesh file's material (see meshfiles)
+            path = (meshfiles.box_obj(part.dims, _path(part.texture)) if part.shape == "box"
+                    else meshfiles.retextured_obj(str(part.mesh), _path(part.texture)))
+            orn = [0, 0, 0, 1] if part.shape == "box" else list(part.mesh_orn)
+            scale = [1, 1, 1] if part.shape == "box" else list(part.mesh_scale)
+            shape = p.createVisualShape(p.GEOM_MESH, fileName=path, meshScale=scale, visualFrameOrientation=orn,
+                                        rgbaColor=rgba, physicsClientId=c)
+        elif part.shape == "box":
             shape = p.createVisualShape(p.GEOM_BOX, halfExtents=[d / 2 for d in part.dims], rgbaColor=rgba,
                                         physicsClientId=c)
         elif part.shape == "cyl":
@@ -233,7 +334,7 @@ class BulletWorld:
             physicsClientId=c,
         )
         for i, part in enumerate(plist):
-            if part.texture:
+            if part.texture and not (self.mesh_files and part.shape in ("box", "mesh")):
                 p.changeVisualShape(uid, i, textureUniqueId=self.texture(part.texture), physicsClientId=c)
         return uid
 
@@ -245,8 +346,22 @@ class BulletWorld:
         self.p.resetBasePositionAndOrientation(uid, [o.x, o.y, o.z], orn, physicsClientId=self.client)
 
     def set_texture(self, which: str, texture: str) -> None:
-        self.p.changeVisualShape(self.structure[which], -1, textureUniqueId=self.texture(texture),
-                                 physicsClientId=self.client)
+        """Show ``texture`` on the ``floor``, ``ceiling`` or ``walls``."""
+        if not self.mesh_files:
+            self.p.changeVisualShape(self.structure[which], -1, textureUniqueId=self.texture(texture),
+                                     physicsClientId=self.client)
+            return
+        # the texture is part of the OBJ file: the surface is rebuilt from the file with it
+        layout = self.layout
+        assert layout is not None, "build() comes before set_texture()"
+        self.p.removeBody(self.structure[which], physicsClientId=self.client)
+        if which == "walls":
+            self.structure[which] = self._walls(texture)
+        else:
+            up = which == "floor"
+            self.structure[which] = self._surface(texture, 0.0 if up else layout.wall_height, up=up,
+                                                  tile=FLOOR_TILE_M if up else CEILING_TILE_M)
+        self._index()
 
     def set_color(self, o: Placed, scale: tuple[float, float, float]) -> None:
         """Tint every untextured part of ``o`` by ``scale`` (per channel) relative to its colour."""
@@ -337,9 +452,7 @@ class BulletWorld:
     def close(self) -> None:
         if self.client is not None and self.client >= 0:
             try:
-                if self._plugin >= 0:
-                    self.p.unloadPlugin(self._plugin, physicsClientId=self.client)
-                self.p.disconnect(self.client)
+                rendering.disconnect(self.client)
             except Exception:  # noqa: BLE001 - already disconnected
                 pass
             self.client = -1
