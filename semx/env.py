@@ -129,6 +129,9 @@ class ExploreEnv(gym.Env):
         )
         self.scene = self.registry.create("scene", s.scene.plugin, s.scene.params, scene_ctx, path="scene.params")
         self.renderer: str = getattr(self.scene, "renderer", "unknown")
+        #: why the scene renders with it, and the line to show when ``auto`` had to fall back
+        self.renderer_reason: str = str(getattr(self.scene, "renderer_reason", "") or "")
+        self.renderer_fallback: str | None = getattr(self.scene, "renderer_fallback", None)
         self.stack = self._build_stack()
         self.detector: Any = None
         self.vlm: Any = None

@@ -89,6 +89,8 @@ def _worker_main(conn: Any, factory: Callable[..., Any], args: tuple[Any, ...]) 
         conn.send(("ok", {
             "observation_space": env.observation_space, "action_space": env.action_space,
             "reward_names": getattr(base, "reward_names", None), "renderer": getattr(base, "renderer", None),
+            "renderer_reason": getattr(base, "renderer_reason", ""),
+            "renderer_fallback": getattr(base, "renderer_fallback", None),
             "has_set_phase": hasattr(base, "set_phase"),
         }))
     except BaseException as err:  # noqa: BLE001 - reported to the parent, which raises it
@@ -248,6 +250,8 @@ class RemoteEnv:
         self.observation_space = meta["observation_space"]
         self.action_space = meta["action_space"]
         self.renderer = meta["renderer"]
+        self.renderer_reason = meta.get("renderer_reason", "")
+        self.renderer_fallback = meta.get("renderer_fallback")
         self.unwrapped = self
         names = meta["reward_names"]
         if names is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import platform
+from typing import Any
 
 import typer
 from rich.table import Table
@@ -24,21 +25,35 @@ def _versions() -> list[tuple[str, str]]:
     return out
 
 
+def _renderer_cell(report: Any) -> str:
+    if not report.ok:
+        return f"[yellow]unavailable[/yellow] {report.detail}"
+    cell = f"[green]available[/green] {report.detail}; probe room at 320x240: {report.ms_per_frame:.1f} ms/frame"
+    if report.matches is not None:
+        verdict = "[green]matches TinyRenderer[/green]" if report.matches else "[red]differs from TinyRenderer[/red]"
+        cell += f"; {verdict} ({report.match_detail})"
+    return cell
+
+
 @app.command("doctor")
 @handles_errors
 def doctor(
     plugins: bool = typer.Option(True, "--plugins/--no-plugins", help="Also import and check every plugin."),
 ) -> None:
-    """Report renderers (TinyRenderer / EGL), torch threads and devices, and plugin status."""
+    """Report renderers (TinyRenderer / EGL: a probe room's rate, and whether EGL matches
+    TinyRenderer), what `auto` picks, torch threads and devices, and plugin status."""
     import torch
 
-    from semx.scenes.rendering import probe_renderers
+    from semx.scenes.probe import auto_choices, probe_renderers
 
     table = Table("check", "result", title="semx doctor")
     for name, version in _versions():
         table.add_row(name, version)
-    for name, (ok, detail) in probe_renderers().items():
-        table.add_row(f"renderer {name}", ("[green]available[/green] " if ok else "[yellow]unavailable[/yellow] ") + detail)
+    for report in probe_renderers():
+        table.add_row(f"renderer {report.name}", _renderer_cell(report))
+    for line in auto_choices():
+        size, reason = line.split(": ", 1)
+        table.add_row(f"auto at {size}", reason)
     table.add_row("torch threads", f"{torch.get_num_threads()} intra-op, {torch.get_num_interop_threads()} inter-op")
     table.add_row("torch cuda", torch.cuda.get_device_name(0) if torch.cuda.is_available() else "not available (CPU only)")
     console.print(table)

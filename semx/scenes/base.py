@@ -91,6 +91,10 @@ class BulletScene(abc.ABC):
             raise SemxError(f"env.renderer: must be auto, tiny or egl, not {wanted!r}")
         self.world = BulletWorld(self.camera, wanted)
         self.renderer = self.world.renderer
+        #: why this renderer (the rule ``auto`` followed, or that it was asked for)
+        self.renderer_reason = self.world.choice.reason
+        #: one line when ``auto`` fell back to TinyRenderer because EGL failed its self-check
+        self.renderer_fallback = self.world.fallback
         self.scene_id: str | None = None
         self.layout: RoomLayout | None = None
         self.base_layout: RoomLayout | None = None

@@ -145,6 +145,9 @@ def load_egl(client: int) -> tuple[int, str]:
     p = import_pybullet()
 
     path = _egl_plugin_file()
+    # Mesa's llvmpipe samples textures without mipmaps, as TinyRenderer does, so both renderers
+    # show the same texture detail (keypoint counts depend on it); a GPU ignores the variable
+    os.environ.setdefault("LP_PERF", "no_mipmap")
     with _captured_output() as lines:
         if path is not None:
             plugin = int(p.loadPlugin(path, "_eglRendererPlugin", physicsClientId=client))
@@ -295,16 +298,21 @@ _NO_EGL = "auto: TinyRenderer, as pybullet's EGL plugin does not load here"
 @contextlib.contextmanager
 def pinned(renderer: str | None) -> Iterator[None]:
     """Inside the block, ``auto`` picks ``renderer`` (``tiny`` or ``egl``) here and in every
-    process started here (env workers); None or ``auto`` pins nothing."""
-    if renderer not in ("tiny", "egl"):
+    process started here (env workers). None or ``auto`` pins nothing, and a
+    :data:`PIN_VARIABLE` the user set themselves is left as it is (theirs decides)."""
+    if renderer not in ("tiny", "egl") or os.environ.get(PIN_VARIABLE):
         yield
         return
-    before = os.environ.get(PIN_VARIABLE)
     os.environ[PIN_VARIABLE] = renderer
     try:
         yield
     finally:
-        if before is None:
-            os.environ.pop(PIN_VARIABLE, None)
-        else:
-            os.environ[PIN_VARIABLE] = before
+        os.environ.pop(PIN_VARIABLE, None)
+
+
+def resolve_auto(width: int, height: int) -> Choice:
+    """What ``auto`` picks on this machine for frames of ``width``×``height`` (a throwaway
+    client, so a run can pin the choice before its env workers start)."""
+    client, choice, _ = open_client("auto", width, height)
+    disconnect(client)
+    return choice

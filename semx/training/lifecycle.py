@@ -10,11 +10,13 @@ error), so that no run folder is left claiming to run. Nothing here prints: note
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
 
 from semx.errors import SemxError, SpecError
+from semx.scenes import rendering
 from semx.training.callbacks import Callback, StopNow, StopOnSignal, TrainResult
 
 if TYPE_CHECKING:
@@ -101,18 +103,43 @@ def train(
         name = name or default_run_name(spec_obj.name, str(spec) if isinstance(spec, (str, Path)) else None)
         check_output_dir(*((output_dir, "--output-dir", "") if output_dir else (spec_obj.output_dir, source, "output_dir")))
         folder = RunFolder.new(spec_obj, name, output_dir)
-    # builds the env: a bad scene or plugin fails here, before any folder is written
-    trainer = trainer_module.Trainer(spec_obj, run_dir=str(folder.path), registry=registry)
-    run = Run(folder, spec_obj)
     say = warn or _ignore
-    try:
-        # a full or read-only disk is refused now, not at the first checkpoint
-        check_disk_space(run.path, trainer, source, say)
-        if resume is None:
-            run.folder = RunFolder.create(spec_obj, str(name), output_dir, checked=True)
-        return _session(run, trainer, resume is not None, list(callbacks), say, handle_signals)
-    finally:
-        trainer.close()
+    with rendering.pinned(renderer_pin(spec_obj, folder.path if resume is not None else None)):
+        # builds the env: a bad scene or plugin fails here, before any folder is written
+        trainer = trainer_module.Trainer(spec_obj, run_dir=str(folder.path), registry=registry)
+        run = Run(folder, spec_obj)
+        try:
+            fallback = getattr(trainer.env, "renderer_fallback", None)
+            if fallback:
+                say(fallback)
+            # a full or read-only disk is refused now, not at the first checkpoint
+            check_disk_space(run.path, trainer, source, say)
+            if resume is None:
+                run.folder = RunFolder.create(spec_obj, str(name), output_dir, checked=True)
+            return _session(run, trainer, resume is not None, list(callbacks), say, handle_signals)
+        finally:
+            trainer.close()
+
+
+def renderer_pin(spec: RunSpec, run_dir: str | Path | None = None) -> str | None:
+    """The renderer ``auto`` must pick for ``spec``'s envs (every env worker's, and a resumed
+    run's), or None where the spec names its renderer itself.
+
+    A run folder's ``metadata.json`` gives the renderer the run started with; a new run takes
+    what the rule picks on this machine now (:func:`semx.scenes.rendering.resolve_auto`)."""
+    params = spec.scene.params if isinstance(spec.scene.params, dict) else {}
+    wanted = params.get("renderer") or spec.env.renderer
+    if wanted != "auto":
+        return None
+    if run_dir is not None:
+        meta = Path(run_dir) / "metadata.json"
+        try:
+            recorded = json.loads(meta.read_text(encoding="utf-8")).get("renderer")
+        except (OSError, ValueError, AttributeError):
+            recorded = None
+        if recorded in ("tiny", "egl"):
+            return str(recorded)
+    return rendering.resolve_auto(spec.env.width, spec.env.height).name
 
 
 def _ignore(text: str) -> None:
