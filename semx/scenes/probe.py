@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from semx.errors import SemxError
-from semx.protocols import CameraIntrinsics, Pose
+from semx.protocols import CameraIntrinsics, Frame, Pose
 from semx.scenes import rendering
 
 PROBE_ROOM = "living_room-01"
@@ -41,7 +41,7 @@ def _poses(world: object) -> list[Pose]:
             for r, c in picks]
 
 
-def _render(name: str, camera: CameraIntrinsics, repeats: int) -> tuple[RendererReport, list]:
+def _render(name: str, camera: CameraIntrinsics, repeats: int) -> tuple[RendererReport, list[Frame]]:
     from semx.scenes.generator import generate
     from semx.scenes.world import BulletWorld
 
