@@ -24,7 +24,7 @@ import math
 import os
 import tempfile
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 #: vertices, indices, uvs, normals of one mesh
 Mesh = tuple[Sequence[Sequence[float]], Sequence[int], Sequence[Sequence[float]], Sequence[Sequence[float]]]
@@ -55,14 +55,19 @@ def cache_dir() -> Path:
     raise OSError("no writable folder for semx's mesh cache; set SEMX_CACHE_DIR")
 
 
-def _write_once(name: str, data: bytes) -> Path:
+def _write_once(name: str, data: bytes | Callable[[], bytes], size: int) -> Path:
+    """``cache_dir() / name``, written from ``data`` unless a file of ``size`` bytes is there
+    (checked at every call: a cache folder cleared while semx runs is filled again)."""
     path = cache_dir() / name
-    if path.exists() and path.stat().st_size == len(data):
-        return path
+    try:
+        if path.stat().st_size == size:
+            return path
+    except OSError:
+        pass
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{name}.")
     try:
         with os.fdopen(fd, "wb") as f:
-            f.write(data)
+            f.write(data() if callable(data) else data)
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -82,26 +87,41 @@ def _digest(*parts: bytes) -> str:
 
 
 @functools.cache
+def _texture_name(texture: str) -> tuple[str, int]:
+    data = Path(texture).read_bytes()
+    return f"tex-{_digest(data)}{Path(texture).suffix.lower() or '.png'}", len(data)
+
+
 def texture_file(texture: str) -> str:
     """A copy of the image ``texture`` in the cache folder; its file name, for ``map_Kd``
     (pybullet looks a material's textures up beside the OBJ file)."""
-    data = Path(texture).read_bytes()
-    name = f"tex-{_digest(data)}{Path(texture).suffix.lower() or '.png'}"
-    _write_once(name, data)
+    name, size = _texture_name(texture)
+    _write_once(name, lambda: Path(texture).read_bytes(), size)
     return name
 
 
-def _material(key: str, texture: str | None) -> str:
-    """Write the material file for ``key``; returns its name."""
+@functools.cache
+def _files(body: str, texture: str | None) -> tuple[str, bytes, str, bytes]:
+    """``(obj name, obj bytes, mtl name, mtl bytes)`` of ``body`` with ``texture``."""
+    key = _digest(body.encode(), (texture or "").encode())
     lines = ["newmtl semx", "Ka 1 1 1", "Kd 1 1 1", "Ks 0 0 0"]
     if texture is not None:
-        lines.append(f"map_Kd {texture_file(texture)}")
-    name = f"{key}.mtl"
-    _write_once(name, ("\n".join(lines) + "\n").encode())
-    return name
+        lines.append(f"map_Kd {_texture_name(texture)[0]}")
+    return f"{key}.obj", f"mtllib {key}.mtl\n{body}".encode(), f"{key}.mtl", ("\n".join(lines) + "\n").encode()
 
 
-def _obj_text(mesh: Mesh) -> str:
+def with_material(body: str, texture: str | None) -> str:
+    """The OBJ file of the OBJ text ``body`` (faces under ``usemtl semx``), its material showing
+    ``texture`` (a file path); the path of the file, written if it is not there yet."""
+    obj, obj_data, mtl, mtl_data = _files(body, texture)
+    if texture is not None:
+        texture_file(texture)
+    _write_once(mtl, mtl_data, len(mtl_data))
+    return str(_write_once(obj, obj_data, len(obj_data)))
+
+
+def obj_text(mesh: Mesh) -> str:
+    """OBJ text of ``mesh`` (one vertex per uv and normal, as pybullet's vertex lists are)."""
     verts, idx, uvs, normals = mesh
     lines = [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in verts]
     lines += [f"vt {u:.6f} {v:.6f}" for u, v in uvs]
@@ -113,16 +133,9 @@ def _obj_text(mesh: Mesh) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _with_material(body: str, texture: str | None) -> str:
-    key = _digest(body.encode(), (texture or "").encode())
-    mtl = _material(key, texture)
-    return str(_write_once(f"{key}.obj", f"mtllib {mtl}\n{body}".encode()))
-
-
 def mesh_obj(mesh: Mesh, texture: str | None) -> str:
-    """The OBJ file of ``mesh`` (one vertex per uv and normal, as pybullet's vertex lists are)
-    with ``texture`` as its material's image."""
-    return _with_material(_obj_text(mesh), texture)
+    """The OBJ file of ``mesh`` with ``texture`` as its material's image."""
+    return with_material(obj_text(mesh), texture)
 
 
 #: the faces of a box as corner indices (bit 0: +x, bit 1: +y, bit 2: +z), each with its axis and side
@@ -141,7 +154,6 @@ def _outward(quad: tuple[int, int, int, int], corners: list[tuple[float, float, 
     return [i, j, k, i, k, m]
 
 
-@functools.cache
 def box_obj(dims: tuple[float, float, float], texture: str) -> str:
     """A box of full sizes ``dims`` centred on the origin, textured like pybullet's own boxes.
 
@@ -149,6 +161,11 @@ def box_obj(dims: tuple[float, float, float], texture: str) -> str:
     corner's texture coordinate taken from its direction ``n``: ``u = atan2(n_x, n_z) / 2π + ½``,
     ``v = n_y / 2 + ½``, and its normal the same direction. The same corners, coordinates and
     normals are written here, so a textured box looks as it does in TinyRenderer."""
+    return with_material(_box_body(dims), texture)
+
+
+@functools.cache
+def _box_body(dims: tuple[float, float, float]) -> str:
     hx, hy, hz = (d / 2 for d in dims)
     corners = [(hx if i & 1 else -hx, hy if i & 2 else -hy, hz if i & 4 else -hz) for i in range(8)]
     normals = []
@@ -161,12 +178,16 @@ def box_obj(dims: tuple[float, float, float], texture: str) -> str:
     idx: list[int] = []
     for quad, axis, side in _BOX_FACES:
         idx += _outward(quad, corners, axis, side)
-    return mesh_obj((tuple(corners), tuple(idx), tuple(uvs), tuple(normals)), texture)
+    return obj_text((tuple(corners), tuple(idx), tuple(uvs), tuple(normals)))
+
+
+def retextured_obj(obj_path: str, texture: str) -> str:
+    """A copy of the OBJ file ``obj_path`` whose only material shows ``texture``."""
+    return with_material(_retextured_body(obj_path), texture)
 
 
 @functools.cache
-def retextured_obj(obj_path: str, texture: str) -> str:
-    """A copy of the OBJ file ``obj_path`` whose only material shows ``texture``."""
+def _retextured_body(obj_path: str) -> str:
     body = [line for line in Path(obj_path).read_text(errors="replace").splitlines()
             if not line.startswith(("mtllib", "usemtl"))]
-    return _with_material("usemtl semx\n" + "\n".join(body) + "\n", texture)
+    return "usemtl semx\n" + "\n".join(body) + "\n"

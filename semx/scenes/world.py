@@ -103,17 +103,27 @@ def walls_mesh(walls: tuple[tuple[tuple[float, float], tuple[float, float], tupl
 
 
 @functools.cache
-def surface_obj(rects: tuple[tuple[float, float, float, float], ...], z: float, up: bool, tile: float,
-                quad: float, texture: str) -> str:
-    """:func:`surface_mesh` as an OBJ file with ``texture`` (for EGL, see :mod:`meshfiles`)."""
-    return meshfiles.mesh_obj(surface_mesh(rects, z, up, tile, quad), texture)
+def _surface_text(rects: tuple[tuple[float, float, float, float], ...], z: float, up: bool, tile: float,
+                  quad: float) -> str:
+    return meshfiles.obj_text(surface_mesh(rects, z, up, tile, quad))
 
 
 @functools.cache
+def _walls_text(walls: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...],
+                height: float, quad: float) -> str:
+    return meshfiles.obj_text(walls_mesh(walls, height, quad))
+
+
+def surface_obj(rects: tuple[tuple[float, float, float, float], ...], z: float, up: bool, tile: float,
+                quad: float, texture: str) -> str:
+    """:func:`surface_mesh` as an OBJ file with ``texture`` (for EGL, see :mod:`meshfiles`)."""
+    return meshfiles.with_material(_surface_text(rects, z, up, tile, quad), texture)
+
+
 def walls_obj(walls: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...],
               height: float, quad: float, texture: str) -> str:
     """:func:`walls_mesh` as an OBJ file with ``texture`` (for EGL, see :mod:`meshfiles`)."""
-    return meshfiles.mesh_obj(walls_mesh(walls, height, quad), texture)
+    return meshfiles.with_material(_walls_text(walls, height, quad), texture)
 
 
 def _path(texture: str) -> str:
@@ -280,7 +290,7 @@ class BulletWorld:
 
     def _surface(self, texture: str, z: float, up: bool, tile: float) -> int:
         assert self.layout is not None, "build() sets the layout first"
-        rects = tuple(tuple(r) for r in self.layout.rects)
+        rects = tuple((float(r[0]), float(r[1]), float(r[2]), float(r[3])) for r in self.layout.rects)
         if self.mesh_files:
             return self._mesh_body(surface_obj(rects, z, up, tile, self.shell_quad_m, _path(texture)), texture)
         return self._mesh_body(surface_mesh(rects, z, up, tile, self.shell_quad_m), texture)
@@ -288,7 +298,7 @@ class BulletWorld:
     def _walls(self, texture: str) -> int:
         layout = self.layout
         assert layout is not None, "build() sets the layout first"
-        walls = tuple((tuple(a), tuple(b), tuple(n)) for a, b, n in layout.walls())
+        walls = tuple(((a[0], a[1]), (b[0], b[1]), (n[0], n[1])) for a, b, n in layout.walls())
         if self.mesh_files:
             return self._mesh_body(walls_obj(walls, layout.wall_height, self.shell_quad_m, _path(texture)), texture)
         return self._mesh_body(walls_mesh(walls, layout.wall_height, self.shell_quad_m), texture)
