@@ -15,8 +15,15 @@ and wall, shell first), and prints the median ms per frame, the ratio, and how f
 differ (share of RGB pixels that differ at all, largest depth-buffer difference, whether the
 segmentations are equal). The last line is the median speed-up over all rows.
 
+A second table compares the renderers on the same poses: TinyRenderer against pybullet's EGL
+plugin (on a CPU machine Mesa's llvmpipe, on a GPU machine the GPU), in alternating blocks,
+with what the agent reads compared (median depth difference, share of equal segmentation
+pixels). Its last line is the speed-up of EGL over TinyRenderer per resolution, the figures
+behind ``auto``'s rule (``semx/scenes/rendering.py``).
+
     python benchmarks/render.py                  # 640x480, 320x240, 128x96; 4 rooms; 5 blocks
     python benchmarks/render.py --quick          # 160x120, 1 room, 2 blocks (a check)
+    python benchmarks/render.py --compare renderers --sizes 640x480,320x240,224x168,160x120,128x96
 """
 
 from __future__ import annotations
@@ -33,7 +40,7 @@ ROOMS = ("kitchen-01", "living_room-01", "bedroom-01", "bathroom-01")
 
 def _spec(width: int, height: int, room: str) -> dict:
     return {"seed": 0, "scene": {"plugin": "rooms", "scenes": room},
-            "env": {"width": width, "height": height, "renderer": "auto", "max_steps": 10_000,
+            "env": {"width": width, "height": height, "renderer": "tiny", "max_steps": 10_000,
                     "state_size": min(128, width)},
             "reward": {"layers": []}, "curriculum": [{"name": "bench", "weights": {}, "steps": 1}]}
 
@@ -87,6 +94,74 @@ def row(width: int, height: int, room: str, poses: int, blocks: int) -> tuple[fl
     return old_ms, new_ms, 100.0 * float(np.mean(rgb_differ)), depth_diff, seg_same
 
 
+def _walk(env, poses: int) -> list:
+    rng = np.random.default_rng(0)
+    path = []
+    for a in rng.integers(0, 3, size=poses):
+        env.step(np.eye(4, dtype=np.float32)[a])
+        path.append(env.scene.pose)
+    return path
+
+
+def renderer_row(width: int, height: int, room: str, poses: int, blocks: int) -> tuple[float, float, float, float]:
+    """``(TinyRenderer ms, EGL ms, largest median depth difference in m, equal segmentation share)``."""
+    from semx.env import ExploreEnv
+
+    envs = {}
+    for name in ("tiny", "egl"):
+        spec = _spec(width, height, room)
+        spec["env"]["renderer"] = name
+        envs[name] = ExploreEnv(spec)
+        envs[name].reset(seed=0)
+    try:
+        path = _walk(envs["tiny"], poses)
+        times: dict[str, list[float]] = {"tiny": [], "egl": []}
+        frames: dict[str, list] = {}
+        for b in range(blocks):
+            for name in (("tiny", "egl") if b % 2 == 0 else ("egl", "tiny")):
+                scene = envs[name].scene
+                t = time.perf_counter()
+                out = [scene.render_pose(p) for p in path]
+                times[name].append((time.perf_counter() - t) / len(path))
+                frames.setdefault(name, out)
+    finally:
+        for env in envs.values():
+            env.close()
+    depth = max(float(np.median(np.abs(a.depth - b.depth))) for a, b in zip(frames["tiny"], frames["egl"]))
+    seg = float(np.mean([(a.seg == b.seg).mean() for a, b in zip(frames["tiny"], frames["egl"])]))
+    return statistics.median(times["tiny"]) * 1e3, statistics.median(times["egl"]) * 1e3, depth, seg
+
+
+def _egl_device() -> str | None:
+    from semx.scenes import rendering
+
+    p = rendering.import_pybullet()
+    client = p.connect(p.DIRECT)
+    try:
+        plugin, device = rendering.load_egl(client)
+    finally:
+        rendering.disconnect(client)
+    return device if plugin >= 0 else None
+
+
+def compare_renderers(sizes: list, rooms: list[str], poses: int, blocks: int) -> None:
+    device = _egl_device()
+    if device is None:
+        print("EGL rows skipped: pybullet's EGL plugin does not load here")
+        return
+    print(f"\nTinyRenderer against EGL ({device}), full frame with segmentation:")
+    print(f"{'resolution':>10} {'room':>16} {'tiny ms':>8} {'egl ms':>8} {'speed-up':>8} {'depth diff':>10} {'seg equal':>9}")
+    per_size: dict[str, list[float]] = {}
+    for w, h in sizes:
+        for room in rooms:
+            tiny_ms, egl_ms, dz, seg = renderer_row(w, h, room, poses, blocks)
+            per_size.setdefault(f"{w}x{h}", []).append(tiny_ms / egl_ms)
+            print(f"{f'{w}x{h}':>10} {room:>16} {tiny_ms:8.1f} {egl_ms:8.1f} {tiny_ms / egl_ms:8.2f} "
+                  f"{100 * dz:8.2f}cm {100 * seg:8.2f}%", flush=True)
+    print("EGL speed-up over TinyRenderer, median over rooms: "
+          + ", ".join(f"{size} {statistics.median(r):.2f}" for size, r in per_size.items()))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="640x480,320x240,128x96", help="comma-separated WxH rows")
@@ -94,6 +169,8 @@ def main() -> int:
     ap.add_argument("--poses", type=int, default=20, help="poses of the random walk, rendered per block")
     ap.add_argument("--blocks", type=int, default=5, help="timed blocks per build (the median is reported)")
     ap.add_argument("--quick", action="store_true", help="160x120, one room, 2 blocks of 8 poses")
+    ap.add_argument("--compare", default="both", choices=("builds", "renderers", "both"),
+                    help="old against new room build, TinyRenderer against EGL, or both tables")
     args = ap.parse_args()
     if args.quick:
         args.sizes, args.rooms, args.poses, args.blocks = "160x120", ROOMS[0], 8, 2
@@ -105,18 +182,27 @@ def main() -> int:
     for name, value in (("--poses", args.poses), ("--blocks", args.blocks)):
         if value < 1:
             raise SystemExit(f"{name}: must be at least 1, not {value}")
+    rooms = args.rooms.split(",")
+    if args.compare in ("builds", "both"):
+        compare_builds(sizes, rooms, args.poses, args.blocks)
+    if args.compare in ("renderers", "both"):
+        compare_renderers(sizes, rooms, args.poses, args.blocks)
+    return 0
+
+
+def compare_builds(sizes: list, rooms: list[str], poses: int, blocks: int) -> None:
+    print("TinyRenderer, the room build before and after (shell quads, furniture first):")
     print(f"{'resolution':>10} {'room':>16} {'old ms':>8} {'new ms':>8} {'speed-up':>8} "
           f"{'rgb px differ':>13} {'zbuf diff':>10} {'seg same':>8}")
     ratios = []
     for w, h in sizes:
-        for room in args.rooms.split(","):
-            old_ms, new_ms, differ, dz, seg_same = row(w, h, room, args.poses, args.blocks)
+        for room in rooms:
+            old_ms, new_ms, differ, dz, seg_same = row(w, h, room, poses, blocks)
             ratios.append(old_ms / new_ms)
             print(f"{f'{w}x{h}':>10} {room:>16} {old_ms:8.1f} {new_ms:8.1f} {old_ms / new_ms:8.2f} "
                   f"{differ:12.3f}% {dz:10.1e} {seg_same!s:>8}", flush=True)
     print(f"render speed-up old / new build: median {statistics.median(ratios):.2f} over {len(ratios)} rows "
           f"(min {min(ratios):.2f}, max {max(ratios):.2f})")
-    return 0
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import glob
 import os
 import pkgutil
@@ -202,14 +203,13 @@ def _switch_off_shadow_pass(path: str) -> bool:
 
     The flag is a one-byte global of the plugin library that pybullet gives no call for. It is
     found in the library's symbol table and changed only if it reads 0 or 1 (the values it can
-    have); anything unexpected leaves the plugin as it is (slower, same frames)."""
+    have); anything unexpected leaves the plugin as it is (slower, same frames). It is set at
+    every load: a library unloaded with its last client comes back with the flag on."""
     if os.environ.get("SEMX_EGL_SHADOW_PASS") == "1" or not sys.platform.startswith("linux"):
         return False
-    if path in _shadow_pass_off:
-        return _shadow_pass_off[path]
     done = False
     try:
-        offset, base = _symbol_offset(path, b"useShadowMap"), _load_base(path)
+        offset, base = _cached_offset(path), _load_base(path)
         if offset is not None and base is not None:
             flag = ctypes.c_uint8.from_address(base + offset)
             if flag.value in (0, 1):
@@ -219,6 +219,11 @@ def _switch_off_shadow_pass(path: str) -> bool:
         done = False
     _shadow_pass_off[path] = done
     return done
+
+
+@functools.cache
+def _cached_offset(path: str) -> int | None:
+    return _symbol_offset(path, b"useShadowMap")
 
 
 def shadow_pass_off() -> bool:

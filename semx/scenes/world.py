@@ -33,6 +33,11 @@ CEILING_TILE_M = 1.2
 #: the room's shell (floor, ceiling, walls) is built of quads at most this many metres on a side
 SHELL_QUAD_M = 1.0
 
+#: under EGL, a client is replaced by a fresh one after this many room builds: the plugin keeps
+#: every texture it was given until its client disconnects (about 12 MiB per room), so a long
+#: run that switches rooms would otherwise grow without end (benchmarks/env_step.py's soak)
+EGL_BUILDS_PER_CLIENT = 8
+
 
 def _cuts(a: float, b: float, step: float) -> list[float]:
     """``a``, ``b`` and evenly spaced cuts between them, no piece longer than ``step``.
@@ -149,6 +154,7 @@ class BulletWorld:
         self._renderer_flag = p.ER_BULLET_HARDWARE_OPENGL if self.renderer == "egl" else p.ER_TINY_RENDERER
         #: one line when ``auto`` fell back to TinyRenderer because EGL failed its self-check
         self.fallback: str | None = None
+        self._builds = 0  # room builds in this client (see EGL_BUILDS_PER_CLIENT)
         #: textured surfaces come from OBJ files whose material names the texture (EGL draws
         #: no vertex-list meshes and cannot retexture reliably; see :mod:`semx.scenes.meshfiles`)
         self.mesh_files = self.renderer == "egl"
@@ -235,6 +241,10 @@ class BulletWorld:
 
     def build(self, layout: RoomLayout, paintings: list[str] | None = None) -> None:
         """Clear the client and build ``layout`` (the one expensive call of a scene switch)."""
+        if self.renderer == "egl":
+            self._builds += 1
+            if self._builds > EGL_BUILDS_PER_CLIENT:
+                self._fresh_client()
         p, c = self.p, self.client
         p.resetSimulation(physicsClientId=c)
         self._textures.clear()
@@ -255,6 +265,15 @@ class BulletWorld:
         if not self.furniture_first:
             self.bodies = self._furniture(layout, paintings)
         self._index()
+
+    def _fresh_client(self) -> None:
+        """Swap the EGL client for a new one, which frees what the plugin held (see
+        :data:`EGL_BUILDS_PER_CLIENT`); the renderer and its device stay what they were."""
+        rendering.disconnect(self.client)
+        client, choice, plugin = rendering.open_client("egl", self.camera.width, self.camera.height)
+        self.client, self._plugin, self._builds = client, plugin, 1
+        self._proj = self.p.computeProjectionMatrixFOV(self.camera.fov_deg, self.camera.width / self.camera.height,
+                                                       self.camera.near, self.camera.far, physicsClientId=client)
 
     def _index(self) -> None:
         """The body uid → instance id table that turns segmentation into instance ids."""
