@@ -270,7 +270,7 @@ class BulletWorld:
         """Swap the EGL client for a new one, which frees what the plugin held (see
         :data:`EGL_BUILDS_PER_CLIENT`); the renderer and its device stay what they were."""
         rendering.disconnect(self.client)
-        client, choice, plugin = rendering.open_client("egl", self.camera.width, self.camera.height)
+        client, _, plugin = rendering.open_client("egl", self.camera.width, self.camera.height)
         self.client, self._plugin, self._builds = client, plugin, 1
         self._proj = self.p.computeProjectionMatrixFOV(self.camera.fov_deg, self.camera.width / self.camera.height,
                                                        self.camera.near, self.camera.far, physicsClientId=client)
