@@ -223,3 +223,28 @@ def test_randomised_textures_reach_egl_frames():
         assert np.array_equal(after.seg, frame.seg) and np.allclose(after.depth, frame.depth, atol=1e-4)
     finally:
         scene.close()
+
+
+@needs_egl
+def test_egl_clients_are_replaced_after_a_few_room_builds_and_still_draw_the_same(monkeypatch):
+    from semx.scenes.rooms import RoomsParams, RoomsScene
+
+    monkeypatch.setattr(world_module, "EGL_BUILDS_PER_CLIENT", 2)
+    fresh = []
+    replace = world_module.BulletWorld._fresh_client
+    monkeypatch.setattr(world_module.BulletWorld, "_fresh_client", lambda self: fresh.append(1) or replace(self))
+    camera = CameraIntrinsics(width=160, height=120, fov_deg=90.0, height_m=1.5)
+    scenes = {r: RoomsScene(RoomsParams(), PluginContext(camera=camera, extras={"renderer": r}))
+              for r in ("tiny", "egl")}
+    try:
+        for room in ("kitchen-01", "bedroom-01", "bathroom-01", "kitchen-01", "living_room-01"):
+            frames = {}
+            for name, scene in scenes.items():
+                scene.load(room)
+                frames[name] = scene.reset(1)
+            assert (frames["tiny"].seg == frames["egl"].seg).mean() > 0.99
+            assert np.median(np.abs(frames["tiny"].depth - frames["egl"].depth)) < 0.01
+        assert len(fresh) == 2  # builds 3 and 5 (the self-check's probe room was the first)
+    finally:
+        for scene in scenes.values():
+            scene.close()
