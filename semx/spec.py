@@ -74,6 +74,12 @@ class SceneSpec(StrictModel):
         description="Default scene set for training: a set name (train, val, test, all), ids, "
         "a glob such as `kitchen-*`, or a comma-separated list of those.",
     )
+    max_repaired_share: float = Field(
+        0.5, ge=0.0, le=1.0,
+        description="A run whose share of frames with NaN/infinite depth, or of frames without a usable "
+        "segmentation (each counted on its own), is above this ends `degraded` (exit code 3), not "
+        "`completed`; 1 never flags a run.",
+    )
 
 
 class DomainRandomizationSpec(StrictModel):
@@ -216,6 +222,12 @@ class VlmSpec(StrictModel):
         None, max_length=100_000, description="Prompt sent with the image; null uses the documented default."
     )
     cache: CacheSpec = Field(default_factory=CacheSpec, description="Answer cache.")
+    max_failure_share: float = Field(
+        0.5, ge=0.0, le=1.0,
+        description="A run whose share of failed VLM queries (any error; queries the budget refused "
+        "were not asked and are not counted) is above this ends `degraded` (exit code 3), not "
+        "`completed`; 1 never flags a run.",
+    )
 
 
 class NoiseSpec(StrictModel):

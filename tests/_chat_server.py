@@ -1,6 +1,7 @@
 """A real Chat Completions server on 127.0.0.1 for the VLM backend tests.
 
-Each request is answered by the next step of a script (the last step repeats). A step is a
+Each request is answered by the next step of a script (the last step repeats; with ``cycle``
+the script starts over instead). A step is a
 dict: ``status`` (200), ``headers`` ({}), ``delay`` (seconds before replying), and either
 ``content`` (the assistant text), ``refusal``, ``json`` (a raw body) or ``body`` (raw bytes).
 Every request is recorded (path, headers, parsed body) in ``requests``.
@@ -31,8 +32,9 @@ def chat_body(content=None, refusal=None, prompt_tokens=1000, completion_tokens=
 
 
 class ChatServer:
-    def __init__(self, script=None):
+    def __init__(self, script=None, cycle=False):
         self.script = list(script or [{"content": '{"score": 0.5, "reason": "ok"}'}])
+        self.cycle = cycle
         self.requests: list[dict] = []
         self._lock = threading.Lock()
         server = self
@@ -48,7 +50,8 @@ class ChatServer:
                     index = len(server.requests)
                     server.requests.append({"path": self.path, "headers": {k.lower(): v for k, v in self.headers.items()},
                                             "body": json.loads(raw or b"{}")})
-                    step = server.script[min(index, len(server.script) - 1)]
+                    n = len(server.script)
+                    step = server.script[index % n if server.cycle else min(index, n - 1)]
                 if step.get("delay"):
                     time.sleep(step["delay"])
                 status = step.get("status", 200)

@@ -79,7 +79,7 @@ def test_a_run_whose_every_vlm_query_fails_warns_and_records_it(tmp_path, monkey
         vlm = {"plugin": "openai", "params": {"base_url": url, "api_key_env": KEY_ENV, "max_retries": 0,
                                               "timeout_s": 2.0}}
         result, run = cli_train(tmp_path, spec_dict(vlm=vlm))
-    assert result.exit_code == 0, result.output
+    assert result.exit_code == 3, result.output  # degraded: above vlm.max_failure_share (tests/test_run_status.py)
     warnings = [line for line in result.stderr.splitlines() if line.startswith("warning:")]
     assert len(warnings) == 2, result.stderr  # once when the rate is high, once at the end
     assert f"10 of the first 10 VLM queries failed ({failure} 10)" in warnings[0]
@@ -88,7 +88,7 @@ def test_a_run_whose_every_vlm_query_fails_warns_and_records_it(tmp_path, monkey
     print(f"{failure}: {n} of {n} queries failed, warned at 10 and at the end")
     assert n >= 10 and m["vlm_failures"]["failed"] == n and m["vlm_failures"]["by_error"] == {failure: n}
     assert f"{n} of {n} VLM queries of this run failed ({failure} {n})" in warnings[1]
-    assert m["status"] == "completed" and m["vlm_stats"]["failures"] == n
+    assert m["status"] == "degraded" and m["vlm_stats"]["failures"] == n
     scalars = [r for r in records(run) if r["type"] == "scalars"]
     assert scalars[-1]["vlm/results_failed"] == n and scalars[-1][f"vlm/results_failed_{failure}"] == n
     episodes = [r for r in records(run) if r["type"] == "episode"]
@@ -103,7 +103,7 @@ def test_a_vlm_backend_that_always_raises_is_recorded_and_warned(tmp_path, monke
 
     monkeypatch.setattr(SceneOracleBackend, "query", broken)
     result, run = cli_train(tmp_path, spec_dict())
-    assert result.exit_code == 0, result.output
+    assert result.exit_code == 3, result.output  # degraded: every query failed
     m = meta(run)
     n = m["vlm_failures"]["queries"]
     assert n > 0 and m["vlm_internal_errors"] == n and m["vlm_failures"]["by_error"] == {"internal": n}

@@ -15,7 +15,7 @@ from typing import Any, Callable, Literal, Sequence
 from semx.ablation.grid import Cell, Grid, expand, load_grid
 from semx.ablation.jobs import Job, TrialFn
 from semx.ablation.store import GridStore
-from semx.ablation.table import fig5, table3
+from semx.ablation.table import counted, fig5, table3
 from semx.errors import Problem, SemxError, SpecError
 from semx.evaluation.tables import Table, write_tables
 
@@ -36,6 +36,7 @@ class GridProgress:
     eta_s: float | None
     elapsed_s: float
     event: str = ""  # what just happened, e.g. "cell 2 seed 1 failed: …"
+    degraded: int = 0  # trained to the end, but on broken inputs (this session's)
 
 
 ProgressFn = Callable[[GridProgress], None]
@@ -47,10 +48,11 @@ class AblationResult:
     cells: list[Cell]
     output: Path
     results: dict[str, dict[str, Any]]  # trial key -> stored result (finished trials only)
-    statuses: dict[str, str]  # trial key -> completed | failed | partial | new
+    statuses: dict[str, str]  # trial key -> completed | degraded | failed | partial | new
     dry_run: bool = False
-    trained: int = 0  # trials that ran in this session (completed or failed)
-    cached: int = 0  # completed trials found on disk and skipped
+    trained: int = 0  # trials that ran in this session (completed, degraded or failed)
+    cached: int = 0  # completed trials found on disk and skipped (degraded ones too, with include_degraded)
+    include_degraded: bool = False  # degraded trials count in Table 3 and are not trained again
     table: Table | None = None
     files: list[Path] = field(default_factory=list)
     executor_info: dict[str, Any] = field(default_factory=dict)
@@ -66,6 +68,12 @@ class AblationResult:
                 if r and r.get("status") == "failed":
                     out.append((cell, t.seed, t.key, str(r.get("error", ""))))
         return out
+
+    @property
+    def degraded(self) -> list[tuple[Cell, int, str, str]]:
+        """``(cell, seed, key, degraded_reason)`` of every trial whose run's inputs were broken."""
+        return [(cell, t.seed, t.key, str(r.get("degraded_reason", ""))) for cell in self.cells
+                for t in cell.trials if (r := self.results.get(t.key)) and r.get("status") == "degraded"]
 
     @property
     def trials(self) -> int:
@@ -121,14 +129,15 @@ def run_ablation(
     dry_run: bool = False,
     progress: ProgressFn | None = None,
     trial_fn: TrialFn | None = None,
+    include_degraded: bool = False,
 ) -> AblationResult:
     """Run (or, with ``dry_run``, only list) the grid's trials and write Table 3 and Fig. 5.
 
-    Trials already ``completed`` in the output folder are skipped; failed and unfinished ones
-    are trained again. Everything the grid names is checked before anything runs: the grid's
-    shape, every cell's spec, every plugin and its params (a :class:`SpecError` listing all
-    problems). ``workers``: processes for ``local`` (default: CPUs ÷ ``threads``), trials in
-    flight for ``ray`` (default: as the cluster's resources allow).
+    Trials already ``completed`` in the output folder are skipped; failed, unfinished and
+    ``degraded`` ones (trained on broken inputs; Table 3 leaves them out) are trained again, but
+    with ``include_degraded`` degraded ones are kept and counted. Everything the grid names is
+    checked before anything runs (a :class:`SpecError` listing all problems). ``workers``:
+    processes for ``local`` (default: CPUs ÷ ``threads``), trials in flight for ``ray``.
     """
     t_start = time.perf_counter()
     _check_options(executor, workers, threads, max_failures, gpus_per_trial, address)
@@ -139,7 +148,7 @@ def run_ablation(
     trials = [(c, t) for c in cells for t in c.trials]
     statuses = {t.key: store.status(t.key) for _, t in trials}
     results = {k: r for k in statuses if (r := store.result(k)) is not None}
-    out = AblationResult(grid, cells, store.path, results, statuses, dry_run=dry_run)
+    out = AblationResult(grid, cells, store.path, results, statuses, dry_run, include_degraded=include_degraded)
     if dry_run:
         out.wall_s = time.perf_counter() - t_start
         return out
@@ -147,10 +156,9 @@ def run_ablation(
     with store.lock():
         store.save_grid(cells, grid.source)
         jobs = [Job(t.key, c.id, t.seed, t.spec.model_dump(mode="json"), store.run_dir(t.key))
-                for c, t in trials if statuses[t.key] != "completed"]
+                for c, t in trials if statuses[t.key] not in counted(include_degraded)]
         out.cached = cached = len(trials) - len(jobs)
-        tracker = _Tracker(len(trials), cached, len(jobs), progress, t_start,
-                           slots=workers or _default_workers(threads))
+        tracker = _Tracker(len(trials), cached, len(jobs), progress, t_start, workers or _default_workers(threads))
 
         def on_finish(job: Job, msg: dict[str, Any]) -> None:
             record = _save_finished(store, job, msg, executor)
@@ -177,9 +185,9 @@ def _require_ray() -> None:
 
 def _write_outputs(out: AblationResult, store: GridStore, cells: list[Cell], results: dict[str, Any]) -> None:
     """Table 3 (in every table format) and Fig. 5 in the grid's folder, named in ``out``."""
-    out.table = table3(cells, results)
+    out.table = table3(cells, results, include_degraded=out.include_degraded)
     out.files = write_tables(store.path, [out.table])
-    out.files.append(fig5(store.path / "fig5.png", cells, results))
+    out.files.append(fig5(store.path / "fig5.png", cells, results, include_degraded=out.include_degraded))
 
 
 def _load_checked(grid_path: str | Path, overrides: Sequence[str]) -> tuple[Grid, list[Cell]]:
@@ -227,7 +235,10 @@ def _save_finished(store: GridStore, job: Job, msg: dict[str, Any], executor: st
     record: dict[str, Any] = {"cell": job.cell_id, "seed": job.seed, "executor": executor,
                               "attempts": msg.get("attempts", 1), "wall_s": msg.get("wall_s")}
     if msg.get("ok"):
-        record.update(status="completed", **msg["result"])
+        result = dict(msg["result"])
+        if not result.get("degraded_reason"):
+            result.pop("degraded_reason", None)
+        record.update(status="degraded" if "degraded_reason" in result else "completed", **result)
     else:
         record.update(status="failed", error=msg.get("error", "unknown error"))
         if msg.get("traceback"):
@@ -248,7 +259,7 @@ class _Tracker:
 
     def __init__(self, total: int, cached: int, todo: int, progress: ProgressFn | None, t0: float, slots: int):
         self.total, self.cached, self.progress, self.t0 = total, cached, progress, t0
-        self.queued, self.running, self.done, self.failed = todo, 0, cached, 0
+        self.queued, self.running, self.done, self.failed, self.degraded = todo, 0, cached, 0, 0
         self.slots = max(1, slots)
         self.durations: list[float] = []
         self.starts: dict[str, float] = {}
@@ -266,7 +277,8 @@ class _Tracker:
     def report(self, event: str) -> None:
         if self.progress is not None:
             self.progress(GridProgress(self.total, self.done, self.failed, self.running, self.queued,
-                                       self.cached, self.eta(), time.perf_counter() - self.t0, event))
+                                       self.cached, self.eta(), time.perf_counter() - self.t0, event,
+                                       self.degraded))
 
     def started(self, job: Job) -> None:
         self.queued -= 1
@@ -277,11 +289,15 @@ class _Tracker:
     def finished(self, job: Job, record: dict[str, Any]) -> None:
         self.running -= 1
         t = self.starts.pop(job.key, None)
-        if t is not None and record["status"] == "completed":  # a quick failure says nothing of the rest
+        status = record["status"]
+        if t is not None and status != "failed":  # a quick failure says nothing of the rest
             self.durations.append(time.perf_counter() - t)
-        if record["status"] == "completed":
+        if status == "completed":
             self.done += 1
             self.report(f"cell {job.cell_id} seed {job.seed} done")
+        elif status == "degraded":
+            self.degraded += 1
+            self.report(f"cell {job.cell_id} seed {job.seed} degraded: {record.get('degraded_reason', '')}")
         else:
             self.failed += 1
             self.report(f"cell {job.cell_id} seed {job.seed} failed: {record.get('error', '')}")

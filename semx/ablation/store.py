@@ -10,10 +10,13 @@
       fig5.png               its bar plots
 
 ``result.json`` is written last and only by the driver: ``status: completed`` with the summary,
-or ``status: failed`` with the error. A trial whose folder has no ``result.json`` (its worker
+``status: degraded`` with the summary and the ``degraded_reason`` of a run whose inputs were
+broken (a VLM that failed, broken frames: :func:`semx.training.runs.degraded_reason`), or
+``status: failed`` with the error. A trial whose folder has no ``result.json`` (its worker
 was killed, or the driver was) is not finished; it is cleared and trained again, as is a failed
-one. Since the key is the hash of everything that defines the trial, a changed grid gets new
-keys and never reuses a stale result.
+one and, unless the grid runs with ``include_degraded``, a degraded one. Since the key is the
+hash of everything that defines the trial, a changed grid gets new keys and never reuses a
+stale result.
 """
 
 from __future__ import annotations
@@ -31,6 +34,8 @@ RESULT_FILE = "result.json"
 GRID_FILE = "grid.json"
 RUNS_DIR = "runs"
 LOCK_FILE = ".ablate.lock"
+#: the statuses of a finished trial's result.json
+FINISHED = ("completed", "degraded", "failed")
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -56,10 +61,10 @@ class GridStore:
             data = json.loads(p.read_text(encoding="utf-8"))
         except (OSError, ValueError):
             return None
-        return data if isinstance(data, dict) and data.get("status") in ("completed", "failed") else None
+        return data if isinstance(data, dict) and data.get("status") in FINISHED else None
 
     def status(self, key: str) -> str:
-        """``completed``, ``failed``, ``partial`` (a folder without a result) or ``new``."""
+        """``completed``, ``degraded``, ``failed``, ``partial`` (a folder without a result) or ``new``."""
         found = self.result(key)
         if found is not None:
             return str(found["status"])

@@ -4,8 +4,10 @@ One row per cell: its ID (the figure's "Experiment ID"), Input Shape (``env.stat
 Reward Type (the layers its last phase weights), Max PL, TDO and TDC, and Info (the grid's
 description). With several seeds a measure is the mean over seeds ± the half-width of its 95 %
 Student-t interval (:func:`semx.evaluation.metrics.estimate`); a cell whose every seed failed shows
-``failed``. The table is a :class:`semx.evaluation.tables.Table`, so it has the project's CSV, JSON,
-Markdown and terminal writers.
+``failed``. A ``degraded`` trial (trained on broken inputs: a VLM that failed, broken frames) is
+left out, counted in Seeds and the table's note, unless ``include_degraded``. The table is a
+:class:`semx.evaluation.tables.Table`, so it has the project's CSV, JSON, Markdown and terminal
+writers.
 """
 
 from __future__ import annotations
@@ -33,12 +35,18 @@ TABLE3_COLUMNS = [
 FIG5_MEASURES = (("max_pl", "Max PL (m)"), ("tdo", "TDO"), ("tdc", "TDC"))
 
 
-def cell_values(cell: Cell, results: Mapping[str, Mapping[str, Any]]) -> dict[str, list[float]]:
+def counted(include_degraded: bool = False) -> tuple[str, ...]:
+    """The trial statuses whose measures Table 3 and Fig. 5 use."""
+    return ("completed", "degraded") if include_degraded else ("completed",)
+
+
+def cell_values(cell: Cell, results: Mapping[str, Mapping[str, Any]],
+                include_degraded: bool = False) -> dict[str, list[float]]:
     """Per measure, the value of each of the cell's completed seeds (in seed order)."""
     out: dict[str, list[float]] = {k: [] for k, _ in FIG5_MEASURES}
     for t in cell.trials:
         r = results.get(t.key)
-        if not r or r.get("status") != "completed":
+        if not r or r.get("status") not in counted(include_degraded):
             continue
         summary = r.get("summary") or {}
         for k in out:
@@ -48,34 +56,49 @@ def cell_values(cell: Cell, results: Mapping[str, Mapping[str, Any]]) -> dict[st
     return out
 
 
-def _seed_note(cell: Cell, results: Mapping[str, Mapping[str, Any]]) -> str:
-    statuses = [(results.get(t.key) or {}).get("status") for t in cell.trials]
-    done, failed = statuses.count("completed"), statuses.count("failed")
+def _statuses(cell: Cell, results: Mapping[str, Mapping[str, Any]]) -> list[Any]:
+    return [(results.get(t.key) or {}).get("status") for t in cell.trials]
+
+
+def _seed_note(cell: Cell, results: Mapping[str, Mapping[str, Any]], include_degraded: bool = False) -> str:
+    statuses = _statuses(cell, results)
+    done = sum(statuses.count(s) for s in counted(include_degraded))
+    failed, degraded = statuses.count("failed"), statuses.count("degraded")
     n = len(statuses)
-    if done == n:
-        return str(n)
-    note = f"{done}/{n}"
-    if failed:
-        note += f" ({failed} failed)"
-    return note
+    note = str(n) if done == n else f"{done}/{n}"
+    extras = [f"{failed} failed"] if failed else []
+    if degraded:
+        extras.append(f"{degraded} degraded" + (", included" if include_degraded else ""))
+    return note + (f" ({'; '.join(extras)})" if extras else "")
 
 
-def table3(cells: Sequence[Cell], results: Mapping[str, Mapping[str, Any]]) -> Table:
-    """Table 3 of the grid's cells from the trials' stored results (by trial key)."""
+def _degraded_note(cells: Sequence[Cell], results: Mapping[str, Mapping[str, Any]], include_degraded: bool) -> str:
+    n = sum(_statuses(c, results).count("degraded") for c in cells)
+    if not n:
+        return ""
+    if include_degraded:
+        return f" {n} degraded trial(s) (trained on broken inputs, see their result.json) are included."
+    return (f" {n} degraded trial(s) (trained on broken inputs, see their result.json) are left out; "
+            "`semx ablate --include-degraded` counts them.")
+
+
+def table3(cells: Sequence[Cell], results: Mapping[str, Mapping[str, Any]], include_degraded: bool = False) -> Table:
+    """Table 3 of the grid's cells from the trials' stored results (by trial key); degraded trials
+    are left out (and counted in Seeds and the note) unless ``include_degraded``."""
     rows = []
     for cell in cells:
-        values = cell_values(cell, results)
-        statuses = [(results.get(t.key) or {}).get("status") for t in cell.trials]
+        values = cell_values(cell, results, include_degraded)
+        statuses = _statuses(cell, results)
         row: dict[str, Any] = {"id": cell.id, "input_shape": cell.input_shape, "reward_type": cell.reward_type,
-                               "info": cell.info, "seeds": _seed_note(cell, results)}
-        done = statuses.count("completed")
+                               "info": cell.info, "seeds": _seed_note(cell, results, include_degraded)}
+        done = sum(statuses.count(s) for s in counted(include_degraded))
         for key, _ in FIG5_MEASURES:
             if values[key]:
                 row[key] = estimate(values[key])
             elif done:
                 row[key] = "/"  # evaluated, but no detector ran (TDO not measured)
             else:
-                row[key] = "failed" if "failed" in statuses else None
+                row[key] = next((s for s in ("failed", "degraded") if s in statuses), None)
         rows.append(row)
     seeds = {len(c.trials) for c in cells}
     per = f"{seeds.pop()} seed(s) per cell" if len(seeds) == 1 else "seeds per cell as listed"
@@ -85,13 +108,16 @@ def table3(cells: Sequence[Cell], results: Mapping[str, Mapping[str, Any]]) -> T
         list(TABLE3_COLUMNS),
         rows,
         note=f"Max PL: mean over the evaluation scenes of each scene's largest PL. TDO, TDC: sum over "
-        f"scenes of each scene's per-episode mean. {per}; with several, mean ± 95 % interval over seeds.",
+        f"scenes of each scene's per-episode mean. {per}; with several, mean ± 95 % interval over seeds."
+        + _degraded_note(cells, results, include_degraded),
     )
 
 
-def fig5(path: str | Path, cells: Sequence[Cell], results: Mapping[str, Mapping[str, Any]]) -> Path:
+def fig5(path: str | Path, cells: Sequence[Cell], results: Mapping[str, Mapping[str, Any]],
+         include_degraded: bool = False) -> Path:
     """The paper's Fig. 5: one bar subplot each for Max PL, TDO and TDC over the cells' IDs,
-    with the 95 % interval over seeds as error bars and each seed's value as a dot."""
+    with the 95 % interval over seeds as error bars and each seed's value as a dot (the same
+    trials as :func:`table3`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -109,7 +135,7 @@ def fig5(path: str | Path, cells: Sequence[Cell], results: Mapping[str, Mapping[
     for ax, (key, title) in zip(axes[0], FIG5_MEASURES):
         means, errs, highest = [], [], 0.0
         for i, cell in enumerate(cells):
-            vals = cell_values(cell, results)[key]
+            vals = cell_values(cell, results, include_degraded)[key]
             e = estimate(vals) if vals else Estimate(math.nan, math.nan, 0)
             means.append(0.0 if math.isnan(e.mean) else e.mean)
             errs.append(0.0 if math.isnan(e.ci95) else e.ci95)

@@ -71,7 +71,7 @@ def train_and_evaluate(spec_data: Mapping[str, Any], run_dir: str | Path, thread
     buffer) are deleted at the end; the phase checkpoints stay for ``semx eval``.
     """
     from semx.evaluation.evaluator import evaluate
-    from semx.training.runs import RunFolder, run_callbacks, vlm_stats
+    from semx.training.runs import RunFolder, health_metadata, run_callbacks, vlm_stats
     from semx.spec import spec_from_mapping
     from semx.evaluation.tables import write_records
     from semx.training.trainer import Trainer
@@ -90,7 +90,7 @@ def train_and_evaluate(spec_data: Mapping[str, Any], run_dir: str | Path, thread
         result = trainer.run()
         run.write_metadata(spec, trainer, status="completed", global_step=result.global_step,
                            phases_completed=result.phase_index, episodes=result.episodes,
-                           vlm_stats=vlm_stats(trainer))
+                           vlm_stats=vlm_stats(trainer), **health_metadata(trainer))
         running = False
     except BaseException as err:
         if running:
@@ -119,6 +119,9 @@ def train_and_evaluate(spec_data: Mapping[str, Any], run_dir: str | Path, thread
         "train_s": round(t1 - t0, 3),
         "eval_s": round(time.perf_counter() - t1, 3),
         "cpu_s": round(time.process_time() - cpu0, 3),  # of this process: below the wall time on a busy machine
+        # set when the run's inputs were broken (metadata.json says degraded): the driver stores
+        # the trial as degraded, outside Table 3 unless asked (docs/ablation.md)
+        "degraded_reason": result.degraded_reason,
     }
 
 

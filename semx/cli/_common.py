@@ -28,6 +28,12 @@ err_console = Console(stderr=True)
 
 F = TypeVar("F", bound=Callable[..., Any])
 
+#: the exit codes of every command (docs/reliability.md): 0 done; 1 an error (a bug, a full disk,
+#: a non-finite loss, a failed trial); 2 bad input (a SemxError: nothing was trained); 3 done, but
+#: the run's inputs were broken beyond the spec's limits (status ``degraded``); 130 / 143
+#: stopped by SIGINT / SIGTERM
+EXIT_DEGRADED = 3
+
 
 def report_error(err: SemxError) -> None:
     """Print one line per problem to stderr, without markup or traceback; bounded: at most

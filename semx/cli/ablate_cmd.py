@@ -11,7 +11,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeElapsedColumn
 from rich.text import Text
 
-from semx.cli._common import app, console, err_console, handles_errors
+from semx.cli._common import EXIT_DEGRADED, app, console, err_console, handles_errors
 
 
 class _EtaColumn(ProgressColumn):
@@ -36,15 +36,18 @@ class GridProgressDisplay:
 
     def __call__(self, p: Any) -> None:
         counts = f"done {p.done} · running {p.running} · failed {p.failed} · queued {p.queued}"
+        if p.degraded:
+            counts += f" · degraded {p.degraded}"
         if p.cached:
             counts += f" ({p.cached} from earlier runs)"
         deadline = None if p.eta_s is None else time.monotonic() + p.eta_s
         if self.task is None:
             self.progress.start()
             self.task = self.progress.add_task("grid", total=p.total, completed=0, counts="", deadline=None)
-        self.progress.update(self.task, completed=p.done + p.failed, counts=counts, deadline=deadline)
-        if " failed: " in p.event:
-            self.progress.console.print(Text(p.event, style="red"), soft_wrap=True)
+        self.progress.update(self.task, completed=p.done + p.failed + p.degraded, counts=counts, deadline=deadline)
+        if " failed: " in p.event or " degraded: " in p.event:
+            style = "red" if " failed: " in p.event else "yellow"
+            self.progress.console.print(Text(p.event, style=style), soft_wrap=True)
 
     def stop(self) -> None:
         if self.task is not None:
@@ -74,7 +77,7 @@ def _print_plan(result: Any) -> None:
         t.add_column(col, overflow="fold", no_wrap=col == "ID")
     for cell in result.cells:
         states = [result.statuses[tr.key] for tr in cell.trials]
-        summary = ", ".join(f"{states.count(s)} {s}" for s in ("completed", "failed", "partial", "new")
+        summary = ", ".join(f"{states.count(s)} {s}" for s in ("completed", "degraded", "failed", "partial", "new")
                             if states.count(s))
         t.add_row(str(cell.id), str(cell.input_shape), cell.reward_type, cell.label,
                   ",".join(str(tr.seed) for tr in cell.trials), summary, cell.info)
@@ -116,13 +119,19 @@ def ablate(
         None, "--set", metavar="KEY=VALUE",
         help="Set a field in every cell, e.g. --set curriculum.0.steps=500 (repeatable; changes the trial keys).",
     ),
+    include_degraded: bool = typer.Option(
+        False, "--include-degraded",
+        help="Count degraded trials (trained on broken inputs: a failing VLM, broken frames) in Table 3 "
+        "and keep them; by default they are left out and trained again by the next run.",
+    ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress display; print only the table."),
 ) -> None:
     """Run an ablation grid (the paper's Table 3): train every cell and seed, then tabulate and plot."""
     display = None if quiet or dry_run else GridProgressDisplay()
     result = _run_interruptible(display, grid, overrides=set_ or (), output_dir=output_dir, executor=executor,
                                 workers=workers, threads=threads, gpus_per_trial=gpus_per_trial, address=address,
-                                max_failures=max_failures, dry_run=dry_run, progress=display)
+                                max_failures=max_failures, dry_run=dry_run, progress=display,
+                                include_degraded=include_degraded)
     if dry_run:
         _print_plan(result)
         return
@@ -149,7 +158,8 @@ def _run_interruptible(display: GridProgressDisplay | None, grid: Path, **option
 
 
 def _print_result(result: Any) -> None:
-    """Table 3, what was trained and written, and each failed trial (exit 1 when any failed)."""
+    """Table 3, what was trained and written, each failed and degraded trial (exit 1 when any
+    failed, else 3 when any is degraded)."""
     from semx.evaluation.tables import to_rich
 
     console.print(to_rich(result.table))
@@ -161,7 +171,26 @@ def _print_result(result: Any) -> None:
         err_console.print(f"failed: cell {cell.id} ({cell.label}) seed {seed}: {error}  "
                           f"[{result.output / 'runs' / key / 'error.txt'}]", soft_wrap=True, markup=False,
                           highlight=False)
+    degraded = _print_degraded(result)
     if failed:
         err_console.print(f"{len(failed)} trial(s) failed; run the same command again to retry them",
                           soft_wrap=True, highlight=False)
         raise typer.Exit(1)
+    if degraded:
+        raise typer.Exit(EXIT_DEGRADED)
+
+
+def _print_degraded(result: Any) -> int:
+    """One line per degraded trial and one of what became of them; how many there are."""
+    degraded = result.degraded
+    for cell, seed, key, reason in degraded:
+        err_console.print(f"degraded: cell {cell.id} ({cell.label}) seed {seed}: {reason}  "
+                          f"[{result.output / 'runs' / key / 'metadata.json'}]", soft_wrap=True, markup=False,
+                          highlight=False)
+    if degraded:
+        what = ("counted in Table 3 (--include-degraded)" if result.include_degraded else
+                "left out of Table 3; fix the input and run the same command again to train them again, "
+                "or add --include-degraded to count them")
+        err_console.print(f"{len(degraded)} trial(s) degraded (trained on broken inputs), {what}",
+                          soft_wrap=True, markup=False, highlight=False)
+    return len(degraded)

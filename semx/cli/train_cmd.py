@@ -9,7 +9,7 @@ from typing import Any, Optional
 
 import typer
 
-from semx.cli._common import app, console, err_console, handles_errors
+from semx.cli._common import EXIT_DEGRADED, app, console, err_console, handles_errors
 from semx.errors import SemxError
 
 
@@ -62,18 +62,23 @@ def train(
     finally:
         if display is not None:
             display.progress.stop()
-    _report(run)
+    degraded = _report(run)
     if spec is None and resume is None:  # the built-in quickstart ends with its Table-1 summary
         print_summary(run.path, quiet)
+    if degraded:
+        _report_degraded(run.path, degraded)
 
 
-def _report(run: Any) -> None:
-    """Print how the session ended; exit non-zero when it did not complete."""
+def _report(run: Any) -> str | None:
+    """Print how the session ended; exit non-zero when it did not complete. Returns the
+    ``degraded_reason`` of a run that completed with broken inputs (exit code 3 after the rest)."""
     if run.stopped_at_once is not None:
         _report_stopped_at_once(run)
     if run.already_complete:
         console.print(f"{run.path}: all {len(run.spec.curriculum)} phases are already trained.", soft_wrap=True)
         _print_next(run.path)
+        if run.folder.status == "degraded":
+            _report_degraded(run.path, str(run.folder.read_metadata().get("degraded_reason", "")))
         raise typer.Exit(0)
     result = run.result
     if result.error:
@@ -93,6 +98,14 @@ def _report(run: Any) -> None:
                   f"({session / max(result.wall_s, 1e-9):.1f} steps/s){total}, "
                   f"{result.episodes} episodes", soft_wrap=True)
     _print_next(run.path)
+    return str(result.degraded_reason) if result.degraded_reason else None
+
+
+def _report_degraded(path: Path, reason: str) -> None:
+    """The one line of a run whose inputs were broken, then exit code 3."""
+    print(f"degraded: {reason}; the run is marked degraded in {path / 'metadata.json'} (exit code "
+          f"{EXIT_DEGRADED}): fix the input, or raise the limit in the spec, and train again", file=sys.stderr)
+    raise typer.Exit(EXIT_DEGRADED)
 
 
 def _report_stopped_at_once(run: Any) -> None:

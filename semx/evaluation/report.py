@@ -92,7 +92,7 @@ def _curriculum_table(spec: Any) -> Table:
 
 
 def _meta_pairs(meta: dict[str, Any]) -> list[tuple[str, str]]:
-    keys = ("name", "status", "created", "global_step", "phases_completed", "episodes", "renderer",
+    keys = ("name", "status", "degraded_reason", "created", "global_step", "phases_completed", "episodes", "renderer",
             "seed", "spec_hash", "git_revision", "python")
     pairs = [(k, str(meta[k])) for k in keys if k in meta]
     versions = meta.get("versions")
@@ -145,6 +145,8 @@ def _summary_blocks(run_dir: Path, spec: Any, meta: dict[str, Any], records: lis
     blocks = []
     phases = " → ".join(p.name for p in spec.curriculum)
     status = meta.get("status", "no metadata")
+    if meta.get("degraded_reason"):  # trained on broken inputs (docs/reliability.md)
+        status = f"{status} ({meta['degraded_reason']})"
     trained = any((run_dir / "checkpoints").glob("phase-*.pt"))
     if trained or meta:
         blocks.append(Block("p", f"A DDPG agent trained through {len(spec.curriculum)} curriculum phases "

@@ -80,6 +80,19 @@ class TrainResult:
     episodes: int
     wall_s: float
     error: str | None = None  # why training stopped by itself (a non-finite loss), else None
+    #: why the run's inputs were broken beyond the spec's limits (``vlm.max_failure_share``,
+    #: ``scene.max_repaired_share``), set at the end by the run folder's checks; else None
+    degraded_reason: str | None = None
+
+    @property
+    def status(self) -> str:
+        """How ``metadata.json`` records this end: ``failed`` (:attr:`error`), ``interrupted``,
+        ``degraded`` (completed, but :attr:`degraded_reason`) or ``completed``."""
+        if self.error:
+            return "failed"
+        if not self.completed:
+            return "interrupted"
+        return "degraded" if self.degraded_reason else "completed"
 
 
 class Callback:

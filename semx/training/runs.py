@@ -3,7 +3,8 @@
 ``<output_dir>/<name>/`` holds::
 
     spec.yaml        the fully resolved spec, exactly (a spec holds no secrets, see below)
-    metadata.json    versions, renderer, seed, spec hash, git revision, status
+    metadata.json    versions, renderer, seed, spec hash, git revision, status (and
+                     degraded_reason where the run's inputs were broken: degraded_reason())
     metrics.jsonl    one JSON record per episode, per log interval and per phase end
     tb/              TensorBoard events: charts/, losses/, reward_terms/, vlm/
     checkpoints/     step-<n>.pt (resume) and phase-<k>.pt (evaluation)
@@ -208,8 +209,23 @@ class RunFolder:
             "buffer_bytes_per_transition": round(trainer.buffer.bytes_per_transition(), 1),
         })
         meta.update(extra)
+        _apply_verdict(meta, degraded_reason(spec, trainer))
         _write_json_atomic(self.metadata_path, meta)
         return meta
+
+    def read_metadata(self) -> dict[str, Any]:
+        """``metadata.json`` as written last; ``{}`` when it is missing or unreadable."""
+        try:
+            data = json.loads(self.metadata_path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return {}
+        return data if isinstance(data, dict) else {}
+
+    @property
+    def status(self) -> str | None:
+        """``running``, ``completed``, ``degraded``, ``interrupted`` or ``failed``; None without metadata."""
+        found = self.read_metadata().get("status")
+        return str(found) if found is not None else None
 
     def truncate_metrics(self, after_step: int) -> None:
         """Drop metric records past ``after_step`` (what a crashed run logged after its checkpoint)."""
@@ -473,8 +489,93 @@ def health_metadata(trainer: Any) -> dict[str, Any]:
     return {
         "vlm_failures": {"queries": h["vlm_queries"], "failed": h["vlm_failures"], "by_error": h["vlm_errors"]},
         "vlm_internal_errors": h["vlm_internal_errors"],
-        "observations": {k: h.get(k, 0) for k in ("depth_nonfinite_frames", "depth_nonfinite_pixels", "seg_replaced")},
+        "observations": {k: h.get(k, 0) for k in ("frames", "depth_nonfinite_frames", "depth_nonfinite_pixels",
+                                                  "seg_replaced")},
     }
+
+
+# --------------------------------------------------------------------------------------------
+# A run whose inputs were broken: degraded, not completed
+# --------------------------------------------------------------------------------------------
+
+#: the frame repairs that ``scene.max_repaired_share`` limits, each on its own, and what they mean
+REPAIRS = (("depth_nonfinite_frames", "had NaN or infinite depth"),
+           ("seg_replaced", "had no usable segmentation"))
+
+
+#: VLM failures that are no query asked: the run's own budget refused them, nothing was sent
+NOT_ASKED = frozenset({"budget"})
+
+
+def _percent(share: float) -> str:
+    return f"{100 * share:.1f}".rstrip("0").rstrip(".") + " %"
+
+
+def degraded_reason(spec: RunSpec, trainer: Any) -> str | None:
+    """Why the run's inputs were broken beyond the spec's limits, or None when they were not.
+
+    Over the run so far (the checkpointed totals of :func:`health`, so a resumed run is judged on
+    all of its steps): more than ``vlm.max_failure_share`` of the VLM queries asked failed (a
+    query the budget refused was never asked: :data:`NOT_ASKED`), or more
+    than ``scene.max_repaired_share`` of the frames the scene rendered (resets and steps, not the
+    query steps, which show the last frame again) had NaN/infinite depth, or had no usable
+    segmentation. Each broken input is one part, ``"; "``-joined, e.g.
+    ``vlm: 204 of 204 queries failed (100 %), above vlm.max_failure_share 0.5 (http_401 204)``.
+    """
+    h = health(trainer)
+    if not h:
+        return None
+    parts = []
+    errors = {k: int(v) for k, v in dict(h.get("vlm_errors") or {}).items() if k not in NOT_ASKED}
+    unasked = int(h.get("vlm_failures", 0)) - sum(errors.values())
+    n, failed, limit = int(h.get("vlm_queries", 0)) - unasked, sum(errors.values()), spec.vlm.max_failure_share
+    if n > 0 and failed / n > limit:
+        kinds = ", ".join(f"{k} {v}" for k, v in sorted(errors.items(), key=lambda kv: -kv[1])[:3])
+        parts.append(f"vlm: {failed} of {n} queries failed ({_percent(failed / n)}), above "
+                     f"vlm.max_failure_share {limit:g} ({kinds})")
+    frames, limit = int(h.get("frames", 0)), spec.scene.max_repaired_share
+    for key, what in REPAIRS:
+        bad = int(h.get(key, 0))
+        # more repairs than frames: a checkpoint from before frames were counted, no share to judge
+        if 0 < frames and bad <= frames and bad / frames > limit:
+            parts.append(f"scene: {bad} of {frames} frames {what} ({_percent(bad / frames)}), above "
+                         f"scene.max_repaired_share {limit:g}")
+    return "; ".join(parts) or None
+
+
+def _apply_verdict(meta: dict[str, Any], reason: str | None) -> None:
+    """``degraded_reason`` in ``meta`` while the inputs are broken (whatever the status, so an
+    interrupted or killed run shows it too); a ``completed`` run becomes ``degraded``."""
+    if reason is None:
+        meta.pop("degraded_reason", None)
+        return
+    meta["degraded_reason"] = reason
+    if meta.get("status") == "completed":
+        meta["status"] = "degraded"
+
+
+class InputHealthCheck(Callback):
+    """Keeps the verdict on the run's inputs (:func:`degraded_reason`) current.
+
+    At each phase end ``metadata.json`` gets the counters so far and ``degraded_reason`` where
+    the inputs are broken (a run killed later still shows them); at the end the
+    :class:`TrainResult` gets ``degraded_reason``, which makes its ``status`` ``degraded``."""
+
+    def __init__(self, run: RunFolder):
+        self.run = run
+
+    def on_phase_end(self, trainer: Trainer, phase_index: int) -> None:
+        try:
+            self.run.write_metadata(trainer.spec, trainer, global_step=trainer.global_step,
+                                    phases_completed=trainer.phase_index, **health_metadata(trainer))
+        except OSError as err:
+            if err.errno not in DISK_ERRNOS:
+                raise
+            raise DiskError(f"{self.run.metadata_path}: cannot write: {disk_reason(err)} "
+                            f"({err.strerror or err})") from None
+
+    def on_train_end(self, trainer: Trainer, result: TrainResult) -> None:
+        result.degraded_reason = degraded_reason(trainer.spec, trainer)
 
 
 def estimate_checkpoint_bytes(trainer: Any, at_end: bool = False) -> int:
@@ -610,9 +711,10 @@ def _read_vlm_state(run: RunFolder) -> dict[str, Any] | None:
 
 
 def run_callbacks(run: RunFolder, spec: RunSpec, purge_step: int | None = None) -> list[Callback]:
-    """The run folder's own callbacks: metrics/TensorBoard, then checkpoints."""
+    """The run folder's own callbacks: metrics/TensorBoard, checkpoints, then the inputs' verdict."""
     t = spec.train
     return [
         MetricsLogger(run, t.log_every, tensorboard=t.tensorboard, purge_step=purge_step),
         CheckpointCallback(run, t.checkpoint_every, t.keep_checkpoints, save_buffer=t.save_buffer),
+        InputHealthCheck(run),
     ]

@@ -27,6 +27,7 @@ import torch
 from semx.agent.buffer import ReplayBuffer
 from semx.agent.ddpg import DDPG, NonFiniteLoss
 from semx.agent.noise import GaussianNoise, LinearSchedule, OUNoise, make_noise
+from semx.protocols import Action
 from semx.seeding import derive, generator, seed_everything
 from semx.training.callbacks import Callback, EpisodeStats, StepEvent, StepResult, TrainResult
 
@@ -47,7 +48,7 @@ def _terms_vector(info: dict[str, Any], names: Sequence[str], reward: float) -> 
 def new_health() -> dict[str, Any]:
     """Zeroed run totals of :attr:`Collector.health`."""
     return {"vlm_queries": 0, "vlm_failures": 0, "vlm_internal_errors": 0, "vlm_errors": {},
-            "depth_nonfinite_frames": 0, "depth_nonfinite_pixels": 0, "seg_replaced": 0}
+            "frames": 0, "depth_nonfinite_frames": 0, "depth_nonfinite_pixels": 0, "seg_replaced": 0}
 
 
 class Collector:
@@ -86,7 +87,8 @@ class Collector:
         #: works ahead must not start a step past it
         self.phase_end: int | None = None
         #: run totals of what went wrong without stopping the run (checkpointed): VLM queries and
-        #: failures by kind (``internal``: the backend raised), observations the env repaired
+        #: failures by kind (``internal``: the backend raised), observations the env repaired,
+        #: and the frames it checked (resets and steps but queries, which show the last frame again)
         self.health: dict[str, Any] = new_health()
         self._reset_episode_stats()
 
@@ -99,6 +101,9 @@ class Collector:
         self.ep_layers: dict[str, list[float]] = {}  # "<layer>/<metric>" -> [sum, steps reporting it]
 
     def _count_sanitised(self, info: Any) -> dict[str, int]:
+        """Count a reset's or a step's frame (a query step shows the last one again) and its repairs."""
+        if not isinstance(info, dict) or info.get("action") != Action.QUERY:
+            self.health["frames"] = self.health.get("frames", 0) + 1
         fixed = info.get("sanitised") if isinstance(info, dict) else None
         if not fixed:
             return {}
