@@ -199,6 +199,7 @@ class RunFolder:
             "python": platform.python_version(),
             "plugins": plugin_versions(spec, getattr(getattr(trainer.env, "unwrapped", trainer.env), "registry", None)),
             "renderer": str(getattr(trainer.env, "renderer", None) or spec.env.renderer),
+            "renderer_reason": str(getattr(trainer.env, "renderer_reason", "") or ""),
             "seed": spec.seed,
             "spec_hash": spec.spec_hash(),
             "git_revision": git_revision(),
