@@ -118,6 +118,9 @@ def _fields(model: type[BaseModel] = RunSpec, path: tuple = ()) -> list[tuple[tu
             out.append((here, "float", {"optional": optional, **_bounds(field)}))
         elif origin is typing.Literal:
             out.append((here, "literal", {"optional": optional, "values": typing.get_args(annotation)}))
+        elif int in typing.get_args(annotation) and any(typing.get_origin(a) is typing.Literal
+                                                       for a in typing.get_args(annotation)):
+            out.append((here, "count_or_word", {"optional": optional}))  # e.g. env_workers: N | "auto"
         elif origin is dict:
             if name != "params":
                 out.append((here, "dict", {"optional": optional}))
@@ -169,6 +172,8 @@ def bad_value(draw, kind: str, info: dict) -> str:
         return draw(st.one_of(choices))
     if kind == "bool":
         return draw(st.sampled_from(NOT_A_BOOL + null))
+    if kind == "count_or_word":  # a whole number in range or a word such as auto: "1" is valid here
+        return draw(st.sampled_from(NOT_A_NUMBER + null + ["-1", "65", "1.5", "many", "Auto"]))
     if kind == "literal":
         values = {str(v) for v in info["values"]}
         word = st.text(st.characters(codec="utf-8"), max_size=20).filter(lambda s: s not in values)
