@@ -383,6 +383,20 @@ class EvalSpec(StrictModel):
         "every phase and baseline are comparable; `as_run`: count only the detections the env "
         "made for its reward (none in a phase without a detection layer, shown as '/').",
     )
+    workers: int | Literal["auto"] = Field(
+        "auto",
+        description="Worker processes that run the evaluation episodes: 0 runs them in the evaluating "
+        "process; N ≥ 1 spreads them over N processes; `auto`: one per core (at most 16), or 0 on one "
+        "core, under 2000 env steps in all, or inside a worker process (an ablation trial). The records "
+        "are the same either way (docs/evaluation.md).",
+    )
+
+    @field_validator("workers", mode="before")
+    @classmethod
+    def _workers_count_or_auto(cls, value: Any) -> Any:
+        if value == "auto" or (isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 64):
+            return value
+        raise ValueError(f"must be a whole number from 0 to 64 or 'auto', not {value!r}")
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Optional
 
@@ -33,6 +34,10 @@ def evaluate(
         None, "--set", metavar="KEY=VALUE", help="Override a spec field, e.g. --set env.width=160 (repeatable)."),
     out: Optional[Path] = typer.Option(
         None, "--out", help="Output folder (default RUN/eval, or <output_dir>/baselines/eval without RUN)."),
+    workers: Optional[str] = typer.Option(
+        None, "--workers", metavar="N|auto", help="Worker processes for the episodes: 0 runs them in this "
+        "process, N on N processes, auto one per core (in this process under 2000 env steps in all). "
+        "Default: the spec's eval.workers (auto). The records are the same either way."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress display; print Table 1 only."),
 ) -> None:
     """Evaluate a run's phase checkpoints and baselines on the same scenes and start poses.
@@ -40,14 +45,24 @@ def evaluate(
     Writes Table 1 and Table 2 (CSV, JSON, Markdown), the per-episode records (episodes.jsonl) and the trajectory figure (trajectories.png) into the output folder. Baselines evaluated later under the same protocol join the earlier rows.
     """
     from semx.cli._display import eval_progress, print_tables
+    from semx.evaluation.parallel import parse_workers
     from semx.evaluation.session import evaluate_run
 
+    overrides = list(set_ or ())
+    if workers is not None:  # the spec's eval.workers for this evaluation
+        overrides.append(f"eval.workers={parse_workers(workers)}")
     figs = [s.strip() for s in figure_scenes.split(",") if s.strip()] if figure_scenes else None
     bar, update = eval_progress(quiet)
     try:
         done = evaluate_run(run, policy=policy, phases=phases, scenes=scenes, episodes=episodes, steps=steps,
-                            seed=seed, figure_scenes=figs, spec_path=spec_path, overrides=set_ or (), out=out,
+                            seed=seed, figure_scenes=figs, spec_path=spec_path, overrides=overrides, out=out,
                             progress=update)
+    except KeyboardInterrupt:
+        if bar is not None:
+            bar.stop()
+        print("stopped by Ctrl-C (SIGINT): the evaluation did not finish; earlier records were left as they were",
+              file=sys.stderr)
+        raise typer.Exit(130) from None
     finally:
         if bar is not None:
             bar.stop()

@@ -20,10 +20,11 @@ per-episode records and the trajectory figure into ``<run>/eval/``.
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -35,6 +36,9 @@ from semx.protocols import Action, PluginContext, TopDownMap
 from semx.seeding import derive
 from semx.spec import RunSpec
 from semx.evaluation.tables import Table, labels_in_order, read_records, table1, table2, write_records, write_tables
+
+if TYPE_CHECKING:
+    from semx.evaluation.parallel import PolicyJob
 
 EVAL_DIR = "eval"
 RECORDS_FILE = "episodes.jsonl"
@@ -270,55 +274,91 @@ def evaluate(
     progress: ProgressFn | None = None,
     env: Any = None,
     figure_scenes: Sequence[str] | None = None,
+    workers: int | str | None = None,
 ) -> EvalResult:
     """Evaluate phase checkpoints (1-based numbers, needs ``run_dir``) and baselines by name.
 
     ``figure_scenes`` is only checked here (each must be among the evaluated scenes), so that a
-    typo fails before any episode runs.
+    typo fails before any episode runs. ``workers`` (default the spec's ``eval.workers``): 0 runs
+    the episodes in this process, ``N`` on N worker processes, ``auto`` picks
+    (:func:`semx.evaluation.parallel.resolve_eval_workers`); the records are the same. With an
+    ``env`` given, the episodes run in this process on it.
     """
+    from semx.evaluation.parallel import parse_workers
+
     for name in baselines:
         if name not in BASELINES:
             raise SemxError(f"--policy: unknown baseline {name!r}{did_you_mean(name, BASELINES)}; "
                             f"choose agent, {', '.join(BASELINES)}")
     if phases and run_dir is None:
         raise RunError("evaluating the agent needs a run folder with phase checkpoints")
+    wanted = parse_workers(workers if workers is not None else spec.eval.workers)
     own_env = env is None
     env = env if env is not None else make_env(spec, run_dir)
     threads = _torch_threads(spec.agent.torch_threads or 1) if phases else None
-    measure: _MeasureDetector | None = None
-    forced: bool | None = None
     try:
         plan = plan_from(spec, env, scenes, episodes, steps, seed)
         check_figure_scenes(figure_scenes, plan)
         # load every checkpoint first: a bad one fails before any episode runs
         agents = {k: load_phase_agent(run_dir, k, env, spec) for k in phases} if phases and run_dir is not None else {}
-        measure = _MeasureDetector(env, spec) if plan.detections == "every_step" else None
-        forced = getattr(env, "force_segmentation", None)
-        if measure is not None and forced is not None:
-            env.force_segmentation = True  # the measuring detector reads every frame
-        jobs = _policies(spec, env, phases, agents, baselines)
-        records, maps = _run_jobs(env, jobs, plan, measure, progress)
+        labels = policy_jobs(spec, phases, baselines)
+        n = _workers_for(wanted, len(labels), plan) if own_env else 0
+        if n > 0:
+            from semx.evaluation.parallel import run_parallel
+
+            records, maps = run_parallel(spec, run_dir, labels, plan, n, progress)
+        else:
+            records, maps = _run_here(spec, env, plan, _policies(spec, env, labels, agents), progress)
         return EvalResult(plan, records, maps)
     finally:
-        if measure is not None and forced is not None:
-            env.force_segmentation = forced
         if threads is not None:
             _torch_threads(threads)
         if own_env:
             env.close()
 
 
-def _policies(spec: RunSpec, env: Any, phases: Sequence[int], agents: Mapping[int, Any],
-              baselines: Sequence[str]) -> list[tuple[str, int | None, Any, Mapping[str, float]]]:
-    """What is evaluated, in order: (label, phase or None, policy, reward weights) per phase, then per baseline."""
+def _workers_for(wanted: int | str, labels: int, plan: EvalPlan) -> int:
+    from semx.evaluation.parallel import resolve_eval_workers
+
+    episodes = labels * len(plan.scenes) * plan.episodes
+    return resolve_eval_workers(wanted, episodes, episodes * plan.max_steps)
+
+
+def _run_here(spec: RunSpec, env: Any, plan: EvalPlan, jobs: list[tuple[str, int | None, Any, Mapping[str, float]]],
+              progress: ProgressFn | None) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
+    """The episodes in this process, on ``env``, with the measuring detector if the plan asks for it."""
+    measure = _MeasureDetector(env, spec) if plan.detections == "every_step" else None
+    forced = getattr(env, "force_segmentation", None)
+    if measure is not None and forced is not None:
+        env.force_segmentation = True  # the measuring detector reads every frame
+    try:
+        return _run_jobs(env, jobs, plan, measure, progress)
+    finally:
+        if measure is not None and forced is not None:
+            env.force_segmentation = forced
+
+
+def policy_jobs(spec: RunSpec, phases: Sequence[int], baselines: Sequence[str]) -> list[PolicyJob]:
+    """What is evaluated, in order: a :class:`~semx.evaluation.parallel.PolicyJob` (label, phase or
+    baseline, reward weights) per phase, then per baseline."""
+    from semx.evaluation.parallel import PolicyJob
+
+    out = [PolicyJob(f"Phase {k} ({spec.curriculum[k - 1].name})", k, None, dict(spec.curriculum[k - 1].weights))
+           for k in phases]
+    return out + [PolicyJob(name, None, name, dict(spec.curriculum[-1].weights)) for name in baselines]
+
+
+def _policies(spec: RunSpec, env: Any, labels: Sequence[PolicyJob], agents: Mapping[int, Any]
+              ) -> list[tuple[str, int | None, Any, Mapping[str, float]]]:
+    """The in-process policies of ``labels``: (label, phase or None, policy, reward weights) each."""
     jobs: list[tuple[str, int | None, Any, Mapping[str, float]]] = []
-    for k in phases:
-        ph = spec.curriculum[k - 1]
-        jobs.append((f"Phase {k} ({ph.name})", k, AgentPolicy(agents[k], f"phase-{k}"), ph.weights))
-    for name in baselines:
-        policy = make_baseline(name, step_size_m=spec.env.step_size_m, rotation_deg=spec.env.rotation_deg,
-                               camera=getattr(env, "camera", None))
-        jobs.append((name, None, policy, spec.curriculum[-1].weights))
+    for job in labels:
+        if job.phase is not None:
+            policy: Any = AgentPolicy(agents[job.phase], f"phase-{job.phase}")
+        else:
+            policy = make_baseline(str(job.baseline), step_size_m=spec.env.step_size_m, rotation_deg=spec.env.rotation_deg,
+                                   camera=getattr(env, "camera", None))
+        jobs.append((job.label, job.phase, policy, job.weights))
     return jobs
 
 
@@ -415,7 +455,9 @@ def write_outputs(
     records = merge_previous(folder, result) if merge else list(result.records)
     tables = [table1(records), table2(records)]
     files = write_tables(folder, tables)
-    write_records(folder / RECORDS_FILE, records)
+    partial = folder / (RECORDS_FILE + ".partial")  # an interrupted write leaves the earlier records whole
+    write_records(partial, records)
+    os.replace(partial, folder / RECORDS_FILE)
     (folder / PROTOCOL_FILE).write_text(json.dumps(result.plan.to_json(), indent=2) + "\n", encoding="utf-8")
     files += [folder / RECORDS_FILE, folder / PROTOCOL_FILE]
     chosen = list(figure_scenes) if figure_scenes else result.plan.scenes[:4]
@@ -432,14 +474,16 @@ def run_phases_present(run_dir: str | Path) -> list[int]:
 
 
 def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, episodes: int | None = 1,
-                  steps: int | None = None, baselines: Sequence[str] = ("random", "frontier")) -> Table:
+                  steps: int | None = None, baselines: Sequence[str] = ("random", "frontier"),
+                  workers: int | str | None = None) -> Table:
     """Evaluate every phase checkpoint of a run and the ``baselines`` on its spec's ``eval``
     scenes from the same start poses, write the outputs into ``<run>/eval/``, and return the
     Table-1 layout's paper columns and a few more, so a user sees at once whether training helped.
 
     One episode per scene by default, so the summary that ends ``semx train`` costs about as
     much as the quickstart's training; ``episodes=None`` takes ``eval.episodes``, and
-    ``semx eval RUN`` runs the full protocol."""
+    ``semx eval RUN`` runs the full protocol. ``workers`` as for :func:`evaluate` (default the
+    spec's ``eval.workers``, ``auto``: the quickstart's 160 episodes run on one worker per core)."""
     from semx.spec import load_spec
 
     run_dir = Path(run_dir)
@@ -452,7 +496,7 @@ def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, ep
         raise CheckpointError(f"{run_dir}: no phase checkpoints to evaluate (checkpoints/phase-<k>.pt)")
     t0 = time.perf_counter()
     result = evaluate(spec, run_dir=run_dir, phases=phases, baselines=baselines, progress=progress,
-                      episodes=episodes, steps=steps)
+                      episodes=episodes, steps=steps, workers=workers)
     out = write_outputs(run_dir / EVAL_DIR, result, merge=False)
     t1: Table = out["tables"][0]
     p = result.plan
