@@ -115,7 +115,8 @@ class EnvSettings(StrictModel):
         "`discrete`: Discrete(4).",
     )
     renderer: Literal["auto", "tiny", "egl"] = Field(
-        "auto", description="`auto` uses EGL when a GPU-backed EGL is present, else TinyRenderer."
+        "auto", description="`auto`: EGL on a GPU; software EGL (Mesa llvmpipe) from 320x240; else "
+        "TinyRenderer (docs/scenes.md, Rendering). `tiny` and `egl` force one."
     )
     query_target: Literal["vlm", "detector", "none"] = Field(
         "vlm",

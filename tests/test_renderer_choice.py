@@ -248,3 +248,25 @@ def test_egl_clients_are_replaced_after_a_few_room_builds_and_still_draw_the_sam
     finally:
         for scene in scenes.values():
             scene.close()
+
+
+def test_evaluating_a_run_renders_as_the_run_did(tmp_path, tiny_spec_dict, monkeypatch):
+    from semx.evaluation import evaluator
+
+    monkeypatch.delenv(rendering.PIN_VARIABLE, raising=False)
+    spec = spec_from(dict(tiny_spec_dict, env=dict(tiny_spec_dict["env"], renderer="auto", width=320, height=240)))
+    seen: list[str] = []
+    make_env = evaluator.make_env
+
+    def recording(*args, **kwargs):
+        env = make_env(*args, **kwargs)
+        seen.append(env.renderer)
+        return env
+
+    monkeypatch.setattr(evaluator, "make_env", recording)
+    for recorded in ("tiny", "egl") if _egl_loads() else ("tiny",):
+        (tmp_path / "metadata.json").write_text(json.dumps({"renderer": recorded}))
+        evaluator.evaluate(spec, run_dir=tmp_path, baselines=["random"], scenes="train", episodes=1, steps=2,
+                           workers=0)
+        assert seen[-1] == recorded
+    assert rendering.PIN_VARIABLE not in os.environ

@@ -285,6 +285,8 @@ def evaluate(
     ``env`` given, the episodes run in this process on it.
     """
     from semx.evaluation.parallel import parse_workers
+    from semx.scenes import rendering
+    from semx.training.lifecycle import renderer_pin
 
     for name in baselines:
         if name not in BASELINES:
@@ -293,28 +295,30 @@ def evaluate(
     if phases and run_dir is None:
         raise RunError("evaluating the agent needs a run folder with phase checkpoints")
     wanted = parse_workers(workers if workers is not None else spec.eval.workers)
-    own_env = env is None
-    env = env if env is not None else make_env(spec, run_dir)
-    threads = _torch_threads(spec.agent.torch_threads or 1) if phases else None
-    try:
-        plan = plan_from(spec, env, scenes, episodes, steps, seed)
-        check_figure_scenes(figure_scenes, plan)
-        # load every checkpoint first: a bad one fails before any episode runs
-        agents = {k: load_phase_agent(run_dir, k, env, spec) for k in phases} if phases and run_dir is not None else {}
-        labels = policy_jobs(spec, phases, baselines)
-        n = _workers_for(wanted, len(labels), plan) if own_env else 0
-        if n > 0:
-            from semx.evaluation.parallel import run_parallel
+    # the run's renderer (its metadata.json), for this process and every eval worker
+    with rendering.pinned(renderer_pin(spec, run_dir) if env is None else None):
+        own_env = env is None
+        env = env if env is not None else make_env(spec, run_dir)
+        threads = _torch_threads(spec.agent.torch_threads or 1) if phases else None
+        try:
+            plan = plan_from(spec, env, scenes, episodes, steps, seed)
+            check_figure_scenes(figure_scenes, plan)
+            # load every checkpoint first: a bad one fails before any episode runs
+            agents = {k: load_phase_agent(run_dir, k, env, spec) for k in phases} if phases and run_dir is not None else {}
+            labels = policy_jobs(spec, phases, baselines)
+            n = _workers_for(wanted, len(labels), plan) if own_env else 0
+            if n > 0:
+                from semx.evaluation.parallel import run_parallel
 
-            records, maps = run_parallel(spec, run_dir, labels, plan, n, progress)
-        else:
-            records, maps = _run_here(spec, env, plan, _policies(spec, env, labels, agents), progress)
-        return EvalResult(plan, records, maps)
-    finally:
-        if threads is not None:
-            _torch_threads(threads)
-        if own_env:
-            env.close()
+                records, maps = run_parallel(spec, run_dir, labels, plan, n, progress)
+            else:
+                records, maps = _run_here(spec, env, plan, _policies(spec, env, labels, agents), progress)
+            return EvalResult(plan, records, maps)
+        finally:
+            if threads is not None:
+                _torch_threads(threads)
+            if own_env:
+                env.close()
 
 
 def _workers_for(wanted: int | str, labels: int, plan: EvalPlan) -> int:
