@@ -110,16 +110,9 @@ def _renderers(text: str) -> list[str]:
     bad = [n for n in names if n not in ("tiny", "egl")]
     if bad or not names:
         raise SystemExit(f"--renderers: expected tiny and/or egl, not {text!r}")
-    if "egl" in names:
-        p = rendering.import_pybullet()
-        client = p.connect(p.DIRECT)
-        try:
-            plugin, _ = rendering.load_egl(client)
-        finally:
-            rendering.disconnect(client)
-        if plugin < 0:
-            print("egl rows skipped: pybullet's EGL plugin does not load here")
-            names.remove("egl")
+    if "egl" in names and rendering.egl_device() is None:
+        print("egl rows skipped: pybullet's EGL plugin does not load here")
+        names.remove("egl")
     return names
 
 

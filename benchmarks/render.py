@@ -132,20 +132,10 @@ def renderer_row(width: int, height: int, room: str, poses: int, blocks: int) ->
     return statistics.median(times["tiny"]) * 1e3, statistics.median(times["egl"]) * 1e3, depth, seg
 
 
-def _egl_device() -> str | None:
+def compare_renderers(sizes: list, rooms: list[str], poses: int, blocks: int) -> None:
     from semx.scenes import rendering
 
-    p = rendering.import_pybullet()
-    client = p.connect(p.DIRECT)
-    try:
-        plugin, device = rendering.load_egl(client)
-    finally:
-        rendering.disconnect(client)
-    return device if plugin >= 0 else None
-
-
-def compare_renderers(sizes: list, rooms: list[str], poses: int, blocks: int) -> None:
-    device = _egl_device()
+    device = rendering.egl_device()
     if device is None:
         print("EGL rows skipped: pybullet's EGL plugin does not load here")
         return

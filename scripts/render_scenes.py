@@ -85,10 +85,12 @@ def main() -> None:
     ap.add_argument("--out", default="docs/img")
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
+    ap.add_argument("--renderer", default="tiny", choices=("tiny", "egl", "auto"),
+                    help="the pictures in docs/scenes.md are TinyRenderer's")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    ctx = PluginContext(camera=CameraIntrinsics(args.width, args.height, 90.0), extras={"renderer": "auto"})
+    ctx = PluginContext(camera=CameraIntrinsics(args.width, args.height, 90.0), extras={"renderer": args.renderer})
     scene = Registry().create("scene", "rooms", {}, ctx)
     for sid in ROOMS:
         scene.load(sid)

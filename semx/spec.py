@@ -343,6 +343,13 @@ def _paper_curriculum() -> list[PhaseSpec]:
     ]
 
 
+def worker_count(value: Any) -> Any:
+    """A worker-count field's value: a whole number from 0 to 64, or ``"auto"``."""
+    if value == "auto" or (isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 64):
+        return value
+    raise ValueError(f"must be a whole number from 0 to 64 or 'auto', not {value!r}")
+
+
 class TrainSpec(StrictModel):
     """Run control while training."""
 
@@ -362,9 +369,7 @@ class TrainSpec(StrictModel):
     @field_validator("env_workers", mode="before")
     @classmethod
     def _workers_count_or_auto(cls, value: Any) -> Any:
-        if value == "auto" or (isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 64):
-            return value
-        raise ValueError(f"must be a whole number from 0 to 64 or 'auto', not {value!r}")
+        return worker_count(value)
 
 
 class EvalSpec(StrictModel):
@@ -395,9 +400,7 @@ class EvalSpec(StrictModel):
     @field_validator("workers", mode="before")
     @classmethod
     def _workers_count_or_auto(cls, value: Any) -> Any:
-        if value == "auto" or (isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 64):
-            return value
-        raise ValueError(f"must be a whole number from 0 to 64 or 'auto', not {value!r}")
+        return worker_count(value)
 
 
 @dataclass(frozen=True)

@@ -26,15 +26,7 @@ CAMERA = CameraIntrinsics(width=320, height=240, fov_deg=90.0, height_m=1.5)
 def _egl_or_skip() -> None:
     from semx.scenes import rendering
 
-    client, choice, plugin = rendering.open_client("tiny")
-    rendering.disconnect(client)
-    p = rendering.import_pybullet()
-    client = p.connect(p.DIRECT)
-    try:
-        plugin, device = rendering.load_egl(client)
-    finally:
-        rendering.disconnect(client)
-    if plugin < 0:
+    if rendering.egl_device() is None:
         pytest.skip("pybullet's EGL plugin does not load here (no EGL library or device)")
 
 

@@ -20,13 +20,7 @@ LLVMPIPE = "llvmpipe (LLVM 15.0.6, 256 bits)"
 
 
 def _egl_loads() -> bool:
-    p = rendering.import_pybullet()
-    client = p.connect(p.DIRECT)
-    try:
-        plugin, _ = rendering.load_egl(client)
-    finally:
-        rendering.disconnect(client)
-    return plugin >= 0
+    return rendering.egl_device() is not None
 
 
 needs_egl = pytest.mark.skipif(not _egl_loads(), reason="pybullet's EGL plugin does not load here")

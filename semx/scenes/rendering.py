@@ -160,6 +160,18 @@ def load_egl(client: int) -> tuple[int, str]:
     return plugin, device
 
 
+def egl_device() -> str | None:
+    """``GL_RENDERER`` of the EGL context pybullet's plugin makes here (``""`` when it names
+    none), or None when the plugin does not load; a throwaway client."""
+    p = import_pybullet()
+    client = int(p.connect(p.DIRECT))
+    try:
+        plugin, device = load_egl(client)
+    finally:
+        disconnect(client)
+    return device if plugin >= 0 else None
+
+
 def _symbol_offset(path: str, name: bytes) -> int | None:
     """The address of the symbol ``name`` relative to the load base of the ELF64 shared object
     ``path`` (from its full symbol table), or None."""
