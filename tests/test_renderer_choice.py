@@ -135,20 +135,26 @@ def test_a_run_records_its_renderer_and_its_workers_render_with_it(tmp_path, tin
     run = semx.train(spec_from(spec), name="two-workers")
     meta = json.loads((run.path / "metadata.json").read_text())
     assert meta["renderer"] == "egl"  # worker 0's, which the pin made follow the parent's choice
-    assert meta["renderer_reason"].startswith("egl: SEMX_RENDERER=egl")
+    assert meta["renderer_reason"].startswith("auto: software EGL") or meta["renderer_reason"].startswith("auto: GPU")
     assert rendering.PIN_VARIABLE not in os.environ  # the pin ends with the run
+    assert rendering.PIN_REASON_VARIABLE not in os.environ
 
 
 def test_a_resumed_run_keeps_the_renderer_it_started_with(tmp_path, tiny_spec_dict):
     from semx.training.lifecycle import renderer_pin
 
     spec = spec_from(dict(tiny_spec_dict, env=dict(tiny_spec_dict["env"], renderer="auto", width=640, height=480)))
-    (tmp_path / "metadata.json").write_text(json.dumps({"renderer": "tiny"}))
-    assert renderer_pin(spec, tmp_path) == "tiny"  # whatever the rule would pick here now
+    (tmp_path / "metadata.json").write_text(json.dumps({"renderer": "tiny", "renderer_reason": "auto: because"}))
+    assert renderer_pin(spec, tmp_path) == ("tiny", "auto: because")  # whatever the rule would pick here now
+    with rendering.pinned(*renderer_pin(spec, tmp_path)):
+        client, choice, _ = rendering.open_client("auto", 640, 480)
+        rendering.disconnect(client)
+    assert (choice.name, choice.reason) == ("tiny", "auto: because")
     (tmp_path / "metadata.json").write_text(json.dumps({"renderer": "unity"}))
-    assert renderer_pin(spec, tmp_path) == rendering.resolve_auto(640, 480).name
+    now = rendering.resolve_auto(640, 480)
+    assert renderer_pin(spec, tmp_path) == (now.name, now.reason)
     named = spec_from(dict(tiny_spec_dict, env=dict(tiny_spec_dict["env"], renderer="tiny")))
-    assert renderer_pin(named, tmp_path) is None  # a spec that names its renderer needs no pin
+    assert renderer_pin(named, tmp_path) == (None, "")  # a spec that names its renderer needs no pin
 
 
 # the mesh files ------------------------------------------------------------------------------

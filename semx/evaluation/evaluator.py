@@ -296,7 +296,7 @@ def evaluate(
         raise RunError("evaluating the agent needs a run folder with phase checkpoints")
     wanted = parse_workers(workers if workers is not None else spec.eval.workers)
     # the run's renderer (its metadata.json), for this process and every eval worker
-    with rendering.pinned(renderer_pin(spec, run_dir) if env is None else None):
+    with rendering.pinned(*(renderer_pin(spec, run_dir) if env is None else (None, ""))):
         own_env = env is None
         env = env if env is not None else make_env(spec, run_dir)
         threads = _torch_threads(spec.agent.torch_threads or 1) if phases else None

@@ -278,8 +278,9 @@ def open_client(wanted: str, width: int = 640, height: int = 480) -> tuple[int, 
     """
     global _egl_device
     pin = os.environ.get(PIN_VARIABLE, "").strip().lower()
+    given = ""  # the reason semx gave with its own pin
     if wanted == "auto" and pin in ("tiny", "egl"):
-        wanted, why = pin, f"{PIN_VARIABLE}={pin}"
+        wanted, why, given = pin, f"{PIN_VARIABLE}={pin}", os.environ.get(PIN_REASON_VARIABLE, "")
     elif wanted == "auto" and pin:
         raise SemxError(f"{PIN_VARIABLE}: must be tiny or egl, not {pin!r}")
     else:
@@ -290,7 +291,7 @@ def open_client(wanted: str, width: int = 640, height: int = 480) -> tuple[int, 
             return _connect(), Choice("tiny", reason, _egl_device), -1
     client = _connect()
     if wanted == "tiny":
-        return client, Choice("tiny", f"tiny: {why}"), -1
+        return client, Choice("tiny", given or f"tiny: {why}"), -1
     plugin, device = load_egl(client)
     _egl_device = device if plugin >= 0 else ""
     if plugin < 0:
@@ -300,7 +301,7 @@ def open_client(wanted: str, width: int = 640, height: int = 480) -> tuple[int, 
                             "(no EGL library or device; `semx doctor` tells more)")
         return client, Choice("tiny", _NO_EGL), -1
     if wanted == "egl":
-        return client, Choice("egl", f"egl: {why} ({device or 'unnamed device'})", device), plugin
+        return client, Choice("egl", given or f"egl: {why} ({device or 'unnamed device'})", device), plugin
     use, reason = _auto_rule(device, width, height)
     if use:
         return client, Choice("egl", reason, device), plugin
@@ -312,19 +313,26 @@ def open_client(wanted: str, width: int = 640, height: int = 480) -> tuple[int, 
 _NO_EGL = "auto: TinyRenderer, as pybullet's EGL plugin does not load here"
 
 
+#: the reason behind a pin semx set itself, so that what ``auto`` then picks says why
+PIN_REASON_VARIABLE = "SEMX_RENDERER_REASON"
+
+
 @contextlib.contextmanager
-def pinned(renderer: str | None) -> Iterator[None]:
+def pinned(renderer: str | None, reason: str = "") -> Iterator[None]:
     """Inside the block, ``auto`` picks ``renderer`` (``tiny`` or ``egl``) here and in every
-    process started here (env workers). None or ``auto`` pins nothing, and a
-    :data:`PIN_VARIABLE` the user set themselves is left as it is (theirs decides)."""
+    process started here (env workers), and gives ``reason`` as its own. None or ``auto`` pins
+    nothing, and a :data:`PIN_VARIABLE` the user set themselves is left as it is (theirs decides)."""
     if renderer not in ("tiny", "egl") or os.environ.get(PIN_VARIABLE):
         yield
         return
     os.environ[PIN_VARIABLE] = renderer
+    if reason:
+        os.environ[PIN_REASON_VARIABLE] = reason
     try:
         yield
     finally:
         os.environ.pop(PIN_VARIABLE, None)
+        os.environ.pop(PIN_REASON_VARIABLE, None)
 
 
 def resolve_auto(width: int, height: int) -> Choice:

@@ -104,7 +104,7 @@ def train(
         check_output_dir(*((output_dir, "--output-dir", "") if output_dir else (spec_obj.output_dir, source, "output_dir")))
         folder = RunFolder.new(spec_obj, name, output_dir)
     say = warn or _ignore
-    with rendering.pinned(renderer_pin(spec_obj, folder.path if resume is not None else None)):
+    with rendering.pinned(*renderer_pin(spec_obj, folder.path if resume is not None else None)):
         # builds the env: a bad scene or plugin fails here, before any folder is written
         trainer = trainer_module.Trainer(spec_obj, run_dir=str(folder.path), registry=registry)
         run = Run(folder, spec_obj)
@@ -121,25 +121,26 @@ def train(
             trainer.close()
 
 
-def renderer_pin(spec: RunSpec, run_dir: str | Path | None = None) -> str | None:
-    """The renderer ``auto`` must pick for ``spec``'s envs (every env worker's, and a resumed
-    run's), or None where the spec names its renderer itself.
+def renderer_pin(spec: RunSpec, run_dir: str | Path | None = None) -> tuple[str | None, str]:
+    """``(renderer, reason)`` that ``auto`` must give for ``spec``'s envs (every env worker's,
+    and a resumed run's), or ``(None, "")`` where the spec names its renderer itself.
 
-    A run folder's ``metadata.json`` gives the renderer the run started with; a new run takes
-    what the rule picks on this machine now (:func:`semx.scenes.rendering.resolve_auto`)."""
+    A run folder's ``metadata.json`` gives the renderer the run started with, and why; a new
+    run takes what the rule picks on this machine now (:func:`semx.scenes.rendering.resolve_auto`)."""
     params = spec.scene.params if isinstance(spec.scene.params, dict) else {}
     wanted = params.get("renderer") or spec.env.renderer
     if wanted != "auto":
-        return None
+        return None, ""
     if run_dir is not None:
-        meta = Path(run_dir) / "metadata.json"
         try:
-            recorded = json.loads(meta.read_text(encoding="utf-8")).get("renderer")
+            meta = json.loads((Path(run_dir) / "metadata.json").read_text(encoding="utf-8"))
+            recorded, why = meta.get("renderer"), str(meta.get("renderer_reason") or "")
         except (OSError, ValueError, AttributeError):
-            recorded = None
+            recorded, why = None, ""
         if recorded in ("tiny", "egl"):
-            return str(recorded)
-    return rendering.resolve_auto(spec.env.width, spec.env.height).name
+            return str(recorded), why or f"{recorded}: the run's renderer (metadata.json)"
+    choice = rendering.resolve_auto(spec.env.width, spec.env.height)
+    return choice.name, choice.reason
 
 
 def _ignore(text: str) -> None:
