@@ -166,9 +166,7 @@ def _shelf(n: str, w: float, d: float, h: float, c: RGB, painting: str | None) -
     levels = 5 if n == "bookshelf" else 4
     for i in range(1, levels):
         z = h * i / levels
-        # the dark bay stands 1 mm proud of the body's front: a face in the very plane of the
-        # body's front would be drawn by one renderer and hidden by the other (depth ties)
-        out.append(box(0, d / 2 - 0.004, z + h / levels / 2, w - 0.06, 0.01, h / levels - 0.04, (0.12, 0.1, 0.08)))
+        out.append(box(0, d / 2 - 0.005, z + h / levels / 2, w - 0.06, 0.01, h / levels - 0.04, (0.12, 0.1, 0.08)))
         if n == "bookshelf":
             out += _books(w, d, z, i)
     return out
