@@ -25,7 +25,6 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import functools
-import glob
 import os
 import pkgutil
 import struct
@@ -88,19 +87,11 @@ class Choice:
     reason: str  # one line, e.g. "auto: software EGL (llvmpipe ...) at 640x480 >= 320x240"
     device: str = ""  # GL_RENDERER of the EGL context ("" for TinyRenderer)
 
-    @property
-    def software(self) -> bool:
-        return is_software(self.device)
-
 
 def is_software(gl_renderer: str) -> bool:
     """Whether a ``GL_RENDERER`` string names a software rasteriser rather than a GPU."""
     low = gl_renderer.lower()
     return any(name in low for name in _SOFTWARE_GL)
-
-
-def gpu_device_present() -> bool:
-    return bool(glob.glob("/dev/nvidia[0-9]*") or glob.glob("/dev/dri/renderD*"))
 
 
 def _egl_plugin_file() -> str | None:

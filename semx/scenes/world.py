@@ -161,6 +161,7 @@ class BulletWorld:
         self._proj = p.computeProjectionMatrixFOV(
             camera.fov_deg, camera.width / camera.height, camera.near, camera.far, physicsClientId=self.client
         )
+        self._frame_proj = self._aligned(self._proj, camera.width, camera.height)  # every frame's, made once
         self._textures: dict[str, int] = {}
         self.layout: RoomLayout | None = None
         self.bodies: dict[int, int] = {}  # instance id → body uid
@@ -223,6 +224,7 @@ class BulletWorld:
         self.choice = rendering.Choice("tiny", f"auto: TinyRenderer, as EGL failed its self-check ({problem})")
         self.renderer = "tiny"
         self._renderer_flag = p.ER_TINY_RENDERER
+        self._frame_proj = self._proj
         self.mesh_files = False
         problem_again = self.self_check()
         if problem_again is not None:
@@ -272,8 +274,6 @@ class BulletWorld:
         rendering.disconnect(self.client)
         client, _, plugin = rendering.open_client("egl", self.camera.width, self.camera.height)
         self.client, self._plugin, self._builds = client, plugin, 1
-        self._proj = self.p.computeProjectionMatrixFOV(self.camera.fov_deg, self.camera.width / self.camera.height,
-                                                       self.camera.near, self.camera.far, physicsClientId=client)
 
     def _index(self) -> None:
         """The body uid → instance id table that turns segmentation into instance ids."""
@@ -416,7 +416,8 @@ class BulletWorld:
         w = width or self.camera.width
         h = height or self.camera.height
         out = self.p.getCameraImage(
-            w, h, view, self._aligned(proj or self._proj, w, h), renderer=self._renderer_flag, shadow=0,
+            w, h, view, self._frame_proj if proj is None and (w, h) == (self.camera.width, self.camera.height)
+            else self._aligned(proj or self._proj, w, h), renderer=self._renderer_flag, shadow=0,
             lightDirection=list(self.light_direction), lightAmbientCoeff=0.55, lightDiffuseCoeff=0.55,
             lightSpecularCoeff=0.02, flags=0 if segmentation else self.p.ER_NO_SEGMENTATION_MASK,
             physicsClientId=self.client,
