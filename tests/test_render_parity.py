@@ -93,3 +93,6 @@ def test_keypoint_counts_agree(frames, record_property):
     print(f"ORB count: median relative difference {np.median(rel):.3f}, {100 * (rel <= 0.15).mean():.0f} % of "
           f"frames within 15 %; RGB mean absolute difference {rgb_mad:.1f} grey levels")
     assert float(np.median(rel)) <= 0.15
+    # per frame: rooms with little texture (a bare wall, 20 to 70 keypoints) swing most, and
+    # downward faces (the ceiling) are shaded darker by EGL's model than TinyRenderer's can be
+    assert float((rel <= 0.15).mean()) >= 0.85, f"{100 * (rel <= 0.15).mean():.0f} % of frames within 15 %"

@@ -38,6 +38,14 @@ SHELL_QUAD_M = 1.0
 #: run that switches rooms would otherwise grow without end (benchmarks/env_step.py's soak)
 EGL_BUILDS_PER_CLIENT = 8
 
+#: TinyRenderer's light: ``ambient + diffuse·max(0, n·l)`` times the texel. pybullet's EGL
+#: plugin ignores these coefficients and shades ``0.75 + 0.25·(n·l)`` (its shader, shadows
+#: off), so these are chosen to bring TinyRenderer's shading near EGL's and the keypoints the
+#: geometric reward counts with it: fitted on ten rooms outside the parity test's (ORB counts
+#: within 15 % on 92 % of frames, against 78 % with the earlier 0.55 / 0.55 / 0.02 specular)
+TINY_AMBIENT = 0.7
+TINY_DIFFUSE = 0.3
+
 
 def _cuts(a: float, b: float, step: float) -> list[float]:
     """``a``, ``b`` and evenly spaced cuts between them, no piece longer than ``step``.
@@ -418,8 +426,8 @@ class BulletWorld:
         out = self.p.getCameraImage(
             w, h, view, self._frame_proj if proj is None and (w, h) == (self.camera.width, self.camera.height)
             else self._aligned(proj or self._proj, w, h), renderer=self._renderer_flag, shadow=0,
-            lightDirection=list(self.light_direction), lightAmbientCoeff=0.55, lightDiffuseCoeff=0.55,
-            lightSpecularCoeff=0.02, flags=0 if segmentation else self.p.ER_NO_SEGMENTATION_MASK,
+            lightDirection=list(self.light_direction), lightAmbientCoeff=TINY_AMBIENT, lightDiffuseCoeff=TINY_DIFFUSE,
+            lightSpecularCoeff=0.0, flags=0 if segmentation else self.p.ER_NO_SEGMENTATION_MASK,
             physicsClientId=self.client,
         )
         return out[2], out[3], out[4]
