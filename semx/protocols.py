@@ -396,11 +396,41 @@ class RewardLayer(Protocol):
         ...
 
 
+@runtime_checkable
+class Baseline(Protocol):
+    """A policy that needs no training, evaluated beside the agent's phases on the same poses.
+
+    Built as ``factory(params, ctx)``: ``ctx.camera`` is the env's camera and ``ctx.extras``
+    carries the env's motion and the coverage metric's radius (``step_size_m``,
+    ``rotation_deg``, ``visibility_m``, ``max_steps``). Each episode the evaluator calls
+    :meth:`reset` with the episode's seed, then the policy once per step with the observation
+    and the env; a policy reads ``env.last_frame`` (depth, pose, camera, collisions). One that
+    also reads the scene's ground truth (``env.scene.top_down()``) sets ``privileged = True``
+    and is labelled privileged wherever it appears.
+    """
+
+    Params: ClassVar[type[BaseModel]]
+
+    #: True for a reference that reads the scene's ground truth
+    privileged: ClassVar[bool]
+
+    #: the row label (the plugin name unless the spec names it otherwise)
+    name: str
+
+    def reset(self, seed: int) -> None:
+        """Start an episode; a stochastic policy reseeds from ``seed``."""
+        ...
+
+    def __call__(self, obs: Any, env: Any) -> Action:
+        ...
+
+
 PROTOCOLS: dict[str, type] = {
     "scene": Scene,
     "reward_layer": RewardLayer,
     "detector": Detector,
     "vlm_backend": VlmBackend,
+    "baseline": Baseline,
 }
 
 ENTRY_POINT_GROUPS: dict[str, str] = {
@@ -408,4 +438,5 @@ ENTRY_POINT_GROUPS: dict[str, str] = {
     "reward_layer": "semx.reward_layers",
     "detector": "semx.detectors",
     "vlm_backend": "semx.vlm_backends",
+    "baseline": "semx.baselines",
 }

@@ -1,6 +1,6 @@
 """The plugin registry: find plugins without importing them, load one by name, check it.
 
-Plugins are entry points in four groups (see :mod:`semx.protocols`). Discovery reads only the
+Plugins are entry points in five groups (see :mod:`semx.protocols`). Discovery reads only the
 installed distributions' metadata, so a plugin whose import raises costs nothing until a run
 asks for it by name; then the failure is wrapped in a :class:`~semx.errors.PluginError` that
 names the distribution and the entry point (``semx-foo 1.0 [semx.scenes] foo = pkg.mod:Cls``).
@@ -121,6 +121,8 @@ def _attribute_problems(kind: str, obj: Any) -> list[str]:
     for name in strings:
         if hasattr(obj, name) and not isinstance(getattr(obj, name), str):
             problems.append(f"`{name}` is {type(getattr(obj, name)).__name__}, not a string")
+    if kind == "baseline" and not callable(obj):
+        problems.append("is not callable (a baseline is called once per step)")
     if kind == "reward_layer" and hasattr(obj, "requires"):
         req = obj.requires
         if not isinstance(req, (set, frozenset)) or not all(isinstance(r, str) for r in req):
@@ -533,6 +535,8 @@ def spec_plugin_problems(spec: Any, registry: Registry, source: str = "<spec>", 
     for i, layer in enumerate(spec.reward.layers):
         field = "plugin" if layer.plugin else "name"
         wanted.append(("reward_layer", layer.plugin_name, layer.params, f"reward.layers[{i}]", field))
+    for i, base in enumerate(spec.eval.baselines):
+        wanted.append(("baseline", base.name, base.params, f"eval.baselines[{i}]", "name"))
     problems: list[Problem] = []
     for kind, name, params, path, field in wanted:
         try:

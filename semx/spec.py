@@ -372,6 +372,25 @@ class TrainSpec(StrictModel):
         return worker_count(value)
 
 
+class BaselineSpec(StrictModel):
+    """A baseline evaluated beside the agent's phases: a plugin of the `semx.baselines` group."""
+
+    name: PluginName = Field(..., description="Baseline plugin (`semx plugins list`), e.g. `random`, `frontier`.")
+    label: str | None = Field(
+        None, min_length=1, max_length=MAX_NAME, pattern=r"^[A-Za-z0-9_][A-Za-z0-9_\-.()=,:]*$",
+        description="Its row label in tables and records; defaults to `name`. Two rows of one plugin need two labels.",
+    )
+    params: dict[str, Any] = Field(default_factory=dict, description="Params for the plugin, checked against its `Params`.")
+
+    @property
+    def row(self) -> str:
+        return self.label or self.name
+
+
+def _default_baselines() -> list[BaselineSpec]:
+    return [BaselineSpec(name="random"), BaselineSpec(name="frontier")]
+
+
 class EvalSpec(StrictModel):
     """Default evaluation protocol."""
 
@@ -389,6 +408,11 @@ class EvalSpec(StrictModel):
         "every phase and baseline are comparable; `as_run`: count only the detections the env "
         "made for its reward (none in a phase without a detection layer, shown as '/').",
     )
+    baselines: list[BaselineSpec] = Field(
+        default_factory=_default_baselines, max_length=MAX_LIST,
+        description="Baselines `semx eval` runs beside the agent when `--policy` names none, and the rows "
+        "`--policy` may name by label.",
+    )
     workers: int | Literal["auto"] = Field(
         "auto",
         description="Worker processes that run the evaluation episodes: 0 runs them in the evaluating "
@@ -401,6 +425,14 @@ class EvalSpec(StrictModel):
     @classmethod
     def _workers_count_or_auto(cls, value: Any) -> Any:
         return worker_count(value)
+
+    @model_validator(mode="after")
+    def _labels_unique(self) -> EvalSpec:
+        rows = [b.row for b in self.baselines]
+        twice = sorted({r for r in rows if rows.count(r) > 1})
+        if twice:
+            raise ValueError(f"baselines: row label {twice[0]!r} appears twice; give each a `label`")
+        return self
 
 
 @dataclass(frozen=True)

@@ -6,8 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from semx.evaluation.baselines import FREE, OCCUPIED, FrontierPolicy, RandomPolicy, make_baseline
-from semx.errors import SemxError
+from semx.baselines import baseline_context, make_baseline
+from semx.baselines.frontier import FREE, OCCUPIED, FrontierPolicy
+from semx.baselines.random import RandomPolicy
+from semx.errors import PluginNotFoundError
 from semx.env import make_env
 from semx.evaluation.evaluator import EvalPlan, run_episode
 from semx.protocols import Action
@@ -39,13 +41,13 @@ def test_random_is_uniform_over_the_four_actions_and_seeded():
 
 
 def test_unknown_baseline_names_close_matches():
-    with pytest.raises(SemxError, match="frontier"):
+    with pytest.raises(PluginNotFoundError, match="frontier"):
         make_baseline("fronteir")
 
 
 def test_frontier_map_agrees_with_the_ground_truth_it_never_reads(env):
     plan = EvalPlan(["boxes-02"], 1, 60, 11, 3.0)
-    policy = FrontierPolicy(step_size_m=0.25, rotation_deg=30.0, camera=env.camera)
+    policy = FrontierPolicy(ctx=baseline_context(env.camera))
     rec, top = run_episode(env, policy, plan, "boxes-02", 0, "frontier")
     m = policy.map
     assert m is not None
@@ -74,7 +76,7 @@ def test_frontier_covers_more_floor_than_random_at_equal_steps(env):
     plan = EvalPlan(["boxes-01", "boxes-03"], 2, 60, 5, 3.0)
     cov = {}
     for name in ("random", "frontier"):
-        policy = make_baseline(name, step_size_m=0.25, rotation_deg=30.0, camera=env.camera)
+        policy = make_baseline(name, ctx=baseline_context(env.camera))
         recs = [run_episode(env, policy, plan, s, e, name)[0] for s in plan.scenes for e in range(plan.episodes)]
         assert all(r.steps == 60 for r in recs)
         cov[name] = float(np.mean([r.coverage for r in recs]))
@@ -84,7 +86,7 @@ def test_frontier_covers_more_floor_than_random_at_equal_steps(env):
 def test_frontier_starts_by_looking_around(env):
     env.set_phase({"geometric": 1.0}, max_steps=20)
     obs, _ = env.reset(seed=1, options={"scene_id": "boxes-04"})
-    p = FrontierPolicy(rotation_deg=30.0, camera=env.camera)
+    p = FrontierPolicy(ctx=baseline_context(env.camera))
     acts = []
     for _ in range(12):
         a = p(obs, env)

@@ -90,7 +90,7 @@ def test_a_builtin_name_cannot_be_shadowed_in_process():
 
 
 def test_kinds_match_the_entry_point_groups():
-    assert KINDS == ("scene", "reward_layer", "detector", "vlm_backend")
+    assert KINDS == ("scene", "reward_layer", "detector", "vlm_backend", "baseline")
 
 
 @pytest.mark.parametrize("kind, name, folder", [

@@ -1,11 +1,6 @@
-"""Baseline explorers that need no training: ``random`` and ``frontier``.
-
-A policy is any callable ``policy(obs, env) -> Action``; the evaluator also calls
-``policy.reset(seed)`` at the start of each episode when the policy has one. The baselines read
-the env's ``last_frame`` (depth, pose, camera) and never its ground truth.
-
-``frontier`` is the classic frontier-based explorer of Yamauchi (1997), adapted to the four
-discrete actions:
+"""``frontier``: the classic frontier-based explorer of Yamauchi (1997), adapted to the four
+discrete actions. It reads the env's ``last_frame`` (depth, pose, camera) and never its ground
+truth.
 
 1. It keeps its *own* grids, centred on the start pose and built only from its depth frames by
    ray casting along image columns (:mod:`semx.perception.mapping`): *passable* cells (swept by a ray
@@ -26,73 +21,45 @@ discrete actions:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any, Callable, Protocol
+from typing import Any, ClassVar
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
-from semx.errors import SemxError, did_you_mean
+from semx.errors import SemxError
 from semx.scenes.base import wrap_angle
 from semx.perception.mapping import FREE, OCCUPIED, UNKNOWN, OccupancyMap, dilate as _dilate  # noqa: F401 (re-exported)
-from semx.protocols import Action, CameraIntrinsics, Frame
+from semx.protocols import Action, CameraIntrinsics, Frame, PluginContext
 
 
+class FrontierParams(BaseModel):
+    """Tuning of the frontier explorer (``docs/evaluation.md``, baselines)."""
 
-class Policy(Protocol):
-    """What the evaluator runs: a name, a per-episode reset, and a step function."""
+    model_config = ConfigDict(extra="forbid")
 
-    name: str
-
-    def reset(self, seed: int) -> None: ...
-
-    def __call__(self, obs: Any, env: Any) -> Action: ...
-
-
-class RandomPolicy:
-    """Uniform over the four actions, from a Generator reseeded every episode."""
-
-    name = "random"
-
-    def __init__(self) -> None:
-        self.rng = np.random.default_rng(0)
-
-    def reset(self, seed: int) -> None:
-        self.rng = np.random.default_rng(seed)
-
-    def __call__(self, obs: Any, env: Any) -> Action:
-        return Action(int(self.rng.integers(len(Action))))
-
-
-@dataclass
-class FrontierParams:
-    """Tuning of the frontier explorer (see ``docs/metrics.md``, baselines)."""
-
-    cell_m: float = 0.1
-    extent_m: float = 32.0  # side of the square map, centred on the start pose
-    max_range_m: float = 4.0  # depth used for mapping
-    robot_radius_m: float = 0.2
-    lookahead_m: float = 0.5
-    min_frontier_cells: int = 3
-    arrive_m: float = 0.3
-    ignore_m: float = 0.4  # frontier around a target looked at (or given up) is not chosen again
-    give_up_steps: int = 40
+    cell_m: float = Field(0.1, gt=0.0, le=1.0, description="Cell size of its own map, metres.")
+    extent_m: float = Field(32.0, gt=0.0, le=500.0, description="Side of its square map, centred on the start pose, metres.")
+    max_range_m: float = Field(4.0, gt=0.0, le=100.0, description="Depth used for mapping, metres.")
+    robot_radius_m: float = Field(0.2, ge=0.0, le=2.0, description="Walls are inflated by this much when planning, metres.")
+    lookahead_m: float = Field(0.5, gt=0.0, le=10.0, description="It steers towards the path point this far ahead, metres.")
+    min_frontier_cells: int = Field(3, ge=1, le=10_000, description="Frontier regions smaller than this are ignored, cells.")
+    arrive_m: float = Field(0.3, gt=0.0, le=10.0, description="A target this near counts as reached, metres.")
+    ignore_m: float = Field(0.4, ge=0.0, le=10.0, description="Frontier this near a target looked at (or given up) is not chosen again, metres.")
+    give_up_steps: int = Field(40, ge=1, le=100_000, description="A target pursued this many steps is given up.")
 
 
 class FrontierPolicy:
     """Yamauchi-style frontier exploration on the agent's own occupancy grid."""
 
-    name = "frontier"
+    Params: ClassVar[type[BaseModel]] = FrontierParams
+    privileged: ClassVar[bool] = False
 
-    def __init__(
-        self,
-        step_size_m: float = 0.25,
-        rotation_deg: float = 30.0,
-        camera: CameraIntrinsics | None = None,
-        params: FrontierParams | None = None,
-    ):
-        self.step_size_m = step_size_m
-        self.rotation = math.radians(rotation_deg)
-        self.camera = camera
+    def __init__(self, params: FrontierParams | None = None, ctx: PluginContext | None = None):
+        extras = ctx.extras if ctx is not None else {}
+        self.name = "frontier"
+        self.step_size_m = float(extras.get("step_size_m", 0.25))
+        self.rotation = math.radians(float(extras.get("rotation_deg", 30.0)))
+        self.camera: CameraIntrinsics | None = ctx.camera if ctx is not None else None
         self.p = params or FrontierParams()
         self.map: OccupancyMap | None = None
         self.reset(0)
@@ -241,25 +208,6 @@ class FrontierPolicy:
         rs, cs = np.nonzero(win)
         ux, uy = m.centre((int(rs.mean()) + max(0, r - k), int(cs.mean()) + max(0, c - k)))
         return math.atan2(uy - y, ux - x)
-
-
-BASELINES: dict[str, Callable[..., Policy]] = {
-    "random": lambda **kw: RandomPolicy(),
-    "frontier": lambda **kw: FrontierPolicy(**kw),
-}
-
-
-def make_baseline(
-    name: str,
-    *,
-    step_size_m: float = 0.25,
-    rotation_deg: float = 30.0,
-    camera: CameraIntrinsics | None = None,
-) -> Policy:
-    """A baseline policy by name (``random`` or ``frontier``)."""
-    if name not in BASELINES:
-        raise SemxError(f"unknown baseline {name!r}{did_you_mean(name, BASELINES)}; choose from {', '.join(BASELINES)}")
-    return BASELINES[name](step_size_m=step_size_m, rotation_deg=rotation_deg, camera=camera)
 
 
 def _wavefront(start: tuple[int, int], safe: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, tuple[int, int] | None]:

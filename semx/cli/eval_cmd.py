@@ -24,8 +24,9 @@ def evaluate(
     phases: str = typer.Option("all", "--phases", help="Phase checkpoints to evaluate: all, or e.g. 1,3."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed of the start poses (default eval.seed)."),
     policy: Optional[str] = typer.Option(
-        None, "--policy", help="agent, random, frontier, or a comma-separated list such as "
-        "agent,random,frontier. Default: agent with a RUN, else random,frontier."),
+        None, "--policy", help="What to evaluate, comma-separated: agent, a row label of the spec's "
+        "eval.baselines, or a baseline plugin (semx plugins list) with options in parentheses, e.g. "
+        "'agent,random,frontier(turn_cost=0.5)'. Default: agent with a RUN, else the spec's eval.baselines."),
     figure_scenes: Optional[str] = typer.Option(
         None, "--figure-scenes", help="Comma-separated scenes for the trajectory figure (default: first 4)."),
     spec_path: Optional[Path] = typer.Option(

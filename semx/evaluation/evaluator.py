@@ -28,7 +28,6 @@ from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from semx.evaluation.baselines import BASELINES, make_baseline
 from semx.env import make_env
 from semx.errors import CheckpointError, RunError, SemxError, did_you_mean
 from semx.evaluation.metrics import EpisodeMeter, EpisodeRecord
@@ -266,7 +265,7 @@ def evaluate(
     *,
     run_dir: str | Path | None = None,
     phases: Sequence[int] = (),
-    baselines: Sequence[str] = (),
+    baselines: Sequence[Any] = (),
     scenes: str | Sequence[str] | None = None,
     episodes: int | None = None,
     steps: int | None = None,
@@ -276,7 +275,8 @@ def evaluate(
     figure_scenes: Sequence[str] | None = None,
     workers: int | str | None = None,
 ) -> EvalResult:
-    """Evaluate phase checkpoints (1-based numbers, needs ``run_dir``) and baselines by name.
+    """Evaluate phase checkpoints (1-based numbers, needs ``run_dir``) and baselines
+    (:class:`~semx.spec.BaselineSpec` entries, or plugin names with default params).
 
     ``figure_scenes`` is only checked here (each must be among the evaluated scenes), so that a
     typo fails before any episode runs. ``workers`` (default the spec's ``eval.workers``): 0 runs
@@ -288,10 +288,11 @@ def evaluate(
     from semx.scenes import rendering
     from semx.training.lifecycle import renderer_pin
 
-    for name in baselines:
-        if name not in BASELINES:
-            raise SemxError(f"--policy: unknown baseline {name!r}{did_you_mean(name, BASELINES)}; "
-                            f"choose agent, {', '.join(BASELINES)}")
+    from semx.baselines import check_baselines
+    from semx.spec import BaselineSpec
+
+    baselines = [b if isinstance(b, BaselineSpec) else BaselineSpec(name=str(b)) for b in baselines]
+    check_baselines(baselines)
     if phases and run_dir is None:
         raise RunError("evaluating the agent needs a run folder with phase checkpoints")
     wanted = parse_workers(workers if workers is not None else spec.eval.workers)
@@ -342,14 +343,24 @@ def _run_here(spec: RunSpec, env: Any, plan: EvalPlan, jobs: list[tuple[str, int
             env.force_segmentation = forced
 
 
-def policy_jobs(spec: RunSpec, phases: Sequence[int], baselines: Sequence[str]) -> list[PolicyJob]:
+def policy_jobs(spec: RunSpec, phases: Sequence[int], baselines: Sequence[Any]) -> list[PolicyJob]:
     """What is evaluated, in order: a :class:`~semx.evaluation.parallel.PolicyJob` (label, phase or
     baseline, reward weights) per phase, then per baseline."""
     from semx.evaluation.parallel import PolicyJob
 
     out = [PolicyJob(f"Phase {k} ({spec.curriculum[k - 1].name})", k, None, dict(spec.curriculum[k - 1].weights))
            for k in phases]
-    return out + [PolicyJob(name, None, name, dict(spec.curriculum[-1].weights)) for name in baselines]
+    return out + [PolicyJob(b.row, None, b.name, dict(spec.curriculum[-1].weights), dict(b.params)) for b in baselines]
+
+
+def build_baseline(spec: RunSpec, env: Any, job: PolicyJob) -> Any:
+    """The baseline of ``job``, built with the env's camera and motion and the coverage radius."""
+    from semx.baselines import baseline_context, make_baseline
+
+    ctx = baseline_context(getattr(env, "camera", None), step_size_m=spec.env.step_size_m,
+                           rotation_deg=spec.env.rotation_deg, visibility_m=spec.eval.visibility_m,
+                           max_steps=spec.eval.max_steps or spec.env.max_steps)
+    return make_baseline(str(job.baseline), job.params, ctx, label=job.label, source="--policy", path=job.label)
 
 
 def _policies(spec: RunSpec, env: Any, labels: Sequence[PolicyJob], agents: Mapping[int, Any]
@@ -360,8 +371,7 @@ def _policies(spec: RunSpec, env: Any, labels: Sequence[PolicyJob], agents: Mapp
         if job.phase is not None:
             policy: Any = AgentPolicy(agents[job.phase], f"phase-{job.phase}")
         else:
-            policy = make_baseline(str(job.baseline), step_size_m=spec.env.step_size_m, rotation_deg=spec.env.rotation_deg,
-                                   camera=getattr(env, "camera", None))
+            policy = build_baseline(spec, env, job)
         jobs.append((job.label, job.phase, policy, job.weights))
     return jobs
 
@@ -478,7 +488,7 @@ def run_phases_present(run_dir: str | Path) -> list[int]:
 
 
 def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, episodes: int | None = 1,
-                  steps: int | None = None, baselines: Sequence[str] = ("random", "frontier"),
+                  steps: int | None = None, baselines: Sequence[Any] | None = None,
                   workers: int | str | None = None) -> Table:
     """Evaluate every phase checkpoint of a run and the ``baselines`` on its spec's ``eval``
     scenes from the same start poses, write the outputs into ``<run>/eval/``, and return the
@@ -499,7 +509,8 @@ def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, ep
     if not phases:
         raise CheckpointError(f"{run_dir}: no phase checkpoints to evaluate (checkpoints/phase-<k>.pt)")
     t0 = time.perf_counter()
-    result = evaluate(spec, run_dir=run_dir, phases=phases, baselines=baselines, progress=progress,
+    result = evaluate(spec, run_dir=run_dir, phases=phases,
+                      baselines=spec.eval.baselines if baselines is None else baselines, progress=progress,
                       episodes=episodes, steps=steps, workers=workers)
     out = write_outputs(run_dir / EVAL_DIR, result, merge=False)
     t1: Table = out["tables"][0]

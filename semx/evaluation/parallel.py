@@ -32,7 +32,7 @@ import multiprocessing as mp
 import signal
 import sys
 import traceback
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from multiprocessing.connection import wait
 from pathlib import Path
 from typing import Any, Iterator, Mapping, Sequence
@@ -80,8 +80,9 @@ class PolicyJob:
 
     label: str
     phase: int | None
-    baseline: str | None
+    baseline: str | None  # the baseline plugin's name
     weights: Mapping[str, float]
+    params: Mapping[str, Any] = field(default_factory=dict)  # the baseline's params
 
 
 @dataclass(frozen=True)
@@ -185,11 +186,9 @@ class _Runner:
                 agent = load_phase_agent(self.run_dir, job.phase, self.env, self.spec)
                 self.policies[job.label] = AgentPolicy(agent, f"phase-{job.phase}")
             else:
-                from semx.evaluation.baselines import make_baseline
+                from semx.evaluation.evaluator import build_baseline
 
-                self.policies[job.label] = make_baseline(
-                    str(job.baseline), step_size_m=self.spec.env.step_size_m,
-                    rotation_deg=self.spec.env.rotation_deg, camera=getattr(self.env, "camera", None))
+                self.policies[job.label] = build_baseline(self.spec, self.env, job)
         return self.policies[job.label]
 
     def run(self, job: EpisodeJob) -> tuple[EpisodeRecord, TopDownMap]:

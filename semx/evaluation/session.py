@@ -39,19 +39,24 @@ def evaluate_run(
     progress: Any = None,
 ) -> Evaluation:
     """Evaluate a run folder's phase checkpoints and/or baselines (``policy``: a comma-separated
-    list of ``agent`` and baseline names; default ``agent`` with a run, else ``random,frontier``)
+    list of ``agent``, row labels of the spec's ``eval.baselines`` and baseline plugin names with
+    options, ``frontier(turn_cost=0.5)``; default ``agent`` with a run, else ``eval.baselines``)
     and write the outputs into ``out`` (default ``<run>/eval``, or
     ``<output_dir>/baselines/eval`` without a run, a run folder of its own for ``semx report``)."""
     from semx.evaluation.evaluator import EVAL_DIR, evaluate, write_outputs
     from semx.spec import dump_spec
 
-    names = [p.strip() for p in (policy or ("agent" if run else "random,frontier")).split(",") if p.strip()]
-    run_dir, spec = _spec_for(run, spec_path, overrides, "agent" in names)
-    phase_numbers = _phases_to_evaluate(run_dir, phases, len(spec.curriculum)) if "agent" in names else []
+    from semx.baselines import check_baselines, choose_baselines, split_policies
+
+    wants_agent = ("agent" in split_policies(policy)) if policy is not None else run is not None
+    run_dir, spec = _spec_for(run, spec_path, overrides, wants_agent)
+    _, baselines = choose_baselines(spec, policy, default_agent=run is not None)
+    check_baselines(baselines)
+    phase_numbers = _phases_to_evaluate(run_dir, phases, len(spec.curriculum)) if wants_agent else []
     default_out = out is None
     target = Path(out) if out is not None else (
         run_dir / EVAL_DIR if run_dir is not None else Path(spec.output_dir) / "baselines" / EVAL_DIR)
-    result = evaluate(spec, run_dir=run_dir, phases=phase_numbers, baselines=[n for n in names if n != "agent"],
+    result = evaluate(spec, run_dir=run_dir, phases=phase_numbers, baselines=baselines,
                       scenes=scenes, episodes=episodes, steps=steps, seed=seed, progress=progress,
                       figure_scenes=figure_scenes)
     if run_dir is None:  # record the spec the baselines ran under
@@ -77,7 +82,7 @@ def _spec_for(run: Any, spec_path: Any, overrides: Sequence[str], wants_agent: b
         return folder.path, load_spec(folder.spec_path, overrides)
     if wants_agent:
         raise SemxError("--policy agent needs a RUN folder with phase checkpoints; "
-                        "without one, use --policy random,frontier")
+                        "without one, name baselines only (--policy random,frontier)")
     return None, load_spec(spec_path or quickstart_path(), overrides)
 
 
