@@ -213,8 +213,12 @@ def run_episode(
     phase: int | None = None,
     measure: _MeasureDetector | None = None,
     progress: Callable[[int], None] | None = None,
+    training_seed: int | None = None,
+    levels: tuple[float, float] = (-0.3, 0.3),
 ) -> tuple[EpisodeRecord, TopDownMap]:
-    """One episode of ``policy`` from the plan's start pose for (scene, episode)."""
+    """One episode of ``policy`` from the plan's start pose for (scene, episode). An agent row
+    carries its run's ``training_seed``; ``levels`` are the thresholds that discretise a query's
+    VLM score (the semantic layer's)."""
     seed = plan.episode_seed(scene_id, episode)
     obs, _ = env.reset(seed=seed, options={"scene_id": scene_id})
     top = scene_map(env.scene)
@@ -223,7 +227,8 @@ def run_episode(
         reset(seed)
     if measure is not None:
         measure.reset(derive(seed, "eval-detector"))
-    meter = EpisodeMeter(label, scene_id, episode, seed, top, plan.visibility_m, phase=phase)
+    meter = EpisodeMeter(label, scene_id, episode, seed, top, plan.visibility_m, phase=phase,
+                         training_seed=training_seed if phase is not None else None, levels=levels)
     first = env.last_frame
     meter.start(first)
     for t in range(plan.max_steps):
@@ -241,6 +246,16 @@ def run_episode(
         if terminated or truncated:
             break
     return meter.finish(), top
+
+
+def record_context(spec: RunSpec) -> dict[str, Any]:
+    """What each record takes from the spec: the training seed and the semantic layer's
+    thresholds (``run_episode``'s ``training_seed`` and ``levels``)."""
+    low, high = -0.3, 0.3
+    for layer in spec.reward.layers:
+        if layer.plugin_name == "semantic":
+            low, high = float(layer.params.get("low", low)), float(layer.params.get("high", high))
+    return {"training_seed": int(spec.seed), "levels": (low, high)}
 
 
 def plan_from(spec: RunSpec, env: Any, scenes: str | Sequence[str] | None = None, episodes: int | None = None,
@@ -337,7 +352,7 @@ def _run_here(spec: RunSpec, env: Any, plan: EvalPlan, jobs: list[tuple[str, int
     if measure is not None and forced is not None:
         env.force_segmentation = True  # the measuring detector reads every frame
     try:
-        return _run_jobs(env, jobs, plan, measure, progress)
+        return _run_jobs(env, jobs, plan, measure, progress, record_context(spec))
     finally:
         if measure is not None and forced is not None:
             env.force_segmentation = forced
@@ -377,7 +392,7 @@ def _policies(spec: RunSpec, env: Any, labels: Sequence[PolicyJob], agents: Mapp
 
 
 def _run_jobs(env: Any, jobs: list[tuple[str, int | None, Any, Mapping[str, float]]], plan: EvalPlan, measure: Any,
-              progress: ProgressFn | None) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
+              progress: ProgressFn | None, context: Mapping[str, Any]) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
     """Every job's episodes on every planned scene, reporting progress; the records and one top-down map per scene."""
     total = len(jobs) * len(plan.scenes) * plan.episodes
     records: list[EpisodeRecord] = []
@@ -395,7 +410,7 @@ def _run_jobs(env: Any, jobs: list[tuple[str, int | None, Any, Mapping[str, floa
                                               plan.max_steps, _d, total))
                     tick(0)
                 rec, top = run_episode(env, policy, plan, scene_id, ep, label, phase=phase,
-                                       measure=measure, progress=tick)
+                                       measure=measure, progress=tick, **context)
                 records.append(rec)
                 maps.setdefault(scene_id, top)
                 done += 1

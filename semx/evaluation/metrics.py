@@ -39,10 +39,16 @@ import numpy as np
 
 from semx.perception.mapping import column_rays, seen_floor_points
 from semx.protocols import Action, CameraIntrinsics, Detection, Frame, Pose, TopDownMap, VlmResult
+from semx.rewards.semantic import discretise
 
 # ---------------------------------------------------------------------------------------------
 # One episode
 # ---------------------------------------------------------------------------------------------
+
+
+#: an episode is stuck after this many steps in a row without moving or new coverage while
+#: reachable floor stays unseen
+STUCK_STEPS = 20
 
 
 @dataclass
@@ -74,15 +80,31 @@ class EpisodeRecord:
     wall_s: float = 0.0
     steps_per_s: float = 0.0
     phase: int | None = None  # 1-based phase index for agent rows, None for baselines
+    training_seed: int | None = None  # the run's seed for agent rows (records of runs join on it), None for baselines
+    instance_confidence: float = 0.0  # sum over distinct instances of each one's best confidence
+    coverage_auc: float = 0.0  # mean coverage after steps 1..T: the area under coverage-vs-step over T
+    stuck_steps: int = 0  # longest run of steps without moving or new coverage while reachable floor stayed unseen
     actions: list[int] = field(default_factory=lambda: [0, 0, 0, 0])  # steps per Action, in Action order
     trace: list[tuple[float, float, float]] = field(default_factory=list)
     detect_steps: list[tuple[int, int]] = field(default_factory=list)  # (trace index, count)
     query_steps: list[int] = field(default_factory=list)
+    query_scores: list[float | None] = field(default_factory=list)  # each query's VLM score (None: failed)
+    query_levels: list[int] = field(default_factory=list)  # each query's discretised level, -1 / 0 / +1
+    coverage_curve: list[float] = field(default_factory=list)  # coverage after the reset and after each step
+
+    #: the per-step lists, left out of a record written without its trace
+    TRACE_FIELDS = ("trace", "detect_steps", "query_steps", "query_scores", "query_levels", "coverage_curve")
+
+    @property
+    def stuck(self) -> bool:
+        """Stuck: :data:`STUCK_STEPS` steps in a row without moving or new coverage while
+        reachable floor stayed unseen."""
+        return self.stuck_steps >= STUCK_STEPS
 
     def to_json(self, with_trace: bool = True) -> dict[str, Any]:
         d = asdict(self)
         if not with_trace:
-            for k in ("trace", "detect_steps", "query_steps"):
+            for k in self.TRACE_FIELDS:
                 d.pop(k)
         return d
 
@@ -155,22 +177,40 @@ class EpisodeMeter:
         top_down: TopDownMap | None,
         visibility_m: float,
         phase: int | None = None,
+        training_seed: int | None = None,
+        levels: tuple[float, float] = (-0.3, 0.3),
     ):
-        self.record = EpisodeRecord(label=label, scene_id=scene_id, episode=episode, seed=seed, phase=phase)
+        self.record = EpisodeRecord(label=label, scene_id=scene_id, episode=episode, seed=seed, phase=phase,
+                                    training_seed=training_seed)
         self.grid = CoverageGrid(top_down, visibility_m) if top_down is not None else None
-        self._instances: set[Any] = set()
+        self.levels = levels
+        self._instances: dict[Any, float] = {}
         self._classes: set[str] = set()
+        self._still = 0  # steps in a row without moving or new coverage
         self._t0 = time.perf_counter()
 
     def start(self, frame: Frame) -> None:
         p = frame.pose
         self.record.trace = [(float(p.x), float(p.y), float(p.yaw))]
         self._observe(frame)
+        self.record.coverage_curve = [self._coverage()]
         self._t0 = time.perf_counter()
 
     def _observe(self, frame: Frame) -> None:
         if self.grid is not None and frame.camera is not None and frame.depth is not None:
             self.grid.observe(frame, frame.camera)
+
+    def _coverage(self) -> float:
+        return round(self.grid.coverage(), 5) if self.grid is not None else 0.0
+
+    def _track_stuck(self) -> None:
+        r = self.record
+        (x0, y0, _), (x1, y1, _) = r.trace[-2], r.trace[-1]
+        moved = abs(x1 - x0) + abs(y1 - y0) > 1e-6
+        gained = len(r.coverage_curve) >= 2 and r.coverage_curve[-1] > r.coverage_curve[-2]
+        unseen_left = self.grid is not None and bool((self.grid.reachable & ~self.grid.seen).any())
+        self._still = 0 if (moved or gained or not unseen_left) else self._still + 1
+        r.stuck_steps = max(r.stuck_steps, self._still)
 
     def step(self, frame: Frame, info: Mapping[str, Any], action: Action | int | None = None) -> None:
         r = self.record
@@ -194,17 +234,24 @@ class EpisodeMeter:
             r.tcs += float(sum(d.confidence for d in dets))
             r.detect_steps.append((len(r.trace) - 1, len(dets)))
             for d in dets:
-                self._instances.add(d.instance_id if d.instance_id >= 0 else ("label", d.label))
+                key = d.instance_id if d.instance_id >= 0 else ("label", d.label)
+                self._instances[key] = max(self._instances.get(key, 0.0), float(d.confidence))
                 self._classes.add(d.label)
         vlm: VlmResult | None = info.get("vlm")
         if info.get("vlm_queried", vlm is not None):
             r.vlm_queries += 1
             r.query_steps.append(len(r.trace) - 1)
-            if vlm is None or not vlm.ok:
+            ok = vlm is not None and vlm.ok and vlm.score is not None
+            if not ok:
                 r.vlm_failed += 1
             if vlm is not None:
                 r.vlm_cost_usd += float(vlm.cost_usd)
+            score = float(vlm.score) if ok and vlm is not None and vlm.score is not None else None
+            r.query_scores.append(None if score is None else round(score, 4))
+            r.query_levels.append(0 if score is None else int(discretise(score, *self.levels)))
         self._observe(frame)
+        r.coverage_curve.append(self._coverage())
+        self._track_stuck()
 
     def finish(self) -> EpisodeRecord:
         r = self.record
@@ -213,8 +260,10 @@ class EpisodeMeter:
         r.path_length_m = path_length(r.trace)
         r.mc = r.tcs / r.tdo if r.tdo else 0.0
         r.unique_instances = len(self._instances)
+        r.instance_confidence = float(sum(self._instances.values()))
         r.unique_classes = len(self._classes)
         r.vlm_query_rate = r.vlm_queries / r.steps if r.steps else 0.0
+        r.coverage_auc = float(np.mean(r.coverage_curve[1:])) if len(r.coverage_curve) > 1 else 0.0
         if self.grid is not None:
             r.coverage = self.grid.coverage()
             r.explored_m2 = self.grid.explored_m2()

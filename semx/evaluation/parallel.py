@@ -45,7 +45,9 @@ from semx.evaluation.evaluator import (
     EvalProgress,
     ProgressFn,
     _MeasureDetector,
+    build_baseline,
     load_phase_agent,
+    record_context,
     run_episode,
 )
 from semx.evaluation.metrics import EpisodeRecord
@@ -186,8 +188,6 @@ class _Runner:
                 agent = load_phase_agent(self.run_dir, job.phase, self.env, self.spec)
                 self.policies[job.label] = AgentPolicy(agent, f"phase-{job.phase}")
             else:
-                from semx.evaluation.evaluator import build_baseline
-
                 self.policies[job.label] = build_baseline(self.spec, self.env, job)
         return self.policies[job.label]
 
@@ -197,7 +197,7 @@ class _Runner:
             self.env.set_phase(dict(job.policy.weights), scenes=self.plan.scenes, max_steps=self.plan.max_steps)
             self.label = job.policy.label
         return run_episode(self.env, policy, self.plan, job.scene_id, job.episode, job.policy.label,
-                           phase=job.policy.phase, measure=self.measure)
+                           phase=job.policy.phase, measure=self.measure, **record_context(self.spec))
 
     def close(self) -> None:
         self.env.close()
