@@ -145,7 +145,10 @@ def run_ablation(
         _require_ray()  # not installed: say so before anything is written
     grid, cells = _load_checked(grid_path, overrides)
     store = _open_store(grid, output_dir)
-    trials = [(c, t) for c in cells for t in c.trials]
+    # seed-major: every cell's first seed, then every cell's second, ... so that a grid stopped
+    # part-way (a session's end, a Ctrl-C) leaves its cells at equal seed counts, paired by seed
+    trials = [(c, t) for i in range(max((len(c.trials) for c in cells), default=0))
+              for c in cells for t in c.trials[i:i + 1]]
     statuses = {t.key: store.status(t.key) for _, t in trials}
     results = {k: r for k in statuses if (r := store.result(k)) is not None}
     out = AblationResult(grid, cells, store.path, results, statuses, dry_run, include_degraded=include_degraded)
