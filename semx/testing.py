@@ -36,6 +36,7 @@ from semx.protocols import (
 from semx.registry import protocol_problems
 
 __all__ = [
+    "check_baseline",
     "check_detector",
     "check_frame",
     "check_protocol",
@@ -284,6 +285,53 @@ def check_vlm_backend(backend: Any, request: VlmRequest | None = None) -> VlmRes
         if not isinstance(key, str) or not math.isfinite(float(value)):
             _fail("vlm_backend", f"stats() entry {key!r}={value!r} must be a finite number")
     return result
+
+
+class _FrameEnv:
+    """The least a baseline may read from an env: ``last_frame``, stepped by a scene."""
+
+    def __init__(self, scene: Any):
+        self.scene = scene
+        self.last_frame: Frame | None = None
+
+
+def check_baseline(policy: Any, scene: Any = None, scene_id: str | None = None, steps: int = 20) -> list[Action]:
+    """A Baseline acts on ``env.last_frame`` alone with an :class:`Action` each step, and the
+    same seed gives the same actions. With a ``scene`` (a built Scene plugin), the policy is
+    run for ``steps`` steps in it twice; without one, on synthetic frames. Returns the actions."""
+    check_protocol("baseline", policy)
+    if not isinstance(getattr(policy, "name", None), str) or not policy.name:
+        _fail("baseline", "`name` must be a non-empty str")
+    if not isinstance(getattr(type(policy), "privileged", None), bool):
+        _fail("baseline", "`privileged` must be a bool class attribute")
+
+    def episode() -> list[Action]:
+        env = _FrameEnv(scene)
+        if scene is not None:
+            scene.load(scene_id or scene.resolve("all")[0])
+            env.last_frame = scene.reset(7)
+        else:
+            env.last_frame = make_frame()
+        policy.reset(7)
+        out = []
+        for _ in range(steps):
+            try:
+                action = policy(None, env)
+            except Exception as err:  # noqa: BLE001 - named below
+                _fail("baseline", f"__call__ raised {type(err).__name__}: {err}")
+            try:
+                action = Action(int(action))
+            except (TypeError, ValueError):
+                _fail("baseline", f"__call__ returned {action!r}, not an Action")
+            out.append(action)
+            if scene is not None and action != Action.QUERY:
+                env.last_frame = scene.step(action)
+        return out
+
+    first = episode()
+    if episode() != first:
+        _fail("baseline", "the same seed gave different actions")
+    return first
 
 
 def plugin_context(seed: int = 0, width: int = 64, height: int = 48) -> PluginContext:

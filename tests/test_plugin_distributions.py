@@ -88,3 +88,26 @@ def test_cli_lists_and_checks_third_party_plugins(site):
     assert checked.returncode == 1
     assert "broken on purpose" in checked.stdout
     assert "Traceback" not in checked.stdout + checked.stderr
+
+
+def test_a_third_party_baseline_is_listed_and_evaluated(site, tmp_path):
+    listed = semx_cli(site, "plugins", "list", "--kind", "baseline")
+    assert listed.returncode == 0, listed.stderr
+    assert "wall-follower" in listed.stdout and "semx-example" in listed.stdout
+    spec = tmp_path / "boxes.yaml"
+    spec.write_text("scene: {plugin: test-boxes, scenes: all, params: {renderer: tiny}}\n"
+                    "env: {width: 64, height: 48, state_size: 16, max_steps: 30}\n"
+                    "eval: {baselines: [{name: wall-follower, params: {clear_m: 0.5}}, {name: random}]}\n",
+                    encoding="utf-8")
+    out = tmp_path / "eval"
+    done = semx_cli(site, "eval", "--spec", str(spec), "--scenes", "boxes-01", "--episodes", "1", "--workers", "0",
+                    "--out", str(out), "-q")
+    assert done.returncode == 0, done.stdout + done.stderr
+    import json
+
+    labels = [json.loads(line)["label"] for line in (out / "episodes.jsonl").read_text().splitlines()]
+    assert labels == ["wall-follower", "random"]
+    bad = semx_cli(site, "eval", "--spec", str(spec), "--policy", "wall-follower(clear=1)", "--out", str(out), "-q")
+    assert bad.returncode == 2
+    assert bad.stderr.strip().splitlines()[-1] == (
+        "--policy: wall-follower(clear=1).clear: unknown field (plugin baseline 'wall-follower')")

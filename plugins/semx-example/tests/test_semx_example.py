@@ -21,3 +21,19 @@ def test_constant_backend_honours_the_contract():
     backend = ConstantBackend(ConstantBackend.Params(score=0.5), plugin_context())
     result = check_vlm_backend(backend)
     assert result.ok and result.score == 0.5
+
+
+def test_wall_follower_honours_the_baseline_contract():
+    from semx.protocols import CameraIntrinsics, PluginContext
+    from semx.scenes.testboxes import TestBoxesScene
+    from semx.testing import check_baseline
+
+    from semx_example.baselines import WallFollower
+
+    camera = CameraIntrinsics(64, 48, 90.0)
+    scene = TestBoxesScene(TestBoxesScene.Params(renderer="tiny"), PluginContext(camera=camera))
+    try:
+        actions = check_baseline(WallFollower(WallFollower.Params(), PluginContext(camera=camera)), scene, "boxes-01")
+    finally:
+        scene.close()
+    assert Action.MOVE_FORWARD in actions and Action.ROTATE_LEFT in actions
