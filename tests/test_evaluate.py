@@ -112,6 +112,23 @@ def test_the_trajectory_figure_is_written(evaluated: Path):
     assert png.stat().st_size > 10_000
 
 
+def test_records_carry_the_coverage_curve_the_seed_and_the_instances(evaluated: Path, run_dir: Path):
+    seed = yaml.safe_load((run_dir / "spec.yaml").read_text())["seed"]
+    rows = [json.loads(line) for line in (evaluated / "episodes.jsonl").read_text().splitlines()]
+    assert {r["label"] for r in rows} >= {"random", "frontier"}
+    for r in rows:
+        curve = r["coverage_curve"]
+        assert len(curve) == r["steps"] + 1 and all(a <= b + 1e-12 for a, b in zip(curve, curve[1:]))
+        assert curve[-1] == pytest.approx(r["coverage"], abs=1e-4)
+        assert r["coverage_auc"] == pytest.approx(sum(curve[1:]) / r["steps"])
+        assert r["training_seed"] == (seed if r["phase"] is not None else None)
+        assert 0 <= r["instance_confidence"] <= r["unique_instances"] + 1e-9
+        assert len(r["query_levels"]) == len(r["query_scores"]) == r["vlm_queries"]
+        assert 0 <= r["stuck_steps"] <= r["steps"]
+    png = evaluated / "coverage.png"
+    assert png.is_file() and png.stat().st_size > 10_000
+
+
 def test_every_drawn_path_point_lies_on_reachable_floor(evaluated: Path, run_dir: Path):
     """The figure draws the pose traces on the top-down map: they must lie inside the room."""
     from semx.env import ExploreEnv

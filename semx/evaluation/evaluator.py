@@ -42,6 +42,7 @@ if TYPE_CHECKING:
 EVAL_DIR = "eval"
 RECORDS_FILE = "episodes.jsonl"
 PROTOCOL_FILE = "protocol.json"
+COVERAGE_FIGURE_FILE = "coverage.png"
 FIGURE_FILE = "trajectories.png"
 
 
@@ -477,7 +478,7 @@ def write_outputs(
 
     Returns ``{"records": [...], "tables": [...], "files": [...]}`` with the merged records.
     """
-    from semx.evaluation.plots import trajectory_figure
+    from semx.evaluation.plots import coverage_figure, trajectory_figure
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -493,6 +494,9 @@ def write_outputs(
     check_figure_scenes(chosen, result.plan)
     if records:
         files.append(trajectory_figure(folder / FIGURE_FILE, result.maps, records, chosen, labels_in_order(records)))
+        curve = coverage_figure(folder / COVERAGE_FIGURE_FILE, records, labels_in_order(records))
+        if curve is not None:
+            files.append(curve)
     return {"records": records, "tables": tables, "files": files}
 
 

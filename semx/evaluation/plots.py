@@ -195,3 +195,32 @@ def training_curves(path: str | Path, rows: Sequence[Mapping[str, Any]], max_pan
     for ax in list(axes.flat)[len(keys):]:
         ax.axis("off")
     return _save(fig, path, dpi=110)
+
+
+def coverage_figure(path: str | Path, records: Sequence[EpisodeRecord], labels: Sequence[str]) -> Path | None:
+    """Coverage against steps: per label the mean curve over its episodes, a band of ±1 standard
+    error over episodes, and the area under the curve (mean coverage over steps 1..T) in the
+    legend. None when no record has a curve (records written before curves were kept)."""
+    curves: dict[str, np.ndarray] = {}
+    for label in labels:
+        rows = [r.coverage_curve for r in records if r.label == label and r.coverage_curve]
+        if rows:
+            n = min(len(c) for c in rows)  # an episode that ended early is cut to the shortest
+            curves[label] = 100.0 * np.asarray([c[:n] for c in rows], dtype=float)
+    if not curves:
+        return None
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for label, arr in curves.items():
+        mean = arr.mean(axis=0)
+        se = arr.std(axis=0, ddof=1) / math.sqrt(len(arr)) if len(arr) > 1 else np.zeros_like(mean)
+        steps = np.arange(len(mean))
+        auc = float(arr[:, 1:].mean()) if arr.shape[1] > 1 else float(mean[0])
+        ax.plot(steps, mean, lw=1.6, label=f"{label} (AUC {auc:.1f} %, {len(arr)} episodes)")
+        ax.fill_between(steps, mean - se, mean + se, alpha=0.2)
+    ax.set_xlabel("step")
+    ax.set_ylabel("coverage (% of reachable floor)")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    ax.set_title("Coverage against steps (mean ± 1 s.e. over episodes)", fontsize=9)
+    return _save(fig, path, 120)
