@@ -108,13 +108,15 @@ def test_episode_meter_counts_detections_queries_and_collisions():
 def test_estimate_is_a_student_t_interval():
     e = estimate([1.0, 2.0, 3.0, 4.0])
     assert e.mean == pytest.approx(2.5)
-    assert e.ci95 == pytest.approx(3.182 * np.std([1, 2, 3, 4], ddof=1) / 2)
+    # t_{0.975, 3} = 3.18245 times s / sqrt(n)
+    assert e.ci95 == pytest.approx(3.18245 * np.std([1, 2, 3, 4], ddof=1) / 2, rel=1e-5)
     assert math.isnan(estimate([5.0]).ci95) and estimate([5.0]).mean == 5.0
 
 
-def _rec(label, scene, ep, pl, tdo, tcs, phase=None):
+def _rec(label, scene, ep, pl, tdo, tcs, phase=None, training_seed=None, coverage=0.0):
     return EpisodeRecord(label=label, scene_id=scene, episode=ep, seed=0, steps=10, path_length_m=pl, tdo=tdo,
-                         tcs=tcs, mc=tcs / tdo if tdo else 0.0, detector_frames=10, phase=phase)
+                         tcs=tcs, mc=tcs / tdo if tdo else 0.0, detector_frames=10, phase=phase,
+                         training_seed=training_seed, coverage=coverage)
 
 
 def test_max_pl_is_per_scene_then_averaged_and_tdo_adds_up_over_scenes():
@@ -147,3 +149,75 @@ def test_rows_without_any_detector_run_show_a_slash():
     t1 = table1([r])
     assert t1.rows[0]["tdo_total"] == "/" and t1.rows[0]["mc"] == "/"
     assert table2([r]).rows[0]["Phase 1 (g)|tdo"] == "/"
+
+
+def test_rows_say_what_their_interval_is_over():
+    recs = [_rec("Phase 1 (g)", s, 0, 1.0, 5, 1.0, 1, training_seed=0) for s in "ab"]
+    recs += [_rec("frontier", s, e, 1.0, 5, 1.0) for s in "ab" for e in (0, 1)]
+    t1 = table1(recs)
+    over = {r["label"]: r["interval"] for r in t1.rows}
+    assert over == {"Phase 1 (g)": "2 episodes; Max PL: 2 rooms", "frontier": "4 episodes; Max PL: 2 rooms"}
+    assert "| ± over |" in to_markdown(t1).splitlines()[2]
+    t2 = table2(recs)
+    assert t2.rows[0]["frontier|over"] == "2 episodes"
+
+
+def test_several_training_seeds_give_intervals_over_seeds():
+    recs = [_rec("Phase 1 (g)", s, 0, pl, 5, 1.0, 1, training_seed=seed, coverage=cov)
+            for seed, pl, cov in ((0, 1.0, 0.2), (1, 3.0, 0.4), (2, 5.0, 0.9)) for s in "ab"]
+    row = table1(recs).rows[0]
+    assert row["interval"] == "3 training seeds"
+    assert row["max_pl"].n == 3 and row["max_pl"].over == "training seeds"
+    assert row["max_pl"].mean == pytest.approx(3.0)
+    assert row["coverage"].mean == pytest.approx(50.0)  # per-seed means 20, 40, 90 (%)
+    assert row["coverage"].ci95 == pytest.approx(estimate([20.0, 40.0, 90.0]).ci95)
+    assert row["tdo_total"].mean == pytest.approx(10.0) and row["tdo_total"].n == 3
+
+
+def test_the_paired_table_compares_each_phase_with_each_baseline():
+    recs = [_rec("Phase 1 (g)", s, e, 1.0, 5, 1.0, 1, training_seed=seed, coverage=0.5 + 0.1 * seed)
+            for seed in (0, 1, 2) for s in "ab" for e in (0, 1)]
+    recs += [_rec(b, s, e, 1.0, 5, 1.0, coverage=c) for b, c in (("random", 0.3), ("frontier", 0.6))
+             for s in "ab" for e in (0, 1)]
+    from semx.evaluation.tables import evaluation_tables, paired_table
+
+    t = paired_table(recs)
+    cov = {(r["label"], r["baseline"]): r for r in t.rows if r["measure"] == "Coverage (%)"}
+    assert set(cov) == {("Phase 1 (g)", "random"), ("Phase 1 (g)", "frontier")}
+    r = cov[("Phase 1 (g)", "random")]
+    assert r["seeds"] == 3 and r["episodes"] == 4
+    assert r["over_seeds"].startswith("+30.0 ± ")  # per-seed differences 20, 30, 40 points
+    assert r["better"].value == pytest.approx(1.0)
+    assert "(paired t-test, two-sided α = 0.05)" in t.note and "Phase 1 (g) vs random, +5 coverage points: " in t.note
+    assert [x.name for x in evaluation_tables(recs)] == ["table1", "table2", "paired"]
+    assert '"low"' in to_json(t) and "better_low" in to_csv(t).splitlines()[0]
+
+
+def test_every_measure_reads_record_fields_and_is_documented():
+    from pathlib import Path
+
+    from semx.evaluation.measures import MEASURES, PER_EPISODE, ROOM_MAX, ROOM_SUM, RATIO, PER_EVENT
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "metrics.md").read_text(encoding="utf-8")
+    fields = set(EpisodeRecord.__dataclass_fields__)
+    for key, m in MEASURES.items():
+        assert m.fields and set(m.fields) <= fields, key
+        assert m.aggregation in (*PER_EPISODE, ROOM_MAX, ROOM_SUM, RATIO, PER_EVENT), key
+        assert f"| `{key}` | {m.header} |" in doc, f"docs/metrics.md: no row for {key}"
+
+
+def test_declared_aggregations_on_hand_made_records():
+    from semx.evaluation.measures import MEASURES
+
+    recs = [_rec("P", "a", 0, 1.0, 10, 4.0), _rec("P", "a", 1, 3.0, 20, 6.0), _rec("P", "b", 0, 2.0, 30, 9.0)]
+    recs[0].stuck_steps, recs[0].query_levels, recs[1].query_levels = 25, [1, 1], [-1]
+    value = {k: MEASURES[k].value(recs) for k in MEASURES}
+    assert value["max_pl"] == pytest.approx((3.0 + 2.0) / 2)  # per room the longest, mean over rooms
+    assert value["tdo_total"] == pytest.approx(15 + 30)  # per room the mean, summed
+    assert value["mc"] == pytest.approx((5 + 9) / 45)
+    assert value["stuck_share"] == pytest.approx(1 / 3)
+    assert value["query_level"] == pytest.approx(1 / 3)  # over the three queries, pooled
+    assert MEASURES["coverage"].format(0.4567) == "45.7" and MEASURES["mc"].format(0.31111) == "0.311"
+    assert MEASURES["tdo_total"].summarize(recs) == pytest.approx(45.0)  # one evaluation: a bare total
+    assert MEASURES["max_pl"].summarize(recs).over == "rooms"
+    assert MEASURES["collisions"].higher_is_better is False

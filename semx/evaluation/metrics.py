@@ -30,13 +30,14 @@ Max PL is a per-scene aggregate (the largest PL over a scene's episodes), see :f
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from semx.evaluation.measures import MEASURES
+from semx.evaluation.stats import Estimate as Estimate, estimate as estimate, format_estimate as format_estimate
 from semx.perception.mapping import column_rays, seen_floor_points
 from semx.protocols import Action, CameraIntrinsics, Detection, Frame, Pose, TopDownMap, VlmResult
 from semx.rewards.semantic import discretise
@@ -275,68 +276,9 @@ class EpisodeMeter:
 # Aggregation
 # ---------------------------------------------------------------------------------------------
 
-# two-sided 95 % Student-t quantiles for 1..30 degrees of freedom; beyond that, the normal value
-_T975 = (
-    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228,
-    2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086,
-    2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
-)
-
-
-@dataclass(frozen=True)
-class Estimate:
-    """A mean and the half-width of its 95 % Student-t interval (NaN with fewer than 2 values)."""
-
-    mean: float
-    ci95: float
-    n: int
-
-    def __str__(self) -> str:
-        return format_estimate(self)
-
-
-def t975(dof: int) -> float:
-    if dof < 1:
-        return math.nan
-    return _T975[dof - 1] if dof <= len(_T975) else 1.960
-
-
-def estimate(values: Iterable[float]) -> Estimate:
-    """Mean and 95 % interval half-width ``t · s / √n`` of a sample."""
-    x = np.asarray(list(values), dtype=np.float64)
-    n = len(x)
-    if n == 0:
-        return Estimate(math.nan, math.nan, 0)
-    if n == 1:
-        return Estimate(float(x[0]), math.nan, 1)
-    return Estimate(float(x.mean()), float(t975(n - 1) * x.std(ddof=1) / math.sqrt(n)), n)
-
-
-def format_estimate(e: Estimate, digits: int = 2) -> str:
-    if math.isnan(e.mean):
-        return "–"
-    if math.isnan(e.ci95):
-        return f"{e.mean:.{digits}f}"
-    return f"{e.mean:.{digits}f} ± {e.ci95:.{digits}f}"
-
-
-#: per-episode measures averaged (with an interval) in the tables, with their units
-EPISODE_MEASURES: dict[str, str] = {
-    "path_length_m": "m",
-    "tdo": "count",
-    "tcs": "",
-    "tdc": "count",
-    "unique_instances": "count",
-    "unique_classes": "count",
-    "coverage": "fraction",
-    "explored_m2": "m²",
-    "collisions": "count",
-    "vlm_queries": "count",
-    "vlm_query_rate": "1/step",
-    "vlm_failed": "count",
-    "vlm_cost_usd": "USD",
-    "steps_per_s": "1/s",
-}
+# The intervals come from semx.evaluation.stats (Estimate, estimate and format_estimate are
+# re-exported by the imports at the top, for the callers that import them from this module), and
+# every measure's field, unit and aggregation is declared once in semx.evaluation.measures.
 
 
 def group(records: Iterable[EpisodeRecord], *keys: str) -> dict[tuple[Any, ...], list[EpisodeRecord]]:
@@ -348,46 +290,33 @@ def group(records: Iterable[EpisodeRecord], *keys: str) -> dict[tuple[Any, ...],
 
 
 def scene_summary(records: Sequence[EpisodeRecord]) -> dict[str, Any]:
-    """One (label, scene) cell of Table 2: PL mean, Max PL, TDO and TCS per episode, MC.
+    """One (label, scene) cell of Table 2: PL, Max PL, TDO and TCS per episode, MC, coverage.
 
     MC is ``TCS / TDO`` of the scene's summed detections (the ratio of the means), so the
-    table's MC always equals its TCS divided by its TDO.
+    table's MC always equals its TCS divided by its TDO. Values are in record units, each as
+    :meth:`semx.evaluation.measures.Measure.summarize` gives it (over seeds when the records
+    hold several training seeds).
     """
-    tdo = estimate(r.tdo for r in records)
-    tcs = estimate(r.tcs for r in records)
-    total_tdo = sum(r.tdo for r in records)
     return {
-        "pl": estimate(r.path_length_m for r in records),
+        "pl": MEASURES["path_length_m"].summarize(records),
         "max_pl": max(r.path_length_m for r in records),
-        "tdo": tdo,
-        "tcs": tcs,
-        "mc": (sum(r.tcs for r in records) / total_tdo) if total_tdo else 0.0,
-        "coverage": estimate(r.coverage for r in records),
+        "tdo": MEASURES["tdo"].summarize(records),
+        "tcs": MEASURES["tcs"].summarize(records),
+        "mc": MEASURES["mc"].summarize(records),
+        "coverage": MEASURES["coverage"].summarize(records),
         "episodes": len(records),
     }
 
 
 def overall_summary(records: Sequence[EpisodeRecord]) -> dict[str, Any]:
-    """One row of Table 1 for one label (a phase or a baseline).
-
-    * ``max_pl``: the mean over scenes of each scene's Max PL, with an interval across scenes;
-    * ``tdo_total``/``tcs_total``: the sum over scenes of each scene's per-episode mean, which is
-      how the paper's Table 1 adds up (its TDO ≈ 30 scenes × Table 2's per-scene TDO);
-    * ``mc``: ``tcs_total / tdo_total``;
-    * every measure of :data:`EPISODE_MEASURES` as a mean over episodes with an interval.
+    """One row of Table 1 for one label (a phase or a baseline), in record units: ``scenes``,
+    ``episodes``, and every measure of :data:`semx.evaluation.measures.MEASURES` by its key
+    (``max_pl``: the mean over scenes of each scene's Max PL, with an interval across scenes;
+    ``tdo_total``/``tcs_total``: the sum over scenes of each scene's per-episode mean, as the
+    paper's Table 1 adds up; ``mc`` = ``tcs_total / tdo_total``; the per-episode measures as a
+    mean over episodes with an interval, or over training seeds when there are several).
     """
-    by_scene = group(records, "scene_id")
-    scenes = {k[0]: scene_summary(v) for k, v in by_scene.items()}
-    tdo_total = sum(s["tdo"].mean for s in scenes.values())
-    tcs_total = sum(s["tcs"].mean for s in scenes.values())
-    out: dict[str, Any] = {
-        "scenes": len(scenes),
-        "episodes": len(records),
-        "max_pl": estimate(s["max_pl"] for s in scenes.values()),
-        "tdo_total": tdo_total,
-        "tcs_total": tcs_total,
-        "mc": tcs_total / tdo_total if tdo_total else 0.0,
-    }
-    for key in EPISODE_MEASURES:
-        out[key] = estimate(getattr(r, key) for r in records)
+    out: dict[str, Any] = {"scenes": len({r.scene_id for r in records}), "episodes": len(records)}
+    for key, m in MEASURES.items():
+        out[key] = m.summarize(records)
     return out

@@ -1,9 +1,14 @@
-"""The evaluation tables (the paper's Table 1 and Table 2 layouts) and their writers.
+"""The evaluation tables (the paper's Table 1 and Table 2 layouts, and the paired comparison) and
+their writers.
 
 A :class:`Table` is plain data: columns with titles and units, and rows of values, where a value
-is a number, a string, or a :class:`~semx.evaluation.metrics.Estimate` (mean ± 95 % interval). Writers turn
-it into CSV (an estimate becomes two columns, ``key`` and ``key_ci95``), JSON (an estimate
-becomes ``{"mean", "ci95", "n"}``), Markdown, or a rich renderable for the terminal.
+is a number, a string, an :class:`~semx.evaluation.stats.Estimate` (mean ± 95 % interval) or an
+:class:`~semx.evaluation.stats.Interval` (value [low, high]). Writers turn it into CSV (an
+estimate becomes two columns, ``key`` and ``key_ci95``), JSON (an estimate becomes
+``{"mean", "ci95", "n"}``), Markdown, or a rich renderable for the terminal.
+
+The columns come from the measures' declarations (:mod:`semx.evaluation.measures`); every row
+says what its intervals are over (its ``interval`` column).
 """
 
 from __future__ import annotations
@@ -16,7 +21,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
-from semx.evaluation.metrics import EpisodeRecord, Estimate, format_estimate, group, overall_summary, scene_summary
+from semx.evaluation.measures import MEASURES, Comparison, Measure, compare, interval_text
+from semx.evaluation.metrics import EpisodeRecord, group
+from semx.evaluation.stats import Estimate, Interval, format_estimate, format_interval
 
 if TYPE_CHECKING:
     from rich.table import Table as RichTable
@@ -32,6 +39,11 @@ class Column:
     @property
     def header(self) -> str:
         return f"{self.title} ({self.unit})" if self.unit else self.title
+
+    @classmethod
+    def of(cls, m: Measure, key: str | None = None, title: str | None = None) -> Column:
+        """The column of a declared measure."""
+        return cls(key or m.key, title or m.title, m.unit, m.digits)
 
 
 @dataclass
@@ -58,6 +70,8 @@ def format_value(v: Any, digits: int = 2) -> str:
         return "–"
     if isinstance(v, Estimate):
         return format_estimate(v, digits)
+    if isinstance(v, Interval):
+        return format_interval(v, digits)
     if isinstance(v, bool):
         return "yes" if v else "no"
     if isinstance(v, int):
@@ -73,33 +87,23 @@ def format_value(v: Any, digits: int = 2) -> str:
 
 TABLE1_PAPER = ("label", "max_pl", "tdo_total", "tcs_total")
 
+#: Table 1's measures, in column order (declared in semx.evaluation.measures)
+TABLE1_MEASURES = (
+    "max_pl", "tdo_total", "tcs_total", "mc", "path_length_m", "tdo", "tcs", "tdc", "unique_instances",
+    "unique_classes", "instance_confidence", "coverage", "coverage_auc", "explored_m2", "collisions", "stuck_share",
+    "vlm_queries", "vlm_query_rate", "query_level", "vlm_failed", "vlm_cost_usd", "steps_per_s",
+)
+
 TABLE1_COLUMNS = [
     Column("label", "Policy"),
-    Column("max_pl", "Max PL", "m"),
-    Column("tdo_total", "TDO", digits=1),
-    Column("tcs_total", "TCS"),
-    Column("mc", "MC", digits=3),
-    Column("path_length_m", "PL/ep", "m"),
-    Column("tdo", "TDO/ep", digits=1),
-    Column("tcs", "TCS/ep"),
-    Column("tdc", "TDC/ep", digits=1),
-    Column("unique_instances", "Instances/ep", digits=1),
-    Column("unique_classes", "Classes/ep", digits=1),
-    Column("coverage", "Coverage", "%", digits=1),
-    Column("explored_m2", "Explored", "m²", digits=1),
-    Column("collisions", "Collisions/ep", digits=1),
-    Column("vlm_queries", "VLM q/ep", digits=1),
-    Column("vlm_query_rate", "VLM q/step", digits=3),
-    Column("vlm_failed", "VLM failed/ep", digits=1),
-    Column("vlm_cost_usd", "VLM cost/ep", "USD", digits=4),
-    Column("steps_per_s", "Steps/s", digits=0),
+    *(Column.of(MEASURES[k]) for k in TABLE1_MEASURES),
     Column("scenes", "Scenes"),
     Column("episodes", "Episodes"),
+    Column("interval", "± over"),
 ]
 
-NOT_MEASURED_1 = ("tdo_total", "tcs_total", "mc", "tdo", "tcs", "unique_instances", "unique_classes")
-
-TABLE2_MEASURES = (("pl", "PL", "m"), ("tdo", "TDO", ""), ("tcs", "TCS", ""), ("mc", "MC", ""))
+#: Table 2's per-scene measures: (column key, measure key), titled by the measure's symbol
+TABLE2_MEASURES = (("pl", "path_length_m"), ("tdo", "tdo"), ("tcs", "tcs"), ("mc", "mc"))
 
 
 def labels_in_order(records: Iterable[EpisodeRecord]) -> list[str]:
@@ -111,26 +115,30 @@ def labels_in_order(records: Iterable[EpisodeRecord]) -> list[str]:
     return sorted(seen, key=lambda k: seen[k])
 
 
-def _scale(e: Estimate, k: float) -> Estimate:
-    return Estimate(e.mean * k, e.ci95 * k, e.n)
+def measure_cell(m: Measure, records: Sequence[EpisodeRecord]) -> Any:
+    """A measure's table cell over records of one label: in display units, '/' where it needs a
+    detector and none ran (the paper's mark)."""
+    if not m.measured(records):
+        return "/"
+    return m.scaled(m.summarize(records))
 
 
 def table1(records: Sequence[EpisodeRecord]) -> Table:
     """Overall results, one row per phase or baseline (the paper's Table 1, extended).
 
     ``Max PL`` is averaged over scenes, ``TDO``/``TCS`` add up the per-scene values as the
-    paper's table does, ``…/ep`` columns are per-episode means with a 95 % interval.
+    paper's table does, ``…/ep`` columns are per-episode means with a 95 % interval; with
+    several training seeds every value is the mean over seeds and its interval is over seeds.
+    The ``± over`` column says which.
     """
     rows = []
     by_label = group(records, "label")
     for label in labels_in_order(records):
-        s = overall_summary(by_label[(label,)])
-        row = {k: v for k, v in s.items()}
-        row["label"] = label
-        if not any(r.detector_frames for r in by_label[(label,)]):
-            for key in NOT_MEASURED_1:  # no detector ran: the paper's '/'
-                row[key] = "/"
-        row["coverage"] = _scale(s["coverage"], 100.0)
+        recs = by_label[(label,)]
+        row: dict[str, Any] = {"label": label, "scenes": len({r.scene_id for r in recs}), "episodes": len(recs),
+                               "interval": interval_text(recs)}
+        for key in TABLE1_MEASURES:
+            row[key] = measure_cell(MEASURES[key], recs)
         rows.append(row)
     return Table(
         "table1",
@@ -139,7 +147,9 @@ def table1(records: Sequence[EpisodeRecord]) -> Table:
         rows,
         note="Max PL: mean over scenes of each scene's largest PL. TDO, TCS: sum over scenes of "
         "each scene's per-episode mean (as the paper adds up). MC = TCS / TDO. '/ep' columns: "
-        "mean over episodes ± 95 % interval.",
+        "mean over episodes. ± is the 95 % Student-t interval over what the row's '± over' says: "
+        "training seeds (of the per-seed values) where a row has several, else its episodes "
+        "(Max PL: its rooms); a total of one evaluation has none.",
     )
 
 
@@ -148,8 +158,10 @@ def table2(records: Sequence[EpisodeRecord]) -> Table:
     labels = labels_in_order(records)
     cols = [Column("scene", "Scene")]
     for label in labels:
-        for key, title, unit in TABLE2_MEASURES:
-            cols.append(Column(f"{label}|{key}", f"{label} {title}", unit, digits=3 if key == "mc" else 2))
+        for key, mkey in TABLE2_MEASURES:
+            m = MEASURES[mkey]
+            cols.append(Column(f"{label}|{key}", f"{label} {m.symbol}", m.unit, m.digits))
+        cols.append(Column(f"{label}|over", f"{label} ± over"))
     cells = group(records, "scene_id", "label")
     scenes = list(dict.fromkeys(r.scene_id for r in records))
     rows = []
@@ -159,19 +171,90 @@ def table2(records: Sequence[EpisodeRecord]) -> Table:
             recs = cells.get((scene, label))
             if not recs:
                 continue
-            s = scene_summary(recs)
-            measured = any(r.detector_frames for r in recs)
-            for key, _, _ in TABLE2_MEASURES:
-                row[f"{label}|{key}"] = s[key] if measured or key == "pl" else "/"
+            for key, mkey in TABLE2_MEASURES:
+                row[f"{label}|{key}"] = measure_cell(MEASURES[mkey], recs)
+            row[f"{label}|over"] = interval_text(recs, keys=())
         rows.append(row)
     return Table(
         "table2",
         "Per-scene results (Table 2 layout)",
         cols,
         rows,
-        note="PL, TDO, TCS: mean over the scene's episodes (± 95 % interval with several). "
+        note="PL, TDO, TCS: mean over the scene's episodes, ± the 95 % interval over its episodes with "
+        "several, or over training seeds (of the per-seed means) where a policy has several. "
         "MC = TCS / TDO.",
     )
+
+
+def comparisons(records: Sequence[EpisodeRecord]) -> list[Comparison]:
+    """Every phase against every baseline, on the start poses both were evaluated from."""
+    by_label = group(records, "label")
+    labels = labels_in_order(records)
+    phases = [lb for lb in labels if by_label[(lb,)][0].phase is not None]
+    baselines = [lb for lb in labels if by_label[(lb,)][0].phase is None]
+    return [compare(p, by_label[(p,)], b, by_label[(b,)]) for p in phases for b in baselines]
+
+
+PAIRED_COLUMNS = [
+    Column("label", "Policy"),
+    Column("baseline", "Baseline"),
+    Column("measure", "Measure"),
+    Column("seeds", "Seeds"),
+    Column("episodes", "Episodes"),
+    Column("over_seeds", "Δ ± over seeds"),
+    Column("over_episodes", "Δ ± over episodes"),
+    Column("bootstrap", "Δ [bootstrap seeds × episodes]"),
+    Column("better", "P(better) [bootstrap]", digits=2),
+]
+
+
+def paired_table(records: Sequence[EpisodeRecord], comps: Sequence[Comparison] | None = None) -> Table:
+    """Each phase minus each baseline, measure by measure, on the same start poses (a baseline
+    evaluated once pairs with every seed's episode of the same scene and episode): the mean
+    difference with its 95 % interval over training seeds, over episodes, and a stratified
+    bootstrap; P(better) as rliable defines it. The note holds the power lines."""
+    comps = comparisons(records) if comps is None else comps
+    rows = []
+    for c in comps:
+        for key, d in c.differences.items():
+            m = MEASURES[key]
+            rows.append({"label": c.label, "baseline": c.baseline, "measure": m.header, "seeds": d.seeds,
+                         "episodes": d.over_episodes.n, "over_seeds": m.format(d.over_seeds, sign=True),
+                         "over_episodes": m.format(d.over_episodes, sign=True),
+                         "bootstrap": m.format(d.bootstrap, sign=True), "better": c.better[key]})
+    lines = power_lines(comps)
+    return Table(
+        "paired",
+        "Paired differences, each phase minus each baseline",
+        list(PAIRED_COLUMNS),
+        rows,
+        note="Δ: the phase's value minus the baseline's on the same start poses, in the measure's unit "
+        "(coverage in points). ± over seeds: 95 % Student-t interval of the per-seed mean differences; "
+        "over episodes: of the per-episode differences averaged over seeds; bootstrap: resampling seeds, "
+        "then episodes within seed. P(better): the probability that the phase beats the baseline on a "
+        "start pose (Mann–Whitney U / (n·m), ties 1/2), with its bootstrap interval."
+        + (" Seeds needed for 80 % power (paired t-test, two-sided α = 0.05), from the spread of the "
+           "per-seed differences: " + "; ".join(lines) + "." if lines else ""),
+    )
+
+
+def power_lines(comps: Sequence[Comparison]) -> list[str]:
+    """One line per comparison and planned effect (:data:`~semx.evaluation.measures.POWER_EFFECTS`):
+    the training seeds needed for 80 % power given the observed per-seed variance."""
+    out = []
+    for c in comps:
+        for p in c.powers:
+            out.append(f"{c.label} vs {c.baseline}, {p.text}")
+    return out
+
+
+def evaluation_tables(records: Sequence[EpisodeRecord]) -> list[Table]:
+    """Table 1, Table 2 and the paired comparison (when there is a phase and a baseline)."""
+    tables = [table1(records), table2(records)]
+    comps = comparisons(records)
+    if comps:
+        tables.append(paired_table(records, comps))
+    return tables
 
 
 # ---------------------------------------------------------------------------------------------
@@ -186,6 +269,8 @@ def _json_value(v: Any) -> Any:
             "ci95": None if math.isnan(v.ci95) else v.ci95,
             "n": v.n,
         }
+    if isinstance(v, Interval):
+        return v.to_json()
     if isinstance(v, float) and math.isnan(v):
         return None
     return v
@@ -202,28 +287,39 @@ def to_json(table: Table) -> str:
     return json.dumps(data, indent=2, ensure_ascii=False)
 
 
+def _csv_kind(table: Table, key: str) -> type | None:
+    for r in table.rows:
+        if isinstance(r.get(key), (Estimate, Interval)):
+            return type(r.get(key))
+    return None
+
+
+def _csv_num(v: float) -> Any:
+    return "" if math.isnan(v) else v
+
+
 def to_csv(table: Table) -> str:
+    """CSV: an estimate column becomes ``key`` and ``key_ci95``, an interval column ``key``,
+    ``key_low`` and ``key_high``."""
     buf = io.StringIO()
     w = csv.writer(buf)
+    kinds = {c.key: _csv_kind(table, c.key) for c in table.columns}
     header: list[str] = []
     for c in table.columns:
-        if any(isinstance(r.get(c.key), Estimate) for r in table.rows):
-            header += [c.key, f"{c.key}_ci95"]
-        else:
-            header.append(c.key)
+        kind = kinds[c.key]
+        header += ([c.key, f"{c.key}_ci95"] if kind is Estimate else
+                   [c.key, f"{c.key}_low", f"{c.key}_high"] if kind is Interval else [c.key])
     w.writerow(header)
     for r in table.rows:
         line: list[Any] = []
         for c in table.columns:
-            v = r.get(c.key)
-            est = any(isinstance(x.get(c.key), Estimate) for x in table.rows)
-            if est:
-                if isinstance(v, Estimate):
-                    line += ["" if math.isnan(v.mean) else v.mean, "" if math.isnan(v.ci95) else v.ci95]
-                else:
-                    line += ["" if v is None else v, ""]
+            v, kind = r.get(c.key), kinds[c.key]
+            if isinstance(v, Estimate):
+                line += [_csv_num(v.mean), _csv_num(v.ci95)]
+            elif isinstance(v, Interval):
+                line += [_csv_num(v.value), _csv_num(v.low), _csv_num(v.high)]
             else:
-                line.append("" if v is None else v)
+                line += ["" if v is None else v] + [""] * (1 if kind is Estimate else 2 if kind is Interval else 0)
         w.writerow(line)
     return buf.getvalue()
 
@@ -269,14 +365,16 @@ def table2_long(table: Table) -> Table:
     """Table 2 with one row per (scene, policy) instead of one column group per policy."""
     labels = list(dict.fromkeys(c.key.split("|")[0] for c in table.columns[1:]))
     cols = [Column("scene", "Scene"), Column("label", "Policy")] + [
-        Column(key, title, unit, digits=3 if key == "mc" else 2) for key, title, unit in TABLE2_MEASURES
-    ]
+        Column(key, MEASURES[mkey].symbol, MEASURES[mkey].unit, MEASURES[mkey].digits)
+        for key, mkey in TABLE2_MEASURES
+    ] + [Column("over", "± over")]
     rows = []
     for r in table.rows:
         for label in labels:
             if f"{label}|pl" in r:
                 rows.append({"scene": r["scene"], "label": label,
-                             **{key: r.get(f"{label}|{key}") for key, _, _ in TABLE2_MEASURES}})
+                             **{key: r.get(f"{label}|{key}") for key, _ in TABLE2_MEASURES},
+                             "over": r.get(f"{label}|over")})
     return Table(table.name, table.title, cols, rows, table.note)
 
 
