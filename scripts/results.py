@@ -35,6 +35,11 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from semx.evaluation import stats
+from semx.evaluation.measures import MEASURES, Comparison, compare, interval_text, seed_groups
+from semx.evaluation.metrics import EpisodeRecord
+from semx.evaluation.stats import Estimate
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
 DOC = ROOT / "docs" / "results.md"
@@ -47,48 +52,44 @@ EVAL_PROTOCOL = {"scenes": "test", "episodes": 1, "steps": 100, "seed": 1000}  #
 
 EPISODE_FIELDS = (
     "policy", "phase", "train_seed", "scene_id", "episode", "steps", "path_length_m", "tdo", "tcs", "tdc",
-    "detector_frames", "unique_instances", "unique_classes", "coverage", "collisions", "vlm_queries",
-    "vlm_query_rate", "a_left", "a_forward", "a_right", "a_query",
+    "detector_frames", "unique_instances", "unique_classes", "instance_confidence", "coverage", "coverage_auc",
+    "collisions", "stuck_steps", "vlm_queries", "vlm_query_rate", "query_levels", "a_left", "a_forward", "a_right",
+    "a_query",
 )
 TRAINING_FIELDS = ("train_seed", "step", "phase", "query_rate", "collision_rate", "steps_per_second")
 INT_FIELDS = {"cell", "phase", "train_seed", "episode", "steps", "tdo", "tdc", "detector_frames", "unique_instances",
-              "unique_classes", "collisions", "vlm_queries", "a_left", "a_forward", "a_right", "a_query", "step"}
+              "unique_classes", "collisions", "stuck_steps", "vlm_queries", "a_left", "a_forward", "a_right", "a_query",
+              "step"}
 
-#: Table 1's columns: key, title, and how a policy's value is formed from its episodes
-TABLE1 = (
-    ("max_pl", "Max PL (m)"),
-    ("tdo", "TDO"),
-    ("tcs", "TCS"),
-    ("mc", "MC"),
-    ("coverage", "coverage/ep (%)"),
-    ("unique_instances", "instances/ep"),
-    ("unique_classes", "classes/ep"),
-    ("collisions", "collisions/ep"),
-    ("vlm_query_rate", "query rate (%)"),
-)
-TABLE2 = (("pl", "PL (m)"), ("tdo", "TDO"), ("tcs", "TCS"), ("mc", "MC"))
-PERCENT = {"coverage", "vlm_query_rate"}
+#: Table 1's measures (semx.evaluation.measures), each shown where the records hold its fields
+TABLE1 = ("max_pl", "tdo_total", "tcs_total", "mc", "coverage", "coverage_auc", "unique_instances", "unique_classes",
+          "instance_confidence", "collisions", "stuck_share", "vlm_query_rate", "query_level")
+#: Table 2's per-scene measures: (key, measure key)
+TABLE2 = (("pl", "path_length_m"), ("tdo", "tdo"), ("tcs", "tcs"), ("mc", "mc"))
 
 
 # --------------------------------------------------------------------------------------------
-# Statistics
+# Records and their statistics (semx.evaluation.stats, on the measures' declarations)
 # --------------------------------------------------------------------------------------------
 
-_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)
+
+def to_records(rows: Iterable[dict[str, Any]]) -> list[EpisodeRecord]:
+    """episodes.csv rows as evaluation records: a policy's name is its label, a baseline's
+    training seed (−1 in the file) is None, so that it pairs with every seed's episodes."""
+    known = set(EpisodeRecord.__dataclass_fields__)
+    out = []
+    for r in rows:
+        data = {k: v for k, v in r.items() if k in known and v is not None}
+        data.update(label=r["policy"], seed=EVAL_PROTOCOL["seed"], phase=r["phase"] or None,
+                    training_seed=None if r["train_seed"] == -1 else r["train_seed"],
+                    actions=[r.get(f"a_{a}") or 0 for a in ("left", "forward", "right", "query")])
+        out.append(EpisodeRecord(**data))
+    return out
 
 
-def estimate(values: Iterable[float]) -> dict[str, Any]:
-    """Mean and the half-width of its 95 % Student-t interval (None with fewer than 2 values)."""
-    x = [float(v) for v in values]
-    n = len(x)
-    if n == 0:
-        return {"mean": None, "ci95": None, "n": 0}
-    mean = sum(x) / n
-    if n == 1:
-        return {"mean": mean, "ci95": None, "n": 1}
-    sd = math.sqrt(sum((v - mean) ** 2 for v in x) / (n - 1))
-    t = _T975[n - 2] if n - 1 <= len(_T975) else 1.960
-    return {"mean": mean, "ci95": t * sd / math.sqrt(n), "n": n}
+def _fields(rows: Sequence[dict[str, Any]]) -> set[str]:
+    """The record fields the rows carry (a column that is empty throughout was not measured)."""
+    return {k for k in (rows[0] if rows else {}) if any(r[k] is not None for r in rows)}
 
 
 def _by(rows: Iterable[dict[str, Any]], key: str) -> dict[Any, list[dict[str, Any]]]:
@@ -98,75 +99,76 @@ def _by(rows: Iterable[dict[str, Any]], key: str) -> dict[Any, list[dict[str, An
     return out
 
 
-def _scene_means(rows: Sequence[dict[str, Any]], key: str) -> dict[str, float]:
-    return {s: sum(r[key] for r in rs) / len(rs) for s, rs in _by(rows, "scene_id").items()}
+def _cell(key: str, records: Sequence[EpisodeRecord]) -> Any:
+    """A measure over a policy's records in display units (over seeds for a phase, over episodes
+    or rooms for a baseline evaluated once), '/' where no detector ran."""
+    m = MEASURES[key]
+    return m.scaled(m.summarize(records)) if m.measured(records) else "/"
 
 
-def evaluation_values(rows: Sequence[dict[str, Any]]) -> dict[str, list[float]]:
-    """One evaluation's (one seed's, or a baseline's) values of each Table-1 measure.
-
-    Max PL is each scene's largest PL; TDO, TCS and TDC add up the per-scene episode means over
-    the scenes (the paper's totals), and MC is TCS / TDO; the ``/ep`` measures are per episode.
-    """
-    best: dict[str, float] = {}
-    for r in rows:
-        best[r["scene_id"]] = max(best.get(r["scene_id"], 0.0), r["path_length_m"])
-    tdo, tcs, tdc = (sum(_scene_means(rows, k).values()) for k in ("tdo", "tcs", "tdc"))
-    out: dict[str, list[float]] = {"max_pl": list(best.values()), "tdo": [tdo], "tcs": [tcs],
-                                   "mc": [tcs / tdo if tdo else 0.0], "tdc": [tdc]}
-    for key in ("coverage", "unique_instances", "unique_classes", "collisions", "vlm_query_rate"):
-        out[key] = [float(r[key]) * (100.0 if key in PERCENT else 1.0) for r in rows]
-    return out
-
-
-def policy_row(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """A policy's Table-1 row: over the training seeds' means for a phase (interval over
-    seeds), or over the scenes / episodes of its one evaluation for a baseline."""
-    seeds = sorted({r["train_seed"] for r in rows})
-    per_seed = [evaluation_values(rs) for _, rs in sorted(_by(rows, "train_seed").items())]
-    row: dict[str, Any] = {"seeds": seeds, "episodes": len(rows)}
-    for key, _ in TABLE1:
-        if len(per_seed) == 1:
-            row[key] = estimate(per_seed[0][key])
-        else:
-            row[key] = estimate(sum(v[key]) / len(v[key]) for v in per_seed)
+def policy_row(records: Sequence[EpisodeRecord], keys: Sequence[str]) -> dict[str, Any]:
+    """A policy's Table-1 row: over the training seeds' values for a phase (interval over
+    seeds), or over the rooms / episodes of its one evaluation for a baseline."""
+    row: dict[str, Any] = {"seeds": [s for s in seed_groups(records) if s is not None], "episodes": len(records),
+                           "over": interval_text(records)}
+    for key in keys:
+        row[key] = _cell(key, records)
     return row
 
 
-def policy_order(rows: Iterable[dict[str, Any]]) -> list[str]:
-    names = {r["policy"]: (0, r["phase"]) if r["phase"] else (1, BASELINES.index(r["policy"])) for r in rows}
+def policy_order(records: Iterable[EpisodeRecord]) -> list[str]:
+    names = {r.label: (0, r.phase) if r.phase else (1, BASELINES.index(r.label)) for r in records}
     return sorted(names, key=lambda k: names[k])
 
 
+def table1_keys(fields: set[str]) -> list[str]:
+    return [k for k in TABLE1 if MEASURES[k].available(fields)]
+
+
 def table1(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    by_policy = _by(rows, "policy")
-    return {p: policy_row(by_policy[p]) for p in policy_order(rows)}
+    records = to_records(rows)
+    keys = table1_keys(_fields(rows))
+    by_policy: dict[str, list[EpisodeRecord]] = {}
+    for r in records:
+        by_policy.setdefault(r.label, []).append(r)
+    return {p: policy_row(by_policy[p], keys) for p in policy_order(records)}
 
 
 def table2(rows: Sequence[dict[str, Any]], scenes: Sequence[str] = TABLE2_SCENES) -> dict[str, dict[str, Any]]:
-    """``{scene: {policy: {pl, tdo, tcs, mc}}}``: a phase's value is the mean over its seeds."""
+    """``{scene: {policy: {pl, tdo, tcs, mc, over}}}``: a phase's value is the mean over its seeds."""
+    records = to_records(rows)
     out: dict[str, dict[str, Any]] = {}
     for scene in scenes:
-        here = [r for r in rows if r["scene_id"] == scene]
+        here = [r for r in records if r.scene_id == scene]
         cells: dict[str, Any] = {}
         for policy in policy_order(here):
-            per_seed = [rs for _, rs in sorted(_by([r for r in here if r["policy"] == policy], "train_seed").items())]
-            pl = estimate(sum(r["path_length_m"] for r in rs) / len(rs) for rs in per_seed)
-            tdo = estimate(sum(r["tdo"] for r in rs) / len(rs) for rs in per_seed)
-            tcs = estimate(sum(r["tcs"] for r in rs) / len(rs) for rs in per_seed)
-            mc = estimate((sum(r["tcs"] for r in rs) / max(1, sum(r["tdo"] for r in rs))) for rs in per_seed)
-            cells[policy] = {"pl": pl, "tdo": tdo, "tcs": tcs, "mc": mc}
+            mine = [r for r in here if r.label == policy]
+            cells[policy] = {key: _cell(mkey, mine) for key, mkey in TABLE2}
+            cells[policy]["over"] = interval_text(mine, keys=())
         out[scene] = cells
     return out
 
 
-def query_curve(training: Sequence[dict[str, Any]], phase: int) -> list[tuple[int, dict[str, Any]]]:
+def comparisons(rows: Sequence[dict[str, Any]]) -> list[Comparison]:
+    """Each phase against each baseline on the same start poses (semx.evaluation.measures.compare)."""
+    records = to_records(rows)
+    fields = _fields(rows)
+    by_policy: dict[str, list[EpisodeRecord]] = {}
+    for r in records:
+        by_policy.setdefault(r.label, []).append(r)
+    order = policy_order(records)
+    phases = [p for p in order if by_policy[p][0].phase]
+    bases = [p for p in order if not by_policy[p][0].phase]
+    return [compare(p, by_policy[p], b, by_policy[b], fields=fields) for p in phases for b in bases]
+
+
+def query_curve(training: Sequence[dict[str, Any]], phase: int) -> list[tuple[int, Estimate]]:
     """The training query rate of one phase against the step, mean over seeds at each logged step."""
     at: dict[int, list[float]] = {}
     for r in training:
         if r["phase"] == phase and r["query_rate"] is not None:
             at.setdefault(r["step"], []).append(r["query_rate"])
-    return [(s, estimate(v)) for s, v in sorted(at.items())]
+    return [(s, stats.estimate(v, "training seeds")) for s, v in sorted(at.items())]
 
 
 # --------------------------------------------------------------------------------------------
@@ -183,6 +185,8 @@ def _coerce(row: dict[str, str]) -> dict[str, Any]:
             out[k] = int(v)
         elif k in ("policy", "scene_id"):
             out[k] = v
+        elif k == "query_levels":
+            out[k] = [int(x) for x in v.split()]
         else:
             out[k] = float(v)
     return out
@@ -213,6 +217,8 @@ def _episode_row(rec: dict[str, Any], train_seed: int) -> dict[str, Any]:
     phase = rec.get("phase")
     acts = rec.get("actions") or [0, 0, 0, 0]
     row = {k: rec.get(k) for k in EPISODE_FIELDS if k in rec}
+    if "query_levels" in rec:  # a list: space-separated in the CSV
+        row["query_levels"] = " ".join(str(int(v)) for v in rec["query_levels"])
     row.update(policy=f"Phase {phase}" if phase else rec["label"], phase=phase or 0, train_seed=train_seed,
                a_left=acts[0], a_forward=acts[1], a_right=acts[2], a_query=acts[3])
     return row
@@ -295,7 +301,8 @@ def collect_ablation(grid_out: Path) -> Path:
     return out
 
 
-TABLE3 = (("max_pl", "Max PL (m)"), ("tdo", "TDO"), ("tdc", "TDC"), ("coverage", "coverage/ep (%)"))
+#: Table 3's measures, as semx ablate's Table 3 has them
+TABLE3 = ("max_pl", "tdo_total", "tdc_total", "coverage")
 
 
 def table3(rows: Sequence[dict[str, Any]], grid: dict[str, Any]) -> list[dict[str, Any]]:
@@ -304,20 +311,21 @@ def table3(rows: Sequence[dict[str, Any]], grid: dict[str, Any]) -> list[dict[st
     by_cell = _by(rows, "cell")
     out = []
     for cell in grid["cells"]:
-        per_seed = [evaluation_values(rs) for _, rs in sorted(_by(by_cell[cell["id"]], "train_seed").items())]
+        records = to_records(by_cell[cell["id"]])
         row: dict[str, Any] = {"id": cell["id"], "input_shape": cell["input_shape"],
-                               "reward_type": cell["reward_type"], "info": cell["info"], "seeds": len(per_seed)}
-        for key, _ in TABLE3:
-            row[key] = estimate(sum(v[key]) / len(v[key]) for v in per_seed)
+                               "reward_type": cell["reward_type"], "info": cell["info"],
+                               "seeds": len(seed_groups(records)), "over": interval_text(records)}
+        for key in TABLE3:
+            row[key] = _cell(key, records)
         out.append(row)
     return out
 
 
 def table3_markdown(t3: Sequence[dict[str, Any]]) -> str:
-    head = ["ID", "Input Shape", "Reward Type", *(title for _, title in TABLE3), "Info", "Seeds"]
+    head = ["ID", "Input Shape", "Reward Type", *(MEASURES[k].header for k in TABLE3), "Info", "Seeds"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in t3:
-        vals = [fmt(r[key], 1 if key in PERCENT else 2) for key, _ in TABLE3]
+        vals = [fmt(key, r[key]) for key in TABLE3]
         lines.append("| " + " | ".join([str(r["id"]), str(r["input_shape"]), r["reward_type"], *vals, r["info"],
                                          str(r["seeds"])]) + " |")
     return "\n".join(lines)
@@ -342,34 +350,79 @@ def trajectories(config: str, runs: Path, seed: int = 0) -> Path:
 # --------------------------------------------------------------------------------------------
 
 
-def fmt(e: dict[str, Any], digits: int = 2) -> str:
-    m, c = e["mean"], e["ci95"]
-    if m is None:
-        return "–"
-    d = 0 if abs(m) >= 100 else digits
-    if c is None:
-        return f"{m:.{d}f}"
-    return f"{m:.{d}f} ± {c:.{d}f}"
+def fmt(key: str, v: Any) -> str:
+    """A value in display units as the page shows it: the measure's digits, none from 100 up."""
+    return MEASURES[key].format(v, compact=True, display=True)
+
+
+def _md_table(head: Sequence[str], rows: Iterable[Sequence[str]]) -> list[str]:
+    return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head), *("| " + " | ".join(r) + " |" for r in rows)]
 
 
 def table1_markdown(t1: dict[str, dict[str, Any]]) -> str:
-    head = ["policy", *(title for _, title in TABLE1)]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for policy, row in t1.items():
-        cells = [policy, *(fmt(row[key], 3 if key == "mc" else (1 if key in PERCENT else 2)) for key, _ in TABLE1)]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    keys = [k for k in TABLE1 if any(k in row for row in t1.values())]
+    head = ["policy", *(MEASURES[k].header for k in keys), "± over"]
+    return "\n".join(_md_table(head, ([policy, *(fmt(k, row[k]) for k in keys), row["over"]]
+                                      for policy, row in t1.items())))
 
 
 def table2_markdown(t2: dict[str, dict[str, Any]]) -> str:
     policies = list(dict.fromkeys(p for cells in t2.values() for p in cells))
-    head = ["scene", "measure", *policies]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    over = {p: next(cells[p]["over"] for cells in t2.values() if p in cells) for p in policies}
+    rows = [["all", "± over", *(over[p] for p in policies)]]
     for scene, cells in t2.items():
-        for key, title in TABLE2:
-            vals = [fmt(cells[p][key], 3 if key == "mc" else 2) if p in cells else "–" for p in policies]
-            lines.append("| " + " | ".join([scene, title, *vals]) + " |")
+        for key, mkey in TABLE2:
+            m = MEASURES[mkey]
+            title = f"{m.symbol} ({m.unit})" if m.unit else m.symbol
+            rows.append([scene, title, *(fmt(mkey, cells[p][key]) if p in cells else "–" for p in policies)])
+    return "\n".join(_md_table(["scene", "measure", *policies], rows))
+
+
+def paired_markdown(comps: Sequence[Comparison]) -> str:
+    """Each phase minus each baseline on the same start poses, and the power lines."""
+    head = ["phase − baseline", "measure", "seeds × episodes", "Δ ± over seeds", "Δ ± over episodes",
+            "Δ [bootstrap]", "P(phase better)"]
+    rows = []
+    for c in comps:
+        for key, d in c.differences.items():
+            m = MEASURES[key]
+            rows.append([f"{c.label} − {c.baseline}", m.header, f"{d.seeds} × {d.over_episodes.n}",
+                         m.format(d.over_seeds, sign=True), m.format(d.over_episodes, sign=True),
+                         m.format(d.bootstrap, sign=True), stats.format_interval(c.better[key], 2)])
+    lines = _md_table(head, rows)
+    powers = [f"- {c.label} − {c.baseline}, {p.text}" for c in comps for p in c.powers]
+    if powers:
+        lines += ["", "Seeds needed (paired t-test, two-sided α = 0.05, 80 % power), from the spread of the "
+                      "per-seed differences:", "", *powers]
     return "\n".join(lines)
+
+
+def _jsonable(v: Any) -> Any:
+    if hasattr(v, "to_json"):
+        return v.to_json()
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, float) and math.isnan(v):
+        return None
+    return v
+
+
+def _comparisons_json(comps: Sequence[Comparison]) -> list[dict[str, Any]]:
+    return [{"phase": c.label, "baseline": c.baseline,
+             "differences": {k: d.scaled(MEASURES[k].scale) for k, d in c.differences.items()},
+             "better": c.better,
+             "power": [_power_json(p) for p in c.powers]}
+            for c in comps]
+
+
+def _power_json(p: Any) -> dict[str, Any]:
+    """A power line with its effect and spread in display units (coverage in points)."""
+    k = MEASURES[p.effect.key].scale
+    line = p.line.to_json()
+    line.update(effect=p.line.effect * k, sd=None if line["sd"] is None else line["sd"] * k)
+    return {"measure": p.effect.key, "planned": p.effect.text, **line, "text": p.text}
 
 
 def derive() -> tuple[dict[str, Any], dict[str, str]]:
@@ -381,15 +434,15 @@ def derive() -> tuple[dict[str, Any], dict[str, str]]:
         if not path.is_file():
             continue
         rows = read_csv(path)
-        t1, t2 = table1(rows), table2(rows)
-        summary[config] = {"table1": t1, "table2": t2}
-        blocks[f"table1:{config}"] = table1_markdown(t1)
+        t1, t2, comps = table1(rows), table2(rows), comparisons(rows)
+        summary[config] = _jsonable({"table1": t1, "table2": t2, "paired": _comparisons_json(comps)})
+        blocks[f"table1:{config}"] = table1_markdown(t1) + "\n\n" + paired_markdown(comps)
         blocks[f"table2:{config}"] = table2_markdown(t2)
     ablation = RESULTS / "ablation" / "episodes.csv"
     if ablation.is_file():
         grid = json.loads((RESULTS / "ablation" / "grid.json").read_text(encoding="utf-8"))
         t3 = table3(read_csv(ablation), grid)
-        summary["ablation"] = {"table3": t3}
+        summary["ablation"] = _jsonable({"table3": t3})
         blocks["table3:ablation"] = table3_markdown(t3)
     return summary, blocks
 
@@ -454,10 +507,10 @@ def _bars(ax: Any, rows: Sequence[dict[str, Any]], t1: dict[str, dict[str, Any]]
     colours = ["#4c72b0" if p.startswith("Phase") else "#999999" for p in names]
     ax.bar(range(len(names)), means, yerr=[lo, hi], capsize=3, color=colours)
     by_policy = _by(rows, "policy")
+    m = MEASURES[key]
     for i, p in enumerate(names):
         if p.startswith("Phase"):
-            seeds = _by(by_policy[p], "train_seed").values()
-            vals = [sum(evaluation_values(rs)[key]) / len(evaluation_values(rs)[key]) for rs in seeds]
+            vals = [m.scaled(v) for v in m.per_seed(to_records(by_policy[p])).values()]
             ax.plot([i] * len(vals), vals, "o", ms=3, color="black", zorder=3)
     ax.set_xticks(range(len(names)), [p.replace("Phase ", "P") for p in names], fontsize=8)
     ax.set_title(title, fontsize=9)
@@ -497,8 +550,8 @@ def _query_figure(plt: Any, summary: dict[str, Any]) -> Path:
         curve = query_curve(training, last)
         start = curve[0][0] if curve else 0
         xs = [s - start for s, _ in curve]
-        m = [100 * e["mean"] for _, e in curve]
-        c = [100 * (e["ci95"] or 0.0) for _, e in curve]
+        m = [100 * e.mean for _, e in curve]
+        c = [0.0 if math.isnan(e.ci95) else 100 * e.ci95 for _, e in curve]
         (line,) = ax.plot(xs, m, label=f"{config}, training (Phase {last})")
         ax.fill_between(xs, [max(0.0, a - b) for a, b in zip(m, c)], [a + b for a, b in zip(m, c)], alpha=0.2,
                         color=line.get_color())

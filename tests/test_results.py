@@ -29,12 +29,10 @@ def _ep(policy, seed, scene, *, phase=0, pl=1.0, tdo=10, tcs=5.0, tdc=0, cov=0.5
             "vlm_query_rate": q, "a_left": 25, "a_forward": 50, "a_right": 25, "a_query": 0}
 
 
-def test_estimate_is_the_student_t_interval():
-    e = results.estimate([1.0, 2.0, 3.0])
-    assert e["mean"] == pytest.approx(2.0)
-    assert e["ci95"] == pytest.approx(4.303 * 1.0 / math.sqrt(3))
-    assert results.estimate([4.0])["ci95"] is None
-    assert results.estimate([])["mean"] is None
+def test_the_script_has_no_statistics_of_its_own():
+    text = (ROOT / "scripts" / "results.py").read_text(encoding="utf-8")
+    for formula in ("_T975", "4.303", "12.706", "1.96", "sqrt"):
+        assert formula not in text, formula
 
 
 def test_phase_rows_average_seed_means_and_baselines_use_their_scenes():
@@ -47,13 +45,32 @@ def test_phase_rows_average_seed_means_and_baselines_use_their_scenes():
     assert list(t1) == ["Phase 1", "random"]
     p1 = t1["Phase 1"]
     # Max PL per seed: mean over scenes of each scene's best, 1.5 and 4.5 -> mean 3.0 over 2 seeds
-    assert p1["max_pl"]["mean"] == pytest.approx(3.0)
-    assert p1["max_pl"]["ci95"] == pytest.approx(12.706 * math.sqrt((1.5 - 3) ** 2 + (4.5 - 3) ** 2) / math.sqrt(2))
-    assert p1["tdo"]["mean"] == pytest.approx(40.0)  # the sum over scenes, as the paper adds up
-    assert p1["coverage"]["mean"] == pytest.approx(100 * (0.3 + 0.9) / 2)
+    assert p1["max_pl"].mean == pytest.approx(3.0)
+    assert p1["max_pl"].ci95 == pytest.approx(12.706 * math.sqrt((1.5 - 3) ** 2 + (4.5 - 3) ** 2) / math.sqrt(2),
+                                              rel=1e-4)
+    assert p1["max_pl"].label == "over 2 training seeds" and p1["over"] == "2 training seeds"
+    assert p1["tdo_total"].mean == pytest.approx(40.0)  # the sum over scenes, as the paper adds up
+    assert p1["coverage"].mean == pytest.approx(100 * (0.3 + 0.9) / 2)
     rnd = t1["random"]
-    assert rnd["max_pl"]["mean"] == pytest.approx(2.0) and rnd["max_pl"]["n"] == 2  # over scenes
-    assert rnd["tdo"] == {"mean": 12.0, "ci95": None, "n": 1}
+    assert rnd["max_pl"].mean == pytest.approx(2.0) and rnd["max_pl"].n == 2 and rnd["max_pl"].over == "rooms"
+    assert rnd["coverage"].over == "episodes"
+    assert rnd["tdo_total"] == 12.0  # one total: no interval
+    assert rnd["over"] == "2 episodes; Max PL: 2 rooms"
+    md = results.table1_markdown(t1)
+    assert md.splitlines()[0].endswith("| ± over |") and "| 2 episodes; Max PL: 2 rooms |" in md
+
+
+def test_phases_are_paired_with_the_baselines_on_the_same_start_poses():
+    rows = [_ep("Phase 1", seed, room, phase=1, cov=cov + 0.1 * seed, inst=inst + seed)
+            for seed in (0, 1, 2) for room, cov, inst in (("a", 0.5, 10), ("b", 0.7, 12))]
+    rows += [_ep("random", -1, "a", cov=0.4, inst=10), _ep("random", -1, "b", cov=0.5, inst=10)]
+    (c,) = results.comparisons(rows)
+    d = c.differences["coverage"]
+    assert d.per_seed == {0: pytest.approx(0.15), 1: pytest.approx(0.25), 2: pytest.approx(0.35)}
+    assert d.over_seeds.n == 3 and d.over_episodes.n == 2
+    md = results.paired_markdown([c])
+    assert "| Phase 1 − random | Coverage (%) | 3 × 2 | +25.0 ± 24.8 |" in md
+    assert "- Phase 1 − random, +5 coverage points: " in md and "- Phase 1 − random, +10 % instances" in md
 
 
 def test_table2_takes_the_chosen_scenes_only():
@@ -61,7 +78,8 @@ def test_table2_takes_the_chosen_scenes_only():
             _ep("Phase 1", 1, "kitchen-23", phase=1, pl=4.0)]
     t2 = results.table2(rows, scenes=("kitchen-23",))
     assert list(t2) == ["kitchen-23"]
-    assert t2["kitchen-23"]["Phase 1"]["pl"]["mean"] == pytest.approx(3.0)
+    assert t2["kitchen-23"]["Phase 1"]["pl"].mean == pytest.approx(3.0)
+    assert t2["kitchen-23"]["Phase 1"]["over"] == "2 training seeds"
 
 
 def test_fill_blocks_replaces_named_blocks_and_reports_missing_ones():
@@ -99,9 +117,10 @@ def test_table3_agrees_with_the_one_semx_ablate_wrote():
     theirs = json.loads((ROOT / "results" / "ablation" / "table3.json").read_text(encoding="utf-8"))["rows"]
     assert len(theirs) == len(ours) == 5
     for row in theirs:
-        for key in ("max_pl", "tdo", "tdc"):
-            assert ours[row["id"]][key]["mean"] == pytest.approx(row[key]["mean"]), (row["id"], key)
-            assert ours[row["id"]][key]["ci95"] == pytest.approx(row[key]["ci95"]), (row["id"], key)
+        for key, mine in (("max_pl", "max_pl"), ("tdo", "tdo_total"), ("tdc", "tdc_total")):
+            assert ours[row["id"]][mine]["mean"] == pytest.approx(row[key]["mean"]), (row["id"], key)
+            # semx ablate wrote its table with t = 4.303, the three-decimal t_{0.975, 2} = 4.30265
+            assert ours[row["id"]][mine]["ci95"] == pytest.approx(row[key]["ci95"], rel=1e-4), (row["id"], key)
 
 
 def test_a_missing_input_is_one_line_naming_the_file(tmp_path, capsys):
