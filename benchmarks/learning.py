@@ -5,9 +5,12 @@ side by side, ``--jobs``; a seed whose run folder exists is resumed, or skipped 
 phases are trained). Every phase checkpoint of every seed, and the ``random`` and ``frontier``
 baselines, are then evaluated on the same scenes from the same start poses
 (``derive(eval_seed, "eval", scene, episode)``). One table follows: for each policy the mean over
-seeds of the per-episode means, with a 95 % Student-t interval over seeds (baselines do not
-depend on the training seed; their interval is over episodes). Then one PASS/FAIL line per
-target, the summary last.
+seeds of the per-seed values, with a 95 % Student-t interval over seeds (baselines do not
+depend on the training seed; their interval is over episodes, Max PL's over rooms; the ``± over``
+column says which), every measure as declared in ``semx/evaluation/measures.py``. Then each phase
+minus each baseline on the same start poses (intervals over seeds, over episodes, bootstrap;
+P(better)), the seeds a paired t-test would need for +5 coverage points and +10 % instances at
+80 % power, one PASS/FAIL line per target, and the summary last.
 
     python benchmarks/learning.py                                    # the quickstart, 3 seeds, test
     python benchmarks/learning.py examples/explore-cpu.yaml --targets explore-cpu
@@ -154,30 +157,40 @@ def evaluate_all(args: argparse.Namespace, out: Path, seeds: list[int]) -> dict[
 # Aggregation and targets
 # --------------------------------------------------------------------------------------------
 
-MEASURES = {
-    "max_pl": "Max PL (m)",
+#: the summary's columns: its key -> the measure declared in semx.evaluation.measures ("tdo" and "tcs"
+#: are Table 1's totals, as in earlier summaries)
+COLUMNS = {
+    "max_pl": "max_pl",
     "coverage": "coverage",
-    "unique_instances": "instances/ep",
-    "unique_classes": "classes/ep",
-    "tdo": "TDO",
-    "tcs": "TCS",
-    "collisions": "collisions/ep",
-    "vlm_query_rate": "query rate",
+    "coverage_auc": "coverage_auc",
+    "unique_instances": "unique_instances",
+    "unique_classes": "unique_classes",
+    "instance_confidence": "instance_confidence",
+    "tdo": "tdo_total",
+    "tcs": "tcs_total",
+    "collisions": "collisions",
+    "stuck_share": "stuck_share",
+    "vlm_query_rate": "vlm_query_rate",
+    "query_level": "query_level",
 }
 
 
-def _per_episode(rows: list[dict], key: str) -> list[float]:
-    if key == "max_pl":  # Max PL per scene (the paper's), then one value per scene
-        best: dict[str, float] = {}
-        for r in rows:
-            best[r["scene_id"]] = max(best.get(r["scene_id"], 0.0), r["path_length_m"])
-        return list(best.values())
-    if key in ("tdo", "tcs"):  # Table 1's totals: sum over scenes of the per-scene episode mean
-        per: dict[str, list[float]] = {}
-        for r in rows:
-            per.setdefault(r["scene_id"], []).append(r[key])
-        return [sum(sum(v) / len(v) for v in per.values())]
-    return [float(r[key]) for r in rows]
+def _records(label: str, seed: int, rows: list[dict]) -> list[Any]:
+    """A job's JSON rows as evaluation records, tagged with their training seed (None for the
+    baselines, evaluated once, so that they pair with every seed's episodes)."""
+    from semx.evaluation.metrics import EpisodeRecord
+
+    out = []
+    for i, r in enumerate(rows):
+        data = {"episode": i, "seed": 0, **r, "label": label, "training_seed": None if seed == -1 else seed}
+        out.append(EpisodeRecord.from_json(data))
+    return out
+
+
+def _fields(per_seed: dict[int, list[dict]]) -> set[str]:
+    """The fields every record of a policy carries (older caches lack the newer measures)."""
+    rows = [r for rows in per_seed.values() for r in rows]
+    return set.intersection(*(set(r) for r in rows)) if rows else set()
 
 
 def _actions(rows: list[dict]) -> list[float]:
@@ -190,54 +203,116 @@ def _actions(rows: list[dict]) -> list[float]:
 
 
 def summarise(by_label: dict[str, dict[int, list[dict]]]) -> dict[str, dict[str, Any]]:
-    """Mean and 95 % interval of each measure: over seeds for phases, over episodes for baselines."""
-    from semx.evaluation.metrics import estimate
+    """Each measure of :data:`COLUMNS` in record units (coverage a fraction): the mean over seeds of
+    the per-seed values with its 95 % interval over seeds for the phases, the value over scenes or
+    episodes for a baseline (``over`` says which); and the action shares."""
+    from semx.evaluation.measures import MEASURES, interval_text
 
     out: dict[str, dict[str, Any]] = {}
     for label, per_seed in by_label.items():
-        row: dict[str, Any] = {"seeds": sorted(per_seed)}
-        for key in MEASURES:
-            if list(per_seed) == [-1]:  # a baseline: one evaluation, interval over scenes/episodes
-                e = estimate(_per_episode(per_seed[-1], key))
-            else:
-                e = estimate(sum(v) / len(v) for v in (_per_episode(rows, key) for rows in per_seed.values()))
-            row[key] = {"mean": e.mean, "ci95": e.ci95, "n": e.n}
+        records = [rec for s, rows in per_seed.items() for rec in _records(label, s, rows)]
+        have = _fields(per_seed)
+        row: dict[str, Any] = {"seeds": sorted(per_seed), "over": interval_text(records)}
+        for col, key in COLUMNS.items():
+            m = MEASURES[key]
+            if not m.available(have):
+                continue
+            v = m.summarize(records)
+            row[col] = v.to_json() if hasattr(v, "to_json") else {"mean": v, "ci95": None, "n": 1, "over": ""}
         acts = [_actions(rows) for rows in per_seed.values()]
         row["actions"] = [sum(a[i] for a in acts) / len(acts) for i in range(4)]
         out[label] = row
     return out
 
 
-def _fmt(v: dict[str, float], pct: bool = False, digits: int = 2) -> str:
-    m, c = v["mean"], v["ci95"]
-    if m is None or (isinstance(m, float) and math.isnan(m)):
+def _ordered(labels: Any) -> list[str]:
+    phases = sorted((k for k in labels if k.startswith("Phase")), key=lambda k: int(k.split()[1]))
+    return phases + [k for k in BASELINE_NAMES if k in labels]
+
+
+def compare_all(by_label: dict[str, dict[int, list[dict]]]) -> list[Any]:
+    """Each phase against each baseline on the same start poses (semx.evaluation.measures.compare)."""
+    from semx.evaluation.measures import compare
+
+    records = {label: [rec for s, rows in per_seed.items() for rec in _records(label, s, rows)]
+               for label, per_seed in by_label.items()}
+    labels = _ordered(by_label)
+    phases = [k for k in labels if k.startswith("Phase")]
+    bases = [k for k in labels if not k.startswith("Phase")]
+    return [compare(p, records[p], b, records[b], fields=_fields(by_label[p]) & _fields(by_label[b]))
+            for p in phases for b in bases]
+
+
+def _cell(col: str, v: dict[str, Any] | None) -> str:
+    from semx.evaluation.measures import MEASURES
+    from semx.evaluation.stats import Estimate
+
+    if v is None:
         return "–"
-    if pct:
-        m, c, digits = 100 * m, 100 * c, 1
-    big = abs(m) >= 1000
-    d = 0 if big else digits
-    if c is None or math.isnan(c):
-        return f"{m:,.{d}f}" + (" %" if pct else "")
-    return f"{m:,.{d}f} ± {c:,.{d}f}" + (" %" if pct else "")
+    mean = math.nan if v["mean"] is None else v["mean"]
+    ci = math.nan if v["ci95"] is None else v["ci95"]
+    return MEASURES[COLUMNS[col]].format(Estimate(mean, ci, v["n"]), compact=True)
 
 
 def print_table(summary: dict[str, dict[str, Any]]) -> None:
-    labels = sorted((k for k in summary if k.startswith("Phase")), key=lambda k: int(k.split()[1]))
-    labels += [k for k in BASELINE_NAMES if k in summary]
-    head = ["policy", *MEASURES.values(), "actions L/F/R/Q %"]
+    from semx.evaluation.measures import MEASURES
+
+    labels = _ordered(summary)
+    cols = [c for c in COLUMNS if any(c in summary[k] for k in labels)]
+    head = ["policy", *(MEASURES[COLUMNS[c]].header for c in cols), "actions L/F/R/Q %", "± over"]
     rows = []
     for label in labels:
         r = summary[label]
-        cells = [label]
-        for key in MEASURES:
-            cells.append(_fmt(r[key], pct=key in ("coverage", "vlm_query_rate")))
+        cells = [label, *(_cell(c, r.get(c)) for c in cols)]
         cells.append("/".join(f"{100 * a:.0f}" for a in r["actions"]))
+        cells.append(r["over"])
         rows.append(cells)
+    _print_rows(head, rows)
+
+
+def _print_rows(head: list[str], rows: list[list[str]]) -> None:
     widths = [max(len(str(x)) for x in col) for col in zip(head, *rows)]
     print("| " + " | ".join(h.ljust(w) for h, w in zip(head, widths)) + " |")
     print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
     for cells in rows:
         print("| " + " | ".join(str(c).ljust(w) for c, w in zip(cells, widths)) + " |")
+
+
+def print_comparisons(comps: list[Any]) -> None:
+    """The paired differences (phase − baseline, on the same start poses) and the power lines."""
+    from semx.evaluation.measures import MEASURES
+    from semx.evaluation.stats import format_interval
+
+    head = ["phase − baseline", "measure", "seeds × episodes", "Δ ± over seeds", "Δ ± over episodes",
+            "Δ [bootstrap]", "P(phase better)"]
+    rows = []
+    for c in comps:
+        for key, d in c.differences.items():
+            m = MEASURES[key]
+            rows.append([f"{c.label} − {c.baseline}", m.header, f"{d.seeds} × {d.over_episodes.n}",
+                         m.format(d.over_seeds, sign=True), m.format(d.over_episodes, sign=True),
+                         m.format(d.bootstrap, sign=True), format_interval(c.better[key], 2)])
+    if rows:
+        _print_rows(head, rows)
+    lines = [f"{c.label} − {c.baseline}, {p.text}" for c in comps for p in c.powers]
+    if lines:
+        print("\nseeds needed for 80 % power (paired t-test, two-sided α = 0.05), from the spread of the "
+              "per-seed differences:")
+        for line in lines:
+            print(f"  {line}")
+
+
+def comparisons_json(comps: list[Any]) -> list[dict[str, Any]]:
+    from semx.evaluation.measures import MEASURES
+
+    out = []
+    for c in comps:
+        out.append({"phase": c.label, "baseline": c.baseline,
+                    "differences": {k: d.scaled(MEASURES[k].scale).to_json() for k, d in c.differences.items()},
+                    "better": {k: v.to_json() for k, v in c.better.items()},
+                    "power": [{"measure": p.effect.key, "planned": p.effect.text, "needed": p.line.needed,
+                               "seeds": p.line.seeds, "text": p.text} for p in c.powers]})
+    return out
 
 
 def targets(summary: dict[str, dict[str, Any]], which: str) -> list[tuple[str, bool, str]]:
@@ -316,10 +391,14 @@ def main() -> None:
     train_all(args, out, seeds)
     by_label = evaluate_all(args, out, seeds)
     summary = summarise(by_label)
+    comps = compare_all(by_label)
     print()
     print(f"{args.scenes} scenes, {args.episodes} episode(s) × {args.steps} steps, eval seed {args.eval_seed}; "
-          f"phases: mean ± 95 % interval over {len(seeds)} seeds; baselines: ± over scenes")
+          f"± is the 95 % interval over what '± over' says (phases: their {len(seeds)} training seeds; "
+          "baselines, evaluated once: their episodes, Max PL its rooms)")
     print_table(summary)
+    print()
+    print_comparisons(comps)
     results = targets(summary, which)
     print()
     for name, ok, measured in results:
@@ -328,7 +407,7 @@ def main() -> None:
     print(f"summary: {passed}/{len(results)} targets passed ({which}), {time.perf_counter() - t0:.0f} s in all")
     if args.json:
         Path(args.json).write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
-                                               "summary": summary,
+                                               "summary": summary, "paired": comparisons_json(comps),
                                                "targets": [{"name": n, "pass": ok, "measured": m}
                                                            for n, ok, m in results]}, indent=1) + "\n")
 
