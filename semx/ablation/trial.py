@@ -44,11 +44,11 @@ def summarize(records: Sequence[Any]) -> dict[str, Any]:
 
     The rest are extras for the JSON output: per-episode means of coverage, collisions, PL.
     """
-    from semx.evaluation.metrics import group, overall_summary
+    from semx.evaluation.measures import MEASURES
+    from semx.evaluation.metrics import overall_summary
 
     s = overall_summary(records)
-    by_scene = group(records, "scene_id")
-    tdc = sum(sum(r.tdc for r in recs) / len(recs) for recs in by_scene.values())
+    tdc = MEASURES["tdc_total"].value(records)
     measured = any(r.detector_frames for r in records)
     return {
         "max_pl": float(s["max_pl"].mean),

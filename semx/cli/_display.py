@@ -89,10 +89,11 @@ def fitting(table: Any) -> Any:
 
 
 def print_tables(tables: Any, quiet: bool = False) -> None:
-    """Table 1 (the paper's columns) and, unless quiet, the further measures and Table 2."""
+    """Table 1 (the paper's columns) and, unless quiet, the further measures, Table 2 and the
+    paired comparison of each phase with each baseline (when both were evaluated)."""
     from semx.evaluation.tables import TABLE1_PAPER, table2_long, to_rich
 
-    t1, t2 = tables
+    t1, t2, *rest = tables
     head = t1.subset((*TABLE1_PAPER, "mc", "coverage"), title=t1.title)
     head.note = ""
     console.print(fitting(head))
@@ -101,6 +102,8 @@ def print_tables(tables: Any, quiet: bool = False) -> None:
     extra = [k for k in t1.keys() if k not in TABLE1_PAPER or k == "label"]
     console.print(to_rich(t1.subset(extra, title="Further measures"), transpose=True))
     console.print(to_rich(table2_long(t2)))
+    for table in rest:
+        console.print(fitting(table))
 
 
 def print_summary(run_dir: Path, quiet: bool = False) -> None:

@@ -71,4 +71,5 @@ def evaluate(
     plan = done.result.plan
     console.print(f"{len(plan.scenes)} scenes × {plan.episodes} episodes × {plan.max_steps} steps, "
                   f"seed {plan.seed}; outputs in [bold]{done.out}[/bold] "
-                  f"(table1/table2 .csv .json .md, episodes.jsonl, trajectories.png)")
+                  f"(table1/table2{'/paired' if len(done.tables) > 2 else ''} .csv .json .md, episodes.jsonl, "
+                  f"trajectories.png, coverage.png)")

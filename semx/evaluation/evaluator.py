@@ -34,7 +34,7 @@ from semx.evaluation.metrics import EpisodeMeter, EpisodeRecord
 from semx.protocols import Action, PluginContext, TopDownMap
 from semx.seeding import derive
 from semx.spec import RunSpec
-from semx.evaluation.tables import Table, labels_in_order, read_records, table1, table2, write_records, write_tables
+from semx.evaluation.tables import Table, evaluation_tables, labels_in_order, read_records, write_records, write_tables
 
 if TYPE_CHECKING:
     from semx.evaluation.parallel import PolicyJob
@@ -91,7 +91,8 @@ class EvalResult:
     maps: dict[str, TopDownMap] = field(default_factory=dict)
 
     def tables(self) -> list[Table]:
-        return [table1(self.records), table2(self.records)]
+        """Table 1, Table 2 and, when there is a phase and a baseline, the paired comparison."""
+        return evaluation_tables(self.records)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -483,7 +484,7 @@ def write_outputs(
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     records = merge_previous(folder, result) if merge else list(result.records)
-    tables = [table1(records), table2(records)]
+    tables = evaluation_tables(records)
     files = write_tables(folder, tables)
     partial = folder / (RECORDS_FILE + ".partial")  # an interrupted write leaves the earlier records whole
     write_records(partial, records)

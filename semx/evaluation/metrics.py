@@ -93,8 +93,9 @@ class EpisodeRecord:
     query_levels: list[int] = field(default_factory=list)  # each query's discretised level, -1 / 0 / +1
     coverage_curve: list[float] = field(default_factory=list)  # coverage after the reset and after each step
 
-    #: the per-step lists, left out of a record written without its trace
-    TRACE_FIELDS = ("trace", "detect_steps", "query_steps", "query_scores", "query_levels", "coverage_curve")
+    #: the per-step lists, left out of a record written without its trace (``query_levels``
+    #: stays: the query-level measure reads it)
+    TRACE_FIELDS = ("trace", "detect_steps", "query_steps", "query_scores", "coverage_curve")
 
     @property
     def stuck(self) -> bool:

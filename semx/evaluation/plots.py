@@ -18,6 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
+from scipy import stats as scipy_stats  # noqa: E402
 
 from semx.evaluation.metrics import EpisodeRecord  # noqa: E402
 from semx.protocols import TopDownMap  # noqa: E402
@@ -212,7 +213,7 @@ def coverage_figure(path: str | Path, records: Sequence[EpisodeRecord], labels: 
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     for label, arr in curves.items():
         mean = arr.mean(axis=0)
-        se = arr.std(axis=0, ddof=1) / math.sqrt(len(arr)) if len(arr) > 1 else np.zeros_like(mean)
+        se = scipy_stats.sem(arr, axis=0) if len(arr) > 1 else np.zeros_like(mean)
         steps = np.arange(len(mean))
         auc = float(arr[:, 1:].mean()) if arr.shape[1] > 1 else float(mean[0])
         ax.plot(steps, mean, lw=1.6, label=f"{label} (AUC {auc:.1f} %, {len(arr)} episodes)")
