@@ -4,28 +4,41 @@ truth.
 
 1. It keeps its *own* grids, centred on the start pose and built only from its depth frames by
    ray casting along image columns (:mod:`semx.perception.mapping`): *passable* cells (swept by a ray
-   before its first obstacle), *occupied* cells (the first obstacle, and the cell in front
-   whenever a move is blocked) and *seen* floor (floor pixels in view, as coverage counts it).
+   before its first obstacle, out to ``max_range_m``), *occupied* cells (the first obstacle, and
+   the cell in front whenever a move is blocked) and *seen* floor (floor pixels in view within
+   the coverage radius, ``visibility_m`` of the context, as coverage counts it).
 2. A *frontier* is a seen floor cell with an unseen 4-neighbour (the blind zone at the agent's
    feet counts as unseen); frontier cells are grouped into 8-connected regions and regions
    smaller than ``min_frontier_cells`` are ignored.
-3. It plans a breadth-first wavefront over passable cells at least ``robot_radius_m`` from any
-   occupied cell, to the nearest cell near a frontier region, and follows that path by turning
-   towards a waypoint ``lookahead_m`` ahead and moving forward when facing it.
-4. It starts with a full turn in place; on reaching a frontier it turns to look at the unseen
-   cells beyond it, and that frontier is not chosen again (nor one pursued for
-   ``give_up_steps`` steps: floor under furniture can never be seen). With no frontier left
-   it retries the given-up ones once, then keeps turning.
+3. Its target is the frontier cell cheapest to reach in *actions*: a search over the agent's
+   own action lattice (cell × heading, :func:`semx.baselines.planning.lattice_search`) over
+   passable cells at least ``robot_radius_m`` from any occupied cell, where a move costs 1 and a
+   turn ``turn_cost``. It then plays that search's actions, and plans again when the target
+   stops being a frontier, the next move would enter an unsafe cell or a move is blocked.
+4. It starts by turning only while a turn still shows unknown floor (``start_turn: auto``: the
+   turn stops once the remaining headings would add less than ``start_gain_m2``; with a 106°
+   view that is at most 9 turns rather than 12); on reaching a frontier it turns to look at the
+   unseen cells beyond it, and that frontier is not chosen again (nor one pursued for
+   ``give_up_steps`` steps: floor under furniture can never be seen).
+5. Stuck: after ``stuck_steps`` steps without moving and without new seen floor it gives up its
+   target (and the frontier around it) and plans again; with no frontier left it retries the
+   given-up ones once, then walks to a far reachable cell rather than turning on the spot.
+
+``legacy: true`` is the frontier explorer as it was before these repairs, action for action: a
+full turn at the start, seen floor mapped out to ``max_range_m`` (4 m, while coverage counts
+3 m), the nearest frontier by breadth-first path length alone, steering towards a waypoint
+``lookahead_m`` ahead, and endless turning on the spot once no frontier is left.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from semx.baselines.planning import SeenMap, ViewModel, lattice_search, safe_cells, view_gain
 from semx.errors import SemxError
 from semx.scenes.base import wrap_angle
 from semx.perception.mapping import FREE, OCCUPIED, UNKNOWN, OccupancyMap, dilate as _dilate  # noqa: F401 (re-exported)
@@ -46,6 +59,13 @@ class FrontierParams(BaseModel):
     arrive_m: float = Field(0.3, gt=0.0, le=10.0, description="A target this near counts as reached, metres.")
     ignore_m: float = Field(0.4, ge=0.0, le=10.0, description="Frontier this near a target looked at (or given up) is not chosen again, metres.")
     give_up_steps: int = Field(40, ge=1, le=100_000, description="A target pursued this many steps is given up.")
+    legacy: bool = Field(False, description="The explorer as it was before its repairs, action for action (full start turn, seen floor to max_range_m, nearest frontier by path length, no stuck escape); the options below are then ignored.")
+    seen_range_m: float | None = Field(None, gt=0.0, le=100.0, description="Radius of its seen-floor map, metres; null: the coverage metric's visibility_m.")
+    turn_cost: float = Field(1.0, ge=0.0, le=10.0, description="Cost of one turn in moves when it picks a target (1: every action counts alike).")
+    start_turn: Literal["auto", "full", "none"] = Field("auto", description="At the start: auto turns while a turn still shows unknown floor, full turns once round, none does not turn.")
+    start_gain_m2: float = Field(0.25, ge=0.0, le=100.0, description="auto start turn: stop once the headings left would show less new floor than this, m² (unknown cells counted as floor).")
+    stuck_steps: int = Field(6, ge=1, le=10_000, description="Steps without moving and without new seen floor after which it gives up its target and plans again.")
+    wander_steps: int = Field(12, ge=1, le=1000, description="With no frontier left it walks to a reachable cell about this many actions away rather than turning on the spot.")
 
 
 class FrontierPolicy:
@@ -61,6 +81,8 @@ class FrontierPolicy:
         self.rotation = math.radians(float(extras.get("rotation_deg", 30.0)))
         self.camera: CameraIntrinsics | None = ctx.camera if ctx is not None else None
         self.p = params or FrontierParams()
+        self.seen_range = float(self.p.seen_range_m or extras.get("visibility_m", 3.0))
+        self.view = ViewModel.from_context(self.camera, extras, radius_m=self.seen_range)
         self.map: OccupancyMap | None = None
         self.reset(0)
 
@@ -74,6 +96,15 @@ class FrontierPolicy:
         self.target: tuple[int, int] | None = None
         self.looked_at: tuple[int, int] | None = None
         self.pursuit = 0  # steps spent on the current target
+        # the repaired explorer's state
+        self.rng = np.random.default_rng(seed)
+        self.plan: list[int] = []  # actions left to reach the target
+        self.wandering = False  # the target is a far cell, not a frontier
+        self.still = 0  # steps in a row without moving or new seen floor
+        self.last_seen = 0
+        self.spun = 0  # turns of the start turn so far
+        self.spin_dir = 0
+        self.started = False  # the start turn is over
 
     # -- planning -------------------------------------------------------------------------
 
@@ -132,17 +163,172 @@ class FrontierPolicy:
             raise SemxError("frontier: the frame carries no camera intrinsics")
         pose = frame.pose
         if self.map is None:
-            self.map = OccupancyMap((pose.x, pose.y), self.p)
+            self.map = (OccupancyMap((pose.x, pose.y), self.p) if self.p.legacy
+                        else SeenMap((pose.x, pose.y), self.p, self.seen_range))
         moved = self.last_pose is not None and (
             abs(self.last_pose[0] - pose.x) + abs(self.last_pose[1] - pose.y) > 1e-6
         )
-        if self.last_action == Action.MOVE_FORWARD and (frame.collided or not moved):
+        blocked = self.last_action == Action.MOVE_FORWARD and (frame.collided or not moved)
+        if blocked:
             ahead = self.p.robot_radius_m + 0.5 * self.step_size_m
             self.map.mark_blocked(pose.x + ahead * math.cos(pose.yaw), pose.y + ahead * math.sin(pose.yaw))
         self.map.integrate(frame, camera)
-        action = self._decide(pose.x, pose.y, pose.yaw)
+        if self.p.legacy:
+            action = self._decide(pose.x, pose.y, pose.yaw)
+        else:
+            seen = int(self.map.seen_count) if isinstance(self.map, SeenMap) else 0
+            self.still = 0 if (moved or seen > self.last_seen) else self.still + 1
+            self.last_seen = seen
+            action = self._decide_repaired(pose.x, pose.y, pose.yaw, blocked)
         self.last_action, self.last_pose = action, (pose.x, pose.y, pose.yaw)
         return action
+
+    # -- the repaired explorer --------------------------------------------------------------
+
+    def heading_gains(self, x: float, y: float, yaw: float) -> np.ndarray:
+        """Expected new floor (m²) in view from here for each heading ``yaw + k · rotation``
+        (own map: unseen passable floor counts 1, unknown cells 1, occupied cells occlude)."""
+        m = self.map
+        assert m is not None
+        weight = np.where(m.seen | (m.state == OCCUPIED), 0.0, 1.0)
+        return view_gain(weight, m.state == OCCUPIED, m.origin, self.p.cell_m,
+                         np.array([[x, y]]), self.view, yaw)[0]
+
+    def _start_turn(self, x: float, y: float, yaw: float) -> Action | None:
+        K = self.view.headings
+        mode = self.p.start_turn
+        if mode == "none":
+            return None
+        if mode == "full":
+            if self.spun < self.spin_left:
+                self.spun += 1
+                return Action.ROTATE_LEFT
+            return None
+        left = K - 1 - self.spun  # headings not yet faced
+        if left <= 0:
+            return None
+        g = self.heading_gains(x, y, yaw)
+        if self.spin_dir == 0:  # turn first towards the side with more to see
+            half = K // 2
+            lsum = float(g[1:half].sum())
+            rsum = float(g[[(-j) % K for j in range(1, half)]].sum())
+            self.spin_dir = 1 if lsum >= rsum else -1
+        ks = [(self.spin_dir * j) % K for j in range(1, left + 1)]
+        if float(g[ks].max()) < self.p.start_gain_m2:
+            return None
+        self.spun += 1
+        return Action.ROTATE_LEFT if self.spin_dir > 0 else Action.ROTATE_RIGHT
+
+    def _goal_cells(self, start: tuple[int, int], safe: np.ndarray) -> np.ndarray | None:
+        m = self.map
+        assert m is not None
+        front = m.frontiers(self.p.min_frontier_cells)
+        if not front.any():
+            return None
+        inflate = max(0, int(round(self.p.robot_radius_m / self.p.cell_m)))
+        near_front = front
+        for _ in range(inflate + 1):
+            near_front = _dilate(near_front)
+        goal = near_front & safe
+        rr, cc = start
+        k = max(1, int(self.p.arrive_m / self.p.cell_m))
+        goal[max(0, rr - k): rr + k + 1, max(0, cc - k): cc + k + 1] = False
+        return goal if goal.any() else None
+
+    def _move_safe(self, safe: np.ndarray, x: float, y: float, yaw: float) -> bool:
+        """Whether a move from (x, y) along yaw ends, and passes its midpoint, on safe cells."""
+        m = self.map
+        assert m is not None
+        for f in (0.5, 1.0):
+            r, c = m.cell(x + f * self.step_size_m * math.cos(yaw), y + f * self.step_size_m * math.sin(yaw))
+            if not (0 <= r < m.n and 0 <= c < m.n and safe[r, c]):
+                return False
+        return True
+
+    def _search(self, safe: np.ndarray, x: float, y: float, yaw: float, goal: np.ndarray | None, horizon: int) -> Any:
+        m = self.map
+        assert m is not None
+        return lattice_search(safe, m.origin, self.p.cell_m, (x, y, yaw), self.view,
+                              turn_cost=self.p.turn_cost, max_steps=horizon, goal=goal)
+
+    def _decide_repaired(self, x: float, y: float, yaw: float, blocked: bool) -> Action:
+        m = self.map
+        assert m is not None
+        if not self.started:
+            turn = self._start_turn(x, y, yaw)
+            if turn is not None:
+                return turn
+            self.started = True
+        if blocked:
+            self.plan = []
+        if self.still >= self.p.stuck_steps:  # neither moving nor seeing anything new: give up
+            for rc in (self.target, self.looked_at):
+                if rc is not None and not self.wandering:
+                    self._ignore_around(rc)
+            self.plan, self.target, self.look_heading, self.looked_at = [], None, None, None
+            self.wandering = False
+            self.still = 0
+        if self.look_heading is not None:
+            turn = self._turn_towards(yaw, self.look_heading)
+            if turn is not None:
+                return turn
+            self.look_heading = None
+            if self.looked_at is not None:
+                self._ignore_around(self.looked_at)
+                self.looked_at = None
+        if self.target is not None and not self.plan and not blocked:  # the plan has played out
+            tx, ty = m.centre(self.target)
+            if not self.wandering and math.hypot(tx - x, ty - y) <= self.p.arrive_m + self.p.cell_m:
+                self.look_heading = self._unknown_heading(self.target, x, y)
+                self.looked_at = self.target
+                self.target = None
+                turn = self._turn_towards(yaw, self.look_heading)
+                if turn is not None:
+                    return turn
+                self.look_heading = None
+                self._ignore_around(self.looked_at)
+                self.looked_at = None
+            self.target, self.wandering = None, False
+        start = m.cell(x, y)
+        safe = safe_cells(m, self.p.robot_radius_m + 0.5 * self.p.cell_m, near=(x, y), near_m=0.35,
+                          near_clearance_m=self.p.cell_m)
+        goal = self._goal_cells(start, safe)
+        if self.plan and self.target is not None:
+            valid = self.wandering or (goal is not None and bool(goal[self.target]))
+            nxt = self.plan[0]
+            if valid and (nxt != int(Action.MOVE_FORWARD) or self._move_safe(safe, x, y, yaw)):
+                self.pursuit += 1
+                if self.pursuit <= self.p.give_up_steps:
+                    return Action(self.plan.pop(0))
+                if not self.wandering:
+                    self._ignore_around(self.target)  # unreachable in practice
+                    goal = self._goal_cells(start, safe)
+            self.plan, self.target, self.wandering = [], None, False
+        horizon = 200
+        lat = self._search(safe, x, y, yaw, goal, horizon) if goal is not None else None
+        if (lat is None or lat.goal_index < 0) and m.ignored.any():
+            m.ignored[:] = False  # everything left was given up on once: try those again
+            goal = self._goal_cells(start, safe)
+            lat = self._search(safe, x, y, yaw, goal, horizon) if goal is not None else None
+        if lat is not None and lat.goal_index >= 0:
+            i = lat.goal_index
+            self.target, self.wandering = (int(lat.rc[i, 0]), int(lat.rc[i, 1])), False
+        else:  # no frontier left: walk somewhere far rather than turning on the spot
+            lat = self._search(safe, x, y, yaw, None, 2 * self.p.wander_steps)
+            far = np.nonzero(lat.steps >= max(1, self.p.wander_steps // 2))[0]
+            if not len(far):
+                return Action.ROTATE_LEFT
+            d = np.hypot(lat.x[far] - x, lat.y[far] - y)
+            best = far[d >= d.max() - self.p.cell_m]
+            i = int(best[int(self.rng.integers(len(best)))])
+            self.target, self.wandering = (int(lat.rc[i, 0]), int(lat.rc[i, 1])), True
+        self.plan = lat.actions_to(i)
+        self.pursuit = 0
+        if not self.plan:
+            return Action.ROTATE_LEFT
+        return Action(self.plan.pop(0))
+
+    # -- the legacy explorer ------------------------------------------------------------------
 
     def _decide(self, x: float, y: float, yaw: float) -> Action:
         m = self.map

@@ -1,0 +1,464 @@
+"""What the classical baselines share: the camera's floor footprint, a map whose "seen floor"
+matches the coverage metric, a turn-aware search over the agent's own action lattice and a
+vectorised ray-cast estimate of the floor a pose would bring into view.
+
+* :class:`ViewModel`: the floor a level camera sees from a pose. A floor point at horizontal
+  distance ``r`` and bearing ``b`` off the heading is in view when ``|b|`` is inside the half
+  horizontal field of view, its forward distance ``r cos b`` is beyond the blind zone (the
+  bottom image row meets the floor at ``height_m · fy / cy``) and ``r`` is within the coverage
+  radius (``visibility_m``), unless an obstacle stands between.
+* :class:`SeenMap`: :class:`~semx.perception.mapping.OccupancyMap` whose passable/occupied cells
+  come from depth out to ``max_range_m`` but whose *seen floor* stops at ``seen_range_m`` (the
+  coverage radius), so that the map calls seen exactly what coverage counts.
+* :func:`lattice_search`: the agent moves ``step_size_m`` along its heading or turns by
+  ``rotation_deg``; headings are the start heading plus whole turns. A search over states
+  (cell, heading) with exact continuous positions gives, for every pose it reaches, the fewest
+  actions (moves and turns, a turn optionally weighted) and the action sequence. Nothing here
+  approximates turning: facing a way costs what the env charges for it.
+* :func:`view_gain`: for many positions at once, the area (m²) of weighted floor each of the
+  headings would bring into view, ray-cast over a grid (occluders stop a ray). The weights say
+  what new floor is worth: 1 for free floor not yet seen, a prior for unknown cells, 0 for seen.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any, Sequence
+
+import numpy as np
+
+from semx.perception.mapping import (
+    FREE,
+    OCCUPIED,
+    OccupancyMap,
+    column_rays,
+    dilate,
+    free_and_hit_points,
+    seen_floor_points,
+)
+from semx.protocols import CameraIntrinsics, Frame
+
+# ---------------------------------------------------------------------------------------------
+# The camera's footprint on the floor
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ViewModel:
+    """Where a level camera sees the floor: bearings within ``half_fov`` of the heading, forward
+    distance at least ``blind_m``, horizontal distance at most ``radius_m``."""
+
+    half_fov: float  # radians, half the horizontal field of view
+    blind_m: float  # forward distance where the bottom image row meets the floor
+    radius_m: float  # the coverage metric's visibility radius
+    rotation: float  # radians per turn action
+    step_m: float  # metres per forward move
+
+    @property
+    def headings(self) -> int:
+        """Headings the agent can face: the start heading plus whole turns (12 for 30°)."""
+        return max(1, int(round(2 * math.pi / self.rotation)))
+
+    def shrunk(self, margin_m: float = 0.15, margin_rad: float = 0.05) -> ViewModel:
+        """The part of the view that is surely in view: ``margin_m`` off the radius and the
+        blind zone, ``margin_rad`` off each side."""
+        return ViewModel(max(0.0, self.half_fov - margin_rad), self.blind_m + margin_m,
+                         max(0.0, self.radius_m - margin_m), self.rotation, self.step_m)
+
+    @classmethod
+    def from_context(cls, camera: CameraIntrinsics | None, extras: Any, radius_m: float | None = None) -> ViewModel:
+        cam = camera or CameraIntrinsics(width=128, height=96, fov_deg=90.0)
+        half = math.atan2(cam.cx + 0.5, cam.fx)
+        blind = cam.height_m * cam.fy / max(cam.cy, 1e-6)
+        r = float(radius_m if radius_m is not None else extras.get("visibility_m", 3.0))
+        return cls(half_fov=half, blind_m=blind, radius_m=r,
+                   rotation=math.radians(float(extras.get("rotation_deg", 30.0))),
+                   step_m=float(extras.get("step_size_m", 0.25)))
+
+
+# ---------------------------------------------------------------------------------------------
+# The agent's own map
+# ---------------------------------------------------------------------------------------------
+
+
+class SeenMap(OccupancyMap):
+    """An occupancy grid (free and occupied out to ``max_range_m``) whose seen floor stops at
+    ``seen_range``, the radius the coverage metric counts. ``seen_count`` counts seen cells."""
+
+    def __init__(self, centre: tuple[float, float], params: Any, seen_range: float):
+        super().__init__(centre, params)
+        self.seen_range = float(seen_range)
+        self.seen_count = 0
+
+    def integrate(self, frame: Frame, camera: CameraIntrinsics) -> None:
+        p = self.p
+        rays = column_rays(frame.depth, frame.pose, camera)
+        free, hits = free_and_hit_points(rays, p.max_range_m, step=p.cell_m * 0.5)
+        r, c = self._cells(seen_floor_points(rays, self.seen_range, step=p.cell_m * 0.5))
+        self.seen[r, c] = True
+        r, c = self._cells(free)
+        known_occ = self.state[r, c] == OCCUPIED
+        self.state[r[~known_occ], c[~known_occ]] = FREE
+        r, c = self._cells(hits)
+        self.state[r, c] = OCCUPIED
+        ar, ac = self.cell(frame.pose.x, frame.pose.y)
+        if 0 <= ar < self.n and 0 <= ac < self.n:
+            self.state[ar, ac] = FREE
+        self.seen_count = int(self.seen.sum())
+
+
+def inflate(mask: np.ndarray, cells: int) -> np.ndarray:
+    """``mask`` grown by ``cells`` cells (8-connected)."""
+    out = mask
+    for _ in range(max(0, cells)):
+        out = dilate(out)
+    return out
+
+
+def clearance(occupied: np.ndarray, cell_m: float) -> np.ndarray:
+    """Distance (m) from each cell's centre to the nearest occupied cell's centre."""
+    import cv2
+
+    if not occupied.any():
+        return np.full(occupied.shape, np.inf)
+    d = cv2.distanceTransform((~occupied).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return np.asarray(d, dtype=np.float64) * cell_m
+
+
+def safe_cells(
+    m: OccupancyMap,
+    radius_m: float,
+    *,
+    near: tuple[float, float] | None = None,
+    near_m: float = 0.0,
+    near_clearance_m: float = 0.0,
+) -> np.ndarray:
+    """Known-free cells whose centre lies more than ``radius_m`` from every occupied cell's
+    centre. Within ``near_m`` of ``near`` (the agent) the free cells with more than
+    ``near_clearance_m`` count too, so that an agent that stands closer to a wall than the
+    margin can still move away from it (a blocked move marks the cell it hit occupied); only
+    while the agent's own cell is not safe."""
+    free = m.state == FREE
+    clear = clearance(m.state == OCCUPIED, m.p.cell_m)
+    out: np.ndarray = free & (clear > radius_m)
+    if near is not None and near_m > 0:
+        r, c = m.cell(*near)
+        if 0 <= r < m.n and 0 <= c < m.n and out[r, c]:
+            return out
+        k = int(math.ceil(near_m / m.p.cell_m))
+        r0, r1, c0, c1 = max(0, r - k), min(m.n, r + k + 1), max(0, c - k), min(m.n, c + k + 1)
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        close = np.hypot(rr - r, cc - c) * m.p.cell_m <= near_m
+        out[r0:r1, c0:c1] |= close & free[r0:r1, c0:c1] & (clear[r0:r1, c0:c1] > near_clearance_m)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The action lattice
+# ---------------------------------------------------------------------------------------------
+
+LEFT, FORWARD, RIGHT = 0, 1, 2  # Action values of the moves (semx.protocols.Action)
+
+
+@dataclass
+class Lattice:
+    """The states a :func:`lattice_search` settled, in the order it settled them.
+
+    ``cost`` is in quanta (``move_q`` per move, ``turn_q`` per turn); ``steps`` counts actions;
+    ``k`` the heading index (0: the start heading, +1 per left turn); ``x``, ``y`` the exact
+    position reached; ``parent`` the index of the state before (-1 for the start) and
+    ``action`` the action from there."""
+
+    cost: np.ndarray
+    steps: np.ndarray
+    k: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    rc: np.ndarray  # (N, 2) cell of each state in the map
+    parent: np.ndarray
+    action: np.ndarray
+    move_q: int
+    turn_q: int
+    headings: int
+    yaw0: float
+    rotation: float
+    goal_index: int = -1  # the first goal state settled, when a goal was given
+
+    def __len__(self) -> int:
+        return len(self.cost)
+
+    def heading(self, i: int) -> float:
+        """The heading of state ``i``, radians."""
+        return self.yaw0 + int(self.k[i]) * self.rotation
+
+    def actions_to(self, i: int) -> list[int]:
+        """The actions from the start to state ``i``."""
+        out: list[int] = []
+        while i > 0 and self.parent[i] >= 0:
+            out.append(int(self.action[i]))
+            i = int(self.parent[i])
+        out.reverse()
+        return out
+
+
+def turn_quanta(turn_cost: float) -> tuple[int, int]:
+    """Integer costs (move, turn) whose ratio is ``turn_cost`` (to a quarter)."""
+    f = Fraction(turn_cost).limit_denominator(4)
+    if f <= 0:
+        return 1, 0
+    return f.denominator, f.numerator
+
+
+def lattice_search(
+    safe: np.ndarray,
+    origin: tuple[float, float],
+    cell_m: float,
+    start: tuple[float, float, float],
+    view: ViewModel,
+    *,
+    turn_cost: float = 1.0,
+    max_steps: int = 60,
+    goal: np.ndarray | None = None,
+    exclude_start_goal: bool = True,
+) -> Lattice:
+    """Cheapest action sequences from ``start = (x, y, yaw)`` to every (cell, heading) over the
+    ``safe`` cells (the start's own cell always counts as safe), up to ``max_steps`` actions.
+
+    A move is kept when its end and its midpoint lie on safe cells. With ``goal`` (a cell mask)
+    the search stops at the first settled state on a goal cell (``goal_index``); the start
+    state itself never counts as reaching the goal when ``exclude_start_goal``.
+    """
+    n_r, n_c = safe.shape
+    K = view.headings
+    mq, tq = turn_quanta(turn_cost)
+    x0, y0, yaw0 = start
+    r0 = int(math.floor((y0 - origin[1]) / cell_m))
+    c0 = int(math.floor((x0 - origin[0]) / cell_m))
+    ok = safe.copy()
+    if 0 <= r0 < n_r and 0 <= c0 < n_c:
+        ok[r0, c0] = True
+    dirs = yaw0 + np.arange(K) * view.rotation
+    dx, dy = view.step_m * np.cos(dirs), view.step_m * np.sin(dirs)
+    n_states = n_r * n_c * K
+    best = np.full(n_states, np.iinfo(np.int32).max, dtype=np.int32)
+    done = np.zeros(n_states, dtype=bool)
+    out: dict[str, list[np.ndarray]] = {k: [] for k in ("cost", "steps", "k", "x", "y", "r", "c", "parent", "action")}
+    settled = 0
+    # buckets: cost -> list of candidate arrays (idx, steps, k, x, y, r, c, parent, action)
+    buckets: dict[int, list[tuple[np.ndarray, ...]]] = {}
+
+    def push(cost: int, arrs: tuple[np.ndarray, ...]) -> None:
+        buckets.setdefault(cost, []).append(arrs)
+
+    idx0 = (r0 * n_c + c0) * K if (0 <= r0 < n_r and 0 <= c0 < n_c) else 0
+    push(0, (np.array([idx0]), np.array([0]), np.array([0]), np.array([x0]), np.array([y0]),
+             np.array([r0]), np.array([c0]), np.array([-1]), np.array([-1])))
+    best[idx0] = 0
+    max_cost = max_steps * max(mq, tq if tq else mq)
+    goal_index = -1
+    cost = 0
+    while buckets and cost <= max_cost:
+        if cost not in buckets:
+            cost += 1
+            continue
+        parts = buckets.pop(cost)
+        idx, st, kk, xx, yy, rr, cc, par, act = (np.concatenate(a) for a in zip(*parts))
+        keep = ~done[idx] & (best[idx] == cost)
+        idx, st, kk, xx, yy, rr, cc, par, act = (a[keep] for a in (idx, st, kk, xx, yy, rr, cc, par, act))
+        if len(idx):
+            idx, first = np.unique(idx, return_index=True)
+            st, kk, xx, yy, rr, cc, par, act = (a[first] for a in (st, kk, xx, yy, rr, cc, par, act))
+            done[idx] = True
+            me = np.arange(settled, settled + len(idx))
+            for key, a in zip(("cost", "steps", "k", "x", "y", "r", "c", "parent", "action"),
+                              (np.full(len(idx), cost), st, kk, xx, yy, rr, cc, par, act)):
+                out[key].append(a)
+            settled += len(idx)
+            if goal is not None:
+                hit = goal[rr, cc]
+                if exclude_start_goal:
+                    hit &= st > 0
+                if hit.any():
+                    goal_index = int(me[np.argmax(hit)])
+                    break
+            more = st < max_steps
+            if more.any():
+                st1, kk1, xx1, yy1, rr1, cc1, me1 = (a[more] for a in (st, kk, xx, yy, rr, cc, me))
+                base = (rr1 * n_c + cc1) * K
+                if tq:
+                    for turn, dk in ((LEFT, 1), (RIGHT, -1)):
+                        k2 = (kk1 + dk) % K
+                        i2 = base + k2
+                        better = best[i2] > cost + tq
+                        if better.any():
+                            best[i2[better]] = cost + tq
+                            push(cost + tq, (i2[better], st1[better] + 1, k2[better], xx1[better], yy1[better],
+                                             rr1[better], cc1[better], me1[better], np.full(int(better.sum()), turn)))
+                nx, ny = xx1 + dx[kk1], yy1 + dy[kk1]
+                mx, my = xx1 + 0.5 * dx[kk1], yy1 + 0.5 * dy[kk1]
+                nr = np.floor((ny - origin[1]) / cell_m).astype(np.int64)
+                nc = np.floor((nx - origin[0]) / cell_m).astype(np.int64)
+                mr = np.floor((my - origin[1]) / cell_m).astype(np.int64)
+                mc = np.floor((mx - origin[0]) / cell_m).astype(np.int64)
+                inside = (nr >= 0) & (nr < n_r) & (nc >= 0) & (nc < n_c) & (mr >= 0) & (mr < n_r) & (mc >= 0) & (mc < n_c)
+                nr_, nc_, mr_, mc_ = (np.where(inside, a, 0) for a in (nr, nc, mr, mc))
+                can = inside & ok[nr_, nc_] & ok[mr_, mc_]
+                i2 = (nr_ * n_c + nc_) * K + kk1
+                can &= best[i2] > cost + mq
+                if can.any():
+                    # several moves may land on one state in this round: the first one wins
+                    i2c = i2[can]
+                    best[i2c] = cost + mq
+                    push(cost + mq, (i2c, st1[can] + 1, kk1[can], nx[can], ny[can], nr_[can], nc_[can],
+                                     me1[can], np.full(int(can.sum()), FORWARD)))
+        cost += 1
+
+    def cat(key: str, dtype: Any) -> np.ndarray:
+        return np.concatenate(out[key]).astype(dtype) if out[key] else np.zeros(0, dtype)
+
+    return Lattice(
+        cost=cat("cost", np.int32), steps=cat("steps", np.int32), k=cat("k", np.int32),
+        x=cat("x", np.float64), y=cat("y", np.float64),
+        rc=np.stack([cat("r", np.int64), cat("c", np.int64)], axis=1),
+        parent=cat("parent", np.int64), action=cat("action", np.int64),
+        move_q=mq, turn_q=tq, headings=K, yaw0=float(yaw0), rotation=view.rotation, goal_index=goal_index,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Expected new floor in view
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _RayTable:
+    """Ray directions and radial samples shared by every call with the same view and grid."""
+
+    sub: int  # rays per turn
+    radii: np.ndarray  # (S,) sample distances
+    area: np.ndarray  # (S,) floor area each sample stands for, m²
+    offsets: np.ndarray  # (R,) ray offsets within the field of view, in rays
+    first: np.ndarray  # (R,) first sample beyond the blind zone for each offset
+
+
+_TABLES: dict[tuple[float, ...], _RayTable] = {}
+
+
+def _ray_table(view: ViewModel, cell_m: float, sub: int) -> _RayTable:
+    key = (view.half_fov, view.blind_m, view.radius_m, view.rotation, cell_m, float(sub))
+    t = _TABLES.get(key)
+    if t is None:
+        dr = cell_m
+        radii = (np.arange(int(math.ceil(view.radius_m / dr))) + 0.5) * dr
+        radii = radii[radii <= view.radius_m]
+        dtheta = view.rotation / sub
+        half = int(math.floor(view.half_fov / dtheta))
+        offsets = np.arange(-half, half + 1)
+        b = offsets * dtheta
+        first = np.searchsorted(radii, view.blind_m / np.maximum(np.cos(b), 1e-6))
+        t = _RayTable(sub, radii, radii * dtheta * dr, offsets, first)
+        _TABLES[key] = t
+    return t
+
+
+def view_gain(
+    weight: np.ndarray,
+    occluder: np.ndarray,
+    origin: tuple[float, float],
+    cell_m: float,
+    positions: np.ndarray,
+    view: ViewModel,
+    yaw0: float,
+    *,
+    sub: int = 4,
+    chunk: int = 256,
+    count_occluder: bool = False,
+) -> np.ndarray:
+    """``(P, K)``: the weighted floor area (m²) in view from each of ``positions`` (P×2, world)
+    facing each heading ``yaw0 + k · rotation``. Rays start at the position, stop at the first
+    ``occluder`` cell (or the grid's edge; ``count_occluder``: that cell still counts, as the
+    surface a ray hits); ``sub`` rays per turn step."""
+    t = _ray_table(view, cell_m, sub)
+    K = view.headings
+    J = K * sub
+    phis = yaw0 + np.arange(J) * (view.rotation / sub)
+    ux, uy = np.cos(phis), np.sin(phis)
+    n_r, n_c = weight.shape
+    P = len(positions)
+    out = np.zeros((P, K))
+    if P == 0:
+        return out
+    S = len(t.radii)
+    w = np.asarray(weight, dtype=np.float32)
+    for a in range(0, P, chunk):
+        pos = positions[a:a + chunk]
+        px = pos[:, 0][:, None, None] + ux[None, :, None] * t.radii[None, None, :]
+        py = pos[:, 1][:, None, None] + uy[None, :, None] * t.radii[None, None, :]
+        rows = np.floor((py - origin[1]) / cell_m).astype(np.int64)
+        cols = np.floor((px - origin[0]) / cell_m).astype(np.int64)
+        inside = (rows >= 0) & (rows < n_r) & (cols >= 0) & (cols < n_c)
+        rows = np.where(inside, rows, 0)
+        cols = np.where(inside, cols, 0)
+        blocked = occluder[rows, cols] | ~inside
+        hits = np.cumsum(blocked, axis=2)
+        vis = (hits - (blocked & inside)) == 0 if count_occluder else hits == 0
+        g = w[rows, cols] * vis * t.area[None, None, :]
+        # suffix sums along each ray: floor beyond sample s
+        suf = np.concatenate([np.cumsum(g[:, :, ::-1], axis=2)[:, :, ::-1], np.zeros(g.shape[:2] + (1,))], axis=2)
+        for k in range(K):
+            j = (k * sub + t.offsets) % J
+            out[a:a + chunk, k] = suf[:, j, np.minimum(t.first, S)].sum(axis=1)
+    return out
+
+
+def view_mask(
+    occluder: np.ndarray,
+    origin: tuple[float, float],
+    cell_m: float,
+    pose: tuple[float, float, float],
+    view: ViewModel,
+    *,
+    count_occluder: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of the cells in view from ``pose = (x, y, yaw)``: within the field of
+    view, beyond the blind zone, within the radius, before the first occluder (included with
+    ``count_occluder``)."""
+    x, y, yaw = pose
+    n_r, n_c = occluder.shape
+    rays = max(8, int(math.ceil(2 * view.half_fov * view.radius_m / (0.5 * cell_m))))
+    b = np.linspace(-view.half_fov, view.half_fov, rays)
+    radii = np.arange(0.5 * cell_m, view.radius_m, 0.5 * cell_m)
+    px = x + np.cos(yaw + b)[:, None] * radii[None, :]
+    py = y + np.sin(yaw + b)[:, None] * radii[None, :]
+    rows = np.floor((py - origin[1]) / cell_m).astype(np.int64)
+    cols = np.floor((px - origin[0]) / cell_m).astype(np.int64)
+    inside = (rows >= 0) & (rows < n_r) & (cols >= 0) & (cols < n_c)
+    rows, cols = np.where(inside, rows, 0), np.where(inside, cols, 0)
+    blocked = occluder[rows, cols] | ~inside
+    hits = np.cumsum(blocked, axis=1)
+    vis = (hits - (blocked & inside)) == 0 if count_occluder else hits == 0
+    vis &= (radii[None, :] * np.cos(b)[:, None]) >= view.blind_m
+    vis &= inside
+    return rows[vis], cols[vis]
+
+
+def subsample(rc: np.ndarray, stride: int) -> np.ndarray:
+    """Indices of the rows of ``rc`` (cells) on a coarse grid of ``stride`` cells."""
+    if stride <= 1:
+        return np.arange(len(rc))
+    keep = (rc[:, 0] % stride == 0) & (rc[:, 1] % stride == 0)
+    return np.nonzero(keep)[0]
+
+
+def unique_cells(rc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct cells of ``rc`` and, for each row, the index of its cell among them."""
+    if not len(rc):
+        return np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
+    u, inv = np.unique(rc, axis=0, return_inverse=True)
+    return u, inv.reshape(-1)
+
+
+def heading_of(yaw0: float, k: Sequence[int] | np.ndarray, rotation: float) -> np.ndarray:
+    return yaw0 + np.asarray(k) * rotation
