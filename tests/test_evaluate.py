@@ -209,6 +209,25 @@ def test_quick_summary_evaluates_every_phase_beside_the_baselines(run_dir: Path)
     assert "unique_instances" in table.keys()
 
 
+def test_the_summary_pairs_each_phase_with_each_baseline_and_says_its_protocol_is_quick(run_dir: Path, tmp_path: Path):
+    import shutil
+
+    from semx.evaluation.evaluator import summary_tables
+
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run, ignore=shutil.ignore_patterns("eval"))
+    data = yaml.safe_load((run / "spec.yaml").read_text())
+    data["eval"]["episodes"] = 4  # the full protocol: 4 poses; the summary runs 1
+    (run / "spec.yaml").write_text(yaml.safe_dump(data))
+    summary, paired = summary_tables(run)
+    assert summary.title.endswith("quick protocol") and "Quick protocol" in summary.note
+    pairs = {(r["label"], r["baseline"]) for r in paired.rows}
+    assert pairs == {(f"Phase {k} ({n})", b) for k, n in ((1, "geometric"), (2, "object-aware"), (3, "semantic"))
+                     for b in ("random", "frontier")}
+    assert len({r["measure"] for r in paired.rows}) == 2 and len(paired.rows) == 12
+    assert "start poses" in paired.note
+
+
 def test_progress_display_and_figure_scene_checks(run_dir: Path, tmp_path: Path):
     out = tmp_path / "fig"
     res = runner.invoke(app, ["eval", str(run_dir), "--scenes", SCENES, "--episodes", "1", "--steps", "5",

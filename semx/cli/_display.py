@@ -109,12 +109,13 @@ def print_tables(tables: Any, quiet: bool = False) -> None:
 def print_summary(run_dir: Path, quiet: bool = False) -> None:
     """Evaluate a freshly trained run with its spec's eval protocol and print the Table-1 summary
     (``semx train`` of the built-in quickstart ends with this)."""
-    from semx.evaluation.evaluator import quick_summary
+    from semx.evaluation.evaluator import summary_tables
 
     bar, update = eval_progress(quiet)
     try:
-        table = quick_summary(run_dir, progress=update)
+        tables = summary_tables(run_dir, progress=update)
     finally:
         if bar is not None:
             bar.stop()
-    console.print(fitting(table))
+    for table in tables:
+        console.print(fitting(table))

@@ -510,14 +510,25 @@ def run_phases_present(run_dir: str | Path) -> list[int]:
 def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, episodes: int | None = 1,
                   steps: int | None = None, baselines: Sequence[Any] | None = None,
                   workers: int | str | None = None) -> Table:
-    """Evaluate every phase checkpoint of a run and the ``baselines`` on its spec's ``eval``
-    scenes from the same start poses, write the outputs into ``<run>/eval/``, and return the
-    Table-1 layout's paper columns and a few more, so a user sees at once whether training helped.
+    """The Table-1 part of :func:`summary_tables` (the same arguments)."""
+    return summary_tables(run_dir, progress=progress, episodes=episodes, steps=steps, baselines=baselines,
+                          workers=workers)[0]
 
-    One episode per scene by default, so the summary that ends ``semx train`` costs about as
-    much as the quickstart's training; ``episodes=None`` takes ``eval.episodes``, and
-    ``semx eval RUN`` runs the full protocol. ``workers`` as for :func:`evaluate` (default the
-    spec's ``eval.workers``, ``auto``: the quickstart's 160 episodes run on one worker per core)."""
+
+def summary_tables(run_dir: str | Path, *, progress: ProgressFn | None = None, episodes: int | None = 1,
+                   steps: int | None = None, baselines: Sequence[Any] | None = None,
+                   workers: int | str | None = None) -> list[Table]:
+    """Evaluate every phase checkpoint of a run and the ``baselines`` (default the spec's
+    ``eval.baselines``) on its spec's ``eval`` scenes from the same start poses, write the
+    outputs into ``<run>/eval/``, and return the Table-1 layout's paper columns and a few more,
+    then (with a baseline) each phase minus each baseline on coverage and instances, paired by
+    start pose, so a user sees at once whether training helped.
+
+    This is a *quick protocol*: one start pose per scene by default, so the summary that ends
+    ``semx train`` costs about as much as the quickstart's training, and the tables say so;
+    ``episodes=None`` takes ``eval.episodes``, and ``semx eval RUN`` runs the full protocol.
+    ``workers`` as for :func:`evaluate` (default the spec's ``eval.workers``, ``auto``: the
+    quickstart's 160 episodes run on one worker per core)."""
     from semx.spec import load_spec
 
     run_dir = Path(run_dir)
@@ -535,10 +546,30 @@ def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, ep
     out = write_outputs(run_dir / EVAL_DIR, result, merge=False)
     t1: Table = out["tables"][0]
     p = result.plan
-    t1.note = (t1.note + f" {len(p.scenes)} scenes × {p.episodes} episode(s) × {p.max_steps} steps, evaluated "
-               f"in {time.perf_counter() - t0:.0f} s; all tables in {run_dir / EVAL_DIR}.")
-    return t1.subset(SUMMARY_COLUMNS, title="Evaluation summary (Table 1 layout)")
+    quick = p.episodes < spec.eval.episodes
+    protocol = (f"Quick protocol: {len(p.scenes)} scenes × {p.episodes} start pose(s) × {p.max_steps} steps "
+                f"(`semx eval {run_dir}` runs the full one, {spec.eval.episodes} poses per scene)" if quick else
+                f"{len(p.scenes)} scenes × {p.episodes} start pose(s) × {p.max_steps} steps")
+    t1.note = (t1.note + f" {protocol}, evaluated in {time.perf_counter() - t0:.0f} s; all tables in "
+               f"{run_dir / EVAL_DIR}.")
+    tables = [t1.subset(SUMMARY_COLUMNS, title="Evaluation summary (Table 1 layout)"
+                        + (", quick protocol" if quick else ""))]
+    paired = next((t for t in out["tables"] if t.name == "paired"), None)
+    if paired is not None:
+        from semx.evaluation.measures import MEASURES
+
+        headers = {MEASURES[k].header for k in SUMMARY_PAIRED_MEASURES}
+        rows = [r for r in paired.rows if r["measure"] in headers]
+        compact = paired.subset(SUMMARY_PAIRED_COLUMNS, title="Each phase minus each baseline, same start poses")
+        compact.rows = rows
+        compact.note = ("Δ: the phase's value minus the baseline's; ± is the 95 % interval over the "
+                        f"{p.episodes * len(p.scenes)} start poses (one training seed). P(better): the chance the "
+                        "phase beats the baseline on a start pose. The full table: eval/paired.md.")
+        tables.append(compact)
+    return tables
 
 
 SUMMARY_COLUMNS = ("label", "max_pl", "tdo_total", "tcs_total", "mc", "coverage", "unique_instances", "collisions",
                    "vlm_queries")
+SUMMARY_PAIRED_COLUMNS = ("label", "baseline", "measure", "over_episodes", "better")
+SUMMARY_PAIRED_MEASURES = ("coverage", "unique_instances")
