@@ -301,6 +301,79 @@ def collect_ablation(grid_out: Path) -> Path:
     return out
 
 
+def collect_grid(name: str, grid_out: Path) -> Path:
+    """Copy the completed trials of a ``semx ablate`` grid into results/<name>/ (episodes.csv,
+    trials.json, grid.json), as far as it has run: a grid that spans sessions is collected after
+    each, and the tables say how many seeds each cell has. A record's policy is its cell's axis
+    value(s), e.g. ``curriculum``."""
+    out = RESULTS / name
+    out.mkdir(parents=True, exist_ok=True)
+    grid = json.loads((grid_out / "grid.json").read_text(encoding="utf-8"))
+    episodes, trials = [], {}
+    for cell in grid["cells"]:
+        policy = ",".join(str(v) for v in cell["choices"].values())
+        for trial in cell["trials"]:
+            run = grid_out / "runs" / trial["key"]
+            result_path = run / "result.json"
+            result = json.loads(result_path.read_text(encoding="utf-8")) if result_path.is_file() else {}
+            trials[trial["key"]] = {"cell": cell["id"], "policy": policy, "seed": trial["seed"],
+                                    "status": result.get("status", "pending"),
+                                    **{k: result[k] for k in ("train_s", "eval_s", "global_step") if k in result}}
+            if result.get("status") != "completed":
+                continue
+            for rec in _jsonl(run / "eval" / "episodes.jsonl"):
+                row = _episode_row(rec, trial["seed"])
+                row["policy"] = policy
+                episodes.append({"cell": cell["id"], **row})
+    write_csv(out / "episodes.csv", ("cell", *EPISODE_FIELDS), episodes)
+    shutil.copyfile(grid_out / "grid.json", out / "grid.json")
+    (out / "trials.json").write_text(json.dumps(trials, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    done = sum(t["status"] == "completed" for t in trials.values())
+    print(f"{done} of {len(trials)} trials completed", file=sys.stderr)
+    return out
+
+
+#: the curriculum experiment's arms (examples/curriculum.yaml), the claimed one first
+CURRICULUM_ARMS = ("curriculum", "geometric-only", "all-layers")
+#: its measures: the claim is about the first two (docs/results.md)
+CURRICULUM_MEASURES = ("unique_instances", "instance_confidence", "coverage")
+
+
+def curriculum_comparisons(rows: Sequence[dict[str, Any]]) -> tuple[dict[str, dict[str, Any]], list[Comparison]]:
+    """Per arm its row (over its seeds), and the curriculum minus each other arm paired by
+    (training seed, scene, start pose)."""
+    records = to_records(rows)
+    by_arm: dict[str, list[EpisodeRecord]] = {}
+    for r in records:
+        by_arm.setdefault(r.label, []).append(r)
+    arms = [a for a in CURRICULUM_ARMS if a in by_arm]
+    table = {a: policy_row(by_arm[a], CURRICULUM_MEASURES) for a in arms}
+    comps = [compare("curriculum", by_arm["curriculum"], other, by_arm[other], keys=CURRICULUM_MEASURES,
+                     fields=_fields(rows))
+             for other in arms[1:] if "curriculum" in by_arm]
+    return table, comps
+
+
+def curriculum_markdown(table: dict[str, dict[str, Any]], comps: Sequence[Comparison]) -> str:
+    head = ["arm", "seeds", *(MEASURES[k].header for k in CURRICULUM_MEASURES), "± over"]
+    lines = _md_table(head, ([arm, str(len(row["seeds"])), *(fmt(k, row[k]) for k in CURRICULUM_MEASURES),
+                              row["over"]] for arm, row in table.items()))
+    lines += ["", paired_markdown(comps), ""]
+    for c in comps:
+        for key in CURRICULUM_MEASURES[:2]:
+            d = c.differences.get(key)
+            if d is None:
+                continue
+            iv = d.over_seeds
+            verdict = ("not testable yet: an interval over seeds needs two seeds or more" if d.seeds < 2 else
+                       "holds: the interval over seeds lies above 0" if iv.low > 0 else
+                       "does not hold: the interval over seeds lies below 0" if iv.high < 0 else
+                       "not shown: the interval over seeds includes 0")
+            lines.append(f"- curriculum − {c.baseline}, {MEASURES[key].header}: {verdict} "
+                         f"({d.seeds} seed{'s' if d.seeds != 1 else ''}).")
+    return "\n".join(lines)
+
+
 #: Table 3's measures, as semx ablate's Table 3 has them
 TABLE3 = ("max_pl", "tdo_total", "tdc_total", "coverage")
 
@@ -438,6 +511,11 @@ def derive() -> tuple[dict[str, Any], dict[str, str]]:
         summary[config] = _jsonable({"table1": t1, "table2": t2, "paired": _comparisons_json(comps)})
         blocks[f"table1:{config}"] = table1_markdown(t1) + "\n\n" + paired_markdown(comps)
         blocks[f"table2:{config}"] = table2_markdown(t2)
+    curriculum = RESULTS / "curriculum" / "episodes.csv"
+    if curriculum.is_file():
+        table, comps = curriculum_comparisons(read_csv(curriculum))
+        summary["curriculum"] = _jsonable({"arms": table, "paired": _comparisons_json(comps)})
+        blocks["curriculum"] = curriculum_markdown(table, comps)
     ablation = RESULTS / "ablation" / "episodes.csv"
     if ablation.is_file():
         grid = json.loads((RESULTS / "ablation" / "grid.json").read_text(encoding="utf-8"))
@@ -582,6 +660,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     t.add_argument("--seed", type=int, default=0, help="training seed whose phases are drawn")
     a = sub.add_parser("collect-ablation", help="copy a `semx ablate` output folder's Table 3 and trials")
     a.add_argument("grid_out", type=Path)
+    g = sub.add_parser("collect-grid", help="copy a `semx ablate` grid's completed trials into results/<name>/")
+    g.add_argument("name", help="the folder under results/, e.g. curriculum")
+    g.add_argument("grid_out", type=Path, help="the grid's output folder, e.g. runs/ablations/curriculum")
     tb = sub.add_parser("tables", help="derive the tables from results/ (print, --write or --check)")
     tb.add_argument("--write", action="store_true", help="update docs/results.md and results/summary.json")
     tb.add_argument("--check", action="store_true", help="exit 1 if they differ from the records")
@@ -605,6 +686,8 @@ def _run(args: argparse.Namespace) -> int:
         print(trajectories(args.config, args.runs, args.seed))
     elif args.cmd == "collect-ablation":
         print(collect_ablation(args.grid_out))
+    elif args.cmd == "collect-grid":
+        print(collect_grid(args.name, args.grid_out))
     elif args.cmd == "tables":
         return tables(args.write, args.check)
     else:
