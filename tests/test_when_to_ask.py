@@ -60,3 +60,27 @@ def test_a_paid_backend_is_refused(setup):
     other = spec.model_copy(update={"vlm": spec.vlm.model_copy(update={"plugin": "openai"})})
     with pytest.raises(SemxError, match="scene-oracle only"):
         when_to_ask(other, env, make_baseline("random"), "random", EvalPlan(["boxes-01"], 1, 5, 0, 3.0))
+
+
+def test_the_script_summary_says_what_its_interval_is_over():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "when_to_ask.py"
+    spec = importlib.util.spec_from_file_location("when_to_ask_script", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+
+    def row(seed, agent, other):
+        return {"training_seed": seed, "mean_level": {"agent": agent, "random": other, "new-cell": other,
+                                                       "hindsight": agent + 0.5}}
+
+    one = [row(0, 0.5, 0.0), row(0, 0.3, 0.1), row(0, 0.4, 0.2)]
+    over, lines = mod.summarize(one)
+    assert over == "the episodes of one training seed"
+    assert dict((n, d) for n, _, d in lines)["random"].startswith("+0.300 ±")
+    many = one + [row(1, 0.2, 0.2), row(1, 0.0, 0.1)]
+    over, lines = mod.summarize(many)
+    assert over == "2 training seeds"
+    # per-seed means of agent − random: 0.3 and −0.05, so +0.125 over the two seeds
+    assert dict((n, d) for n, _, d in lines)["random"].startswith("+0.125 ±")
