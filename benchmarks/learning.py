@@ -119,7 +119,10 @@ def _evaluate_job(job: dict[str, Any]) -> list[dict[str, Any]]:
     spec = load_spec(job["spec"])
     run_dir = job.get("run_dir")
     phases = _phase_checkpoints(Path(run_dir)) if run_dir else []
-    result = evaluate(spec, run_dir=run_dir, phases=phases, baselines=job.get("baselines", ()),
+    from semx.spec import BaselineSpec
+
+    baselines = [BaselineSpec.model_validate(b) for b in job.get("baselines", ())]
+    result = evaluate(spec, run_dir=run_dir, phases=phases, baselines=baselines,
                       scenes=job["scenes"], episodes=job["episodes"], steps=job["steps"], seed=job["seed"])
     rows = [r.to_json(with_trace=False) for r in result.records]
     tmp = cache.with_suffix(".tmp")
@@ -138,8 +141,13 @@ def evaluate_all(args: argparse.Namespace, out: Path, seeds: list[int]) -> dict[
         jobs.append({**common, "spec": str(run_dir / "spec.yaml"), "run_dir": str(run_dir),
                      "cache": str(run_dir / f"bench-eval-{key}.jsonl"), "owner": s})
     if not args.no_baselines:
-        jobs.append({**common, "spec": str(out / f"seed-{seeds[0]}" / "spec.yaml"), "baselines": list(BASELINE_NAMES),
-                     "cache": str(out / f"bench-baselines-{key}.jsonl"), "owner": -1})
+        from semx.spec import load_spec
+
+        spec = load_spec(out / f"seed-{seeds[0]}" / "spec.yaml")
+        rows = [b.model_dump(mode="json") for b in spec.eval.baselines]
+        which = hashlib.sha256(json.dumps(rows, sort_keys=True).encode()).hexdigest()[:8]  # new rows: a new cache
+        jobs.append({**common, "spec": str(out / f"seed-{seeds[0]}" / "spec.yaml"), "baselines": rows,
+                     "cache": str(out / f"bench-baselines-{key}-{which}.jsonl"), "owner": -1})
     t0 = time.perf_counter()
     print(f"evaluating {len(jobs)} jobs ({args.jobs} at a time) on {args.scenes}: "
           f"{args.episodes} episode(s) × {args.steps} steps per scene", flush=True)
@@ -226,8 +234,10 @@ def summarise(by_label: dict[str, dict[int, list[dict]]]) -> dict[str, dict[str,
 
 
 def _ordered(labels: Any) -> list[str]:
+    """Phases by number, then the baselines as they come (random and frontier first)."""
     phases = sorted((k for k in labels if k.startswith("Phase")), key=lambda k: int(k.split()[1]))
-    return phases + [k for k in BASELINE_NAMES if k in labels]
+    rest = [k for k in labels if k not in phases]
+    return phases + sorted(rest, key=lambda k: (BASELINE_NAMES.index(k) if k in BASELINE_NAMES else len(BASELINE_NAMES)))
 
 
 def compare_all(by_label: dict[str, dict[int, list[dict]]]) -> list[Any]:
@@ -352,18 +362,21 @@ def targets(summary: dict[str, dict[str, Any]], which: str) -> list[tuple[str, b
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("spec", nargs="?", default="examples/quickstart.yaml", help="run spec to train")
-    ap.add_argument("--seeds", type=int, default=3, help="number of seeds (0, 1, ...)")
+    from semx.spec import PROTOCOL
+
+    ap.add_argument("--seeds", type=int, default=PROTOCOL.min_seeds,
+                    help=f"number of training seeds (0, 1, ...; default {PROTOCOL.min_seeds}, the protocol's least)")
     ap.add_argument("--first-seed", type=int, default=0, help="first seed")
-    ap.add_argument("--scenes", default="test", help="evaluation scenes (choose settings on val)")
-    ap.add_argument("--episodes", type=int, default=1, help="episodes per scene")
-    ap.add_argument("--steps", type=int, default=100, help="steps per evaluation episode")
-    ap.add_argument("--eval-seed", type=int, default=1000, help="seed of the evaluation start poses")
+    ap.add_argument("--scenes", default=PROTOCOL.scenes, help="evaluation scenes (choose settings on val)")
+    ap.add_argument("--episodes", type=int, default=PROTOCOL.episodes, help="start poses per scene")
+    ap.add_argument("--steps", type=int, default=PROTOCOL.steps, help="steps per evaluation episode")
+    ap.add_argument("--eval-seed", type=int, default=PROTOCOL.seed, help="seed of the evaluation start poses")
     ap.add_argument("--jobs", type=int, default=2, help="trainings / evaluations run side by side")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="spec override (repeatable)")
     ap.add_argument("--out", default=None, help="folder for the runs (default: runs/bench-learning-<spec>)")
     ap.add_argument("--targets", choices=("auto", "quickstart", "explore-cpu", "none"), default="auto",
                     help="which targets to check (auto: by the spec's file name)")
-    ap.add_argument("--no-baselines", action="store_true", help="skip the random and frontier rows")
+    ap.add_argument("--no-baselines", action="store_true", help="skip the baseline rows (the spec's eval.baselines)")
     ap.add_argument("--json", default=None, help="also write the summary and targets to this JSON file")
     args = ap.parse_args()
     args.spec = Path(args.spec)

@@ -372,6 +372,24 @@ class TrainSpec(StrictModel):
         return worker_count(value)
 
 
+@dataclass(frozen=True)
+class Protocol:
+    """The evaluation protocol semx's results and benchmarks use, stated once: the scene set,
+    start poses per scene, steps per episode, the seed of the start poses, and the fewest
+    training seeds a comparison of trained policies may rest on. ``eval``'s defaults are this
+    protocol's (its steps come from ``env.max_steps`` unless ``eval.max_steps`` is set)."""
+
+    scenes: str = "test"
+    episodes: int = 4
+    steps: int = 100
+    seed: int = 1000
+    min_seeds: int = 10
+
+
+#: the protocol of docs/results.md and benchmarks/learning.py (docs/evaluation.md)
+PROTOCOL = Protocol()
+
+
 class BaselineSpec(StrictModel):
     """A baseline evaluated beside the agent's phases: a plugin of the `semx.baselines` group."""
 
@@ -394,10 +412,10 @@ def _default_baselines() -> list[BaselineSpec]:
 class EvalSpec(StrictModel):
     """Default evaluation protocol."""
 
-    scenes: SceneSelector = Field("test", description="Scene set, ids or glob to evaluate on.")
-    episodes: int = Field(4, ge=1, le=100_000, description="Episodes per scene (and per phase).")
+    scenes: SceneSelector = Field(PROTOCOL.scenes, description="Scene set, ids or glob to evaluate on.")
+    episodes: int = Field(PROTOCOL.episodes, ge=1, le=100_000, description="Episodes per scene (and per phase).")
     max_steps: int | None = Field(None, ge=1, le=1_000_000, description="Episode length; null uses `env.max_steps`.")
-    seed: int = Field(1000, ge=0, le=MAX_SEED, description="Seed of the evaluation episodes (start poses).")
+    seed: int = Field(PROTOCOL.seed, ge=0, le=MAX_SEED, description="Seed of the evaluation episodes (start poses).")
     visibility_m: float = Field(
         3.0, gt=0.0, le=100.0,
         description="Floor cells within this distance in view count as covered, metres.",
