@@ -44,6 +44,8 @@ def test_schedules_on_a_random_path(setup):
         assert t.counts["agent"] > 0  # a uniform policy asks about a quarter of the time
         assert t.mean_level["hindsight"] >= t.mean_level["agent"] - 1e-9
         assert t.mean_level["hindsight"] >= t.mean_level["random"] - 1e-9
+        # scene-oracle's scores only fall as it remembers more: no schedule beats the bound
+        assert t.mean_level["bound"] >= max(t.mean_level[s] for s in ("agent", "random", "hindsight")) - 1e-9
         assert 1 <= t.counts["new-cell"] <= t.steps
         assert all(-1.0 <= v <= 1.0 for v in t.mean_level.values() if v is not None)
 
@@ -62,25 +64,19 @@ def test_a_paid_backend_is_refused(setup):
         when_to_ask(other, env, make_baseline("random"), "random", EvalPlan(["boxes-01"], 1, 5, 0, 3.0))
 
 
-def test_the_script_summary_says_what_its_interval_is_over():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "scripts" / "when_to_ask.py"
-    spec = importlib.util.spec_from_file_location("when_to_ask_script", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+def test_the_summary_says_what_its_interval_is_over():
+    from semx.evaluation.queries import summarize_timings
 
     def row(seed, agent, other):
         return {"training_seed": seed, "mean_level": {"agent": agent, "random": other, "new-cell": other,
-                                                       "hindsight": agent + 0.5}}
+                                                       "hindsight": agent + 0.5, "bound": 1.0}}
 
     one = [row(0, 0.5, 0.0), row(0, 0.3, 0.1), row(0, 0.4, 0.2)]
-    over, lines = mod.summarize(one)
+    over, lines = summarize_timings(one)
     assert over == "the episodes of one training seed"
     assert dict((n, d) for n, _, d in lines)["random"].startswith("+0.300 ±")
     many = one + [row(1, 0.2, 0.2), row(1, 0.0, 0.1)]
-    over, lines = mod.summarize(many)
+    over, lines = summarize_timings(many)
     assert over == "2 training seeds"
     # per-seed means of agent − random: 0.3 and −0.05, so +0.125 over the two seeds
     assert dict((n, d) for n, _, d in lines)["random"].startswith("+0.125 ±")

@@ -10,12 +10,14 @@ backend scores four *schedules* of queries along that same path, each from a fre
   (the mean over ``draws`` draws): the agent's rate without its timing;
 * ``new-cell``: a query on each step that enters a floor cell (the semantic layer's
   ``view_cell_m``) the path had not entered before, however many that is;
-* ``hindsight``: as many queries as the agent made, the best set found in hindsight: a greedy
-  that adds, one query at a time, the step that raises the schedule's total level most (each
-  candidate set scored in time order, since the backend remembers what it reported; candidates
-  are the ``3k`` steps whose views score highest alone), and no worse than the other three
-  same-size schedules (agent, random draws, the ``k`` best views alone). Greedy, so not a
-  proven optimum.
+* ``hindsight``: as many queries as the agent made, the best set found in hindsight: the ``k``
+  views that score highest when each is scored alone, scored again in time order (the backend
+  remembers what it reported), or the agent's own or a random draw where one of those does
+  better. Not a proven optimum;
+* ``bound``: the mean level of those ``k`` best views each scored alone. For a backend whose
+  scores can only fall as it remembers more (``scene-oracle``: views of classes already
+  reported and of floor already covered score lower), no schedule of ``k`` queries along the
+  path averages more.
 
 A query's *level* is its score discretised by the semantic layer's thresholds (-1, 0, +1),
 before any repeat or consecutive-query penalty. The view of a query is the frame the policy saw
@@ -40,7 +42,7 @@ from semx.protocols import Frame, PluginContext, VlmRequest
 from semx.rewards.semantic import discretise
 from semx.seeding import derive
 
-SCHEDULES = ("agent", "random", "new-cell", "hindsight")
+SCHEDULES = ("agent", "random", "new-cell", "hindsight", "bound")
 
 
 @dataclass
@@ -122,25 +124,20 @@ def schedules_for(backend: Any, vlm_seed: int, frames: Sequence[Frame], agent_st
     random_totals = [sum(_levels(backend, vlm_seed, frames, rng.choice(steps, size=k, replace=False).tolist(),
                                  prompt, thresholds)) for _ in range(draws)] if 0 < k <= steps else []
     cells = new_cell_steps(frames, cell_m)
-    counts = {"agent": k, "random": k, "new-cell": len(cells), "hindsight": k}
+    counts = {"agent": k, "random": k, "new-cell": len(cells), "hindsight": k, "bound": k}
     means = {
         "agent": _mean(agent),
         "random": float(np.mean(random_totals)) / k if random_totals else None,
         "new-cell": _mean(_levels(backend, vlm_seed, frames, cells, prompt, thresholds)),
         "hindsight": None,
+        "bound": None,
     }
     if k:
-        def total(chosen: Sequence[int]) -> int:
-            return sum(_levels(backend, vlm_seed, frames, chosen, prompt, thresholds))
-
         alone = [_levels(backend, vlm_seed, frames, [t], prompt, thresholds)[0] for t in range(steps)]
-        ranked = np.argsort(-np.asarray(alone), kind="stable").tolist()
-        pool, chosen = ranked[: 3 * k], []
-        for _ in range(k):
-            rest = [t for t in pool if t not in chosen] or [t for t in ranked if t not in chosen]
-            chosen.append(max(rest, key=lambda t: total([*chosen, t])))
-        best = max(total(chosen), total(ranked[:k]), sum(agent), *random_totals)
-        means["hindsight"] = best / k
+        best = sorted(np.argsort(-np.asarray(alone), kind="stable")[:k].tolist())
+        rescored = sum(_levels(backend, vlm_seed, frames, best, prompt, thresholds))
+        means["hindsight"] = max(rescored, sum(agent), *random_totals) / k
+        means["bound"] = float(np.mean([alone[t] for t in best]))
     return counts, means, agent
 
 
@@ -181,3 +178,27 @@ def when_to_ask(spec: Any, env: Any, policy: Any, label: str, plan: Any, *, phas
             if progress is not None:
                 progress(si * plan.episodes + ep + 1, total)
     return out
+
+
+def summarize_timings(rows: Sequence[Mapping[str, Any]]) -> tuple[str, list[tuple[str, str, str]]]:
+    """Per schedule (rows: :meth:`QueryTiming.to_json`): the mean level per query and the agent
+    minus it, paired by episode, as text; the interval is over training seeds where there are two
+    or more, else over the episodes. Returns (what the intervals are over, rows)."""
+    from semx.evaluation.stats import estimate
+
+    seeds = sorted({r["training_seed"] for r in rows})
+    over = f"{len(seeds)} training seeds" if len(seeds) > 1 else "the episodes of one training seed"
+    out = []
+    for name in SCHEDULES:
+        both = [r for r in rows if r["mean_level"][name] is not None and r["mean_level"]["agent"] is not None]
+        if len(seeds) > 1:
+            groups = [[r for r in both if r["training_seed"] == s] for s in seeds]
+            level = estimate([np.mean([r["mean_level"][name] for r in g]) for g in groups if g], over=over)
+            diff = estimate([np.mean([r["mean_level"]["agent"] - r["mean_level"][name] for r in g])
+                             for g in groups if g], over=over)
+        else:
+            level = estimate([r["mean_level"][name] for r in both], over=over)
+            diff = estimate([r["mean_level"]["agent"] - r["mean_level"][name] for r in both], over=over)
+        out.append((name, f"{level.mean:+.3f} ± {level.half_width:.3f}",
+                    "" if name == "agent" else f"{diff.mean:+.3f} ± {diff.half_width:.3f}"))
+    return over, out
