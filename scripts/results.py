@@ -516,6 +516,15 @@ def derive() -> tuple[dict[str, Any], dict[str, str]]:
         table, comps = curriculum_comparisons(read_csv(curriculum))
         summary["curriculum"] = _jsonable({"arms": table, "paired": _comparisons_json(comps)})
         blocks["curriculum"] = curriculum_markdown(table, comps)
+    asked = RESULTS / "when-to-ask" / "episodes.jsonl"
+    if asked.is_file():
+        from semx.evaluation.queries import summarize_timings
+
+        over, lines = summarize_timings(_jsonl(asked))
+        summary["when_to_ask"] = {"over": over, "schedules": [list(line) for line in lines]}
+        blocks["when-to-ask"] = "\n".join(
+            _md_table(["schedule", f"mean level per query (± over {over})", "agent minus it"],
+                      ([name, level, diff or "—"] for name, level, diff in lines)))
     ablation = RESULTS / "ablation" / "episodes.csv"
     if ablation.is_file():
         grid = json.loads((RESULTS / "ablation" / "grid.json").read_text(encoding="utf-8"))

@@ -50,32 +50,6 @@ def _run(run_dir: Path, args: argparse.Namespace, progress: Progress) -> list[di
     return [dict(t.to_json(), run=run_dir.name) for t in timings]
 
 
-def summarize(rows: list[dict]) -> tuple[str, list[tuple[str, str, str]]]:
-    """Per schedule: the mean level per query and the agent minus it, paired by episode; the
-    interval is over training seeds where there are two or more, else over the episodes."""
-    import numpy as np
-
-    from semx.evaluation.queries import SCHEDULES
-    from semx.evaluation.stats import estimate
-
-    seeds = sorted({r["training_seed"] for r in rows})
-    over = f"{len(seeds)} training seeds" if len(seeds) > 1 else "the episodes of one training seed"
-    out = []
-    for name in SCHEDULES:
-        both = [r for r in rows if r["mean_level"][name] is not None and r["mean_level"]["agent"] is not None]
-        if len(seeds) > 1:
-            groups = [[r for r in both if r["training_seed"] == s] for s in seeds]
-            level = estimate([np.mean([r["mean_level"][name] for r in g]) for g in groups if g], over=over)
-            diff = estimate([np.mean([r["mean_level"]["agent"] - r["mean_level"][name] for r in g])
-                             for g in groups if g], over=over)
-        else:
-            level = estimate([r["mean_level"][name] for r in both], over=over)
-            diff = estimate([r["mean_level"]["agent"] - r["mean_level"][name] for r in both], over=over)
-        out.append((name, f"{level.mean:+.3f} ± {level.half_width:.3f}",
-                    "" if name == "agent" else f"{diff.mean:+.3f} ± {diff.half_width:.3f}"))
-    return over, out
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", type=Path, help="Run folders (their last phase's checkpoint is used).")
@@ -98,7 +72,9 @@ def main(argv: list[str] | None = None) -> int:
             with args.out.open("a", encoding="utf-8") as fh:
                 fh.writelines(json.dumps(r) + "\n" for r in rows)
     rows = [json.loads(line) for line in args.out.read_text(encoding="utf-8").splitlines() if line.strip()]
-    over, lines = summarize(rows)
+    from semx.evaluation.queries import summarize_timings
+
+    over, lines = summarize_timings(rows)
     console.print(f"mean level per query (± 95 % t interval over {over}); scene-oracle stand-in, not a real VLM")
     for name, level, diff in lines:
         console.print(f"  {name:10s} {level:>16s}   agent minus it: {diff}")
