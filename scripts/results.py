@@ -358,7 +358,7 @@ def curriculum_markdown(table: dict[str, dict[str, Any]], comps: Sequence[Compar
     head = ["arm", "seeds", *(MEASURES[k].header for k in CURRICULUM_MEASURES), "± over"]
     lines = _md_table(head, ([arm, str(len(row["seeds"])), *(fmt(k, row[k]) for k in CURRICULUM_MEASURES),
                               row["over"]] for arm, row in table.items()))
-    lines += ["", paired_markdown(comps), ""]
+    lines += ["", paired_markdown(comps, "arm − arm"), ""]
     for c in comps:
         for key in CURRICULUM_MEASURES[:2]:
             d = c.differences.get(key)
@@ -451,10 +451,10 @@ def table2_markdown(t2: dict[str, dict[str, Any]]) -> str:
     return "\n".join(_md_table(["scene", "measure", *policies], rows))
 
 
-def paired_markdown(comps: Sequence[Comparison]) -> str:
-    """Each phase minus each baseline on the same start poses, and the power lines."""
-    head = ["phase − baseline", "measure", "seeds × episodes", "Δ ± over seeds", "Δ ± over episodes",
-            "Δ [bootstrap]", "P(phase better)"]
+def paired_markdown(comps: Sequence[Comparison], what: str = "phase − baseline") -> str:
+    """Each phase minus each baseline (or arm minus arm) on the same start poses, and the power lines."""
+    head = [what, "measure", "seeds × episodes", "Δ ± over seeds", "Δ ± over episodes",
+            "Δ [bootstrap]", f"P({what.split(' ')[0]} better)"]
     rows = []
     for c in comps:
         for key, d in c.differences.items():
