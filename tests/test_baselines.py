@@ -22,6 +22,7 @@ from semx.evaluation.evaluator import EvalPlan, run_episode
 from semx.protocols import Action
 from semx.registry import Registry
 from semx.spec import spec_from_mapping
+from semx.testing import check_baseline
 
 SPEC = {
     "scene": {"plugin": "test-boxes", "scenes": "all", "params": {"renderer": "tiny"}},
@@ -119,6 +120,12 @@ def test_every_baseline_is_registered_with_documented_params():
             assert not f.is_required(), f"{cls.__name__}.Params.{field_name} has no default"
     assert PrivilegedTourPolicy.privileged and not NbvPolicy.privileged and not FrontierPolicy.privileged
     assert make_baseline("nbv-objects").name == "nbv-objects" and make_baseline("nbv").name == "nbv"
+
+
+@pytest.mark.parametrize("name", ["frontier", "nbv", "nbv-objects", "privileged-tour"])
+def test_baselines_honour_the_protocol_and_repeat_their_actions(env, name):
+    acts = check_baseline(make_baseline(name, ctx=ctx_of(env)), env.scene, "boxes-03", steps=15)
+    assert Action.QUERY not in acts
 
 
 @pytest.mark.parametrize("name, params, word", [
@@ -265,7 +272,7 @@ def test_nbv_objects_uses_its_detector_and_never_the_map(env):
 
     recs = run(env, NoMap(), ["boxes-01"], 1)
     assert policy.detector is not None  # the spec's detector, built from the env's registry
-    assert float(policy.det_conf.max()) > 0.0  # it placed detections on its map
+    assert policy.sites and all(0.0 < site[3] <= 1.0 for site in policy.sites)  # detections on its map
     assert recs[0].stuck_steps < 20
 
 

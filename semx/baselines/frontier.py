@@ -191,8 +191,8 @@ class FrontierPolicy:
         m = self.map
         assert m is not None
         weight = np.where(m.seen | (m.state == OCCUPIED), 0.0, 1.0)
-        return view_gain(weight, m.state == OCCUPIED, m.origin, self.p.cell_m,
-                         np.array([[x, y]]), self.view, yaw)[0]
+        return np.asarray(view_gain(weight, m.state == OCCUPIED, m.origin, self.p.cell_m,
+                                    np.array([[x, y]]), self.view, yaw)[0])
 
     def _start_turn(self, x: float, y: float, yaw: float) -> Action | None:
         K = self.view.headings
@@ -262,12 +262,40 @@ class FrontierPolicy:
         if blocked:
             self.plan = []
         if self.still >= self.p.stuck_steps:  # neither moving nor seeing anything new: give up
-            for rc in (self.target, self.looked_at):
-                if rc is not None and not self.wandering:
-                    self._ignore_around(rc)
-            self.plan, self.target, self.look_heading, self.looked_at = [], None, None, None
-            self.wandering = False
-            self.still = 0
+            self._give_up()
+        turn = self._look(x, y, yaw, blocked)
+        if turn is not None:
+            return turn
+        start = m.cell(x, y)
+        safe = safe_cells(m, self.p.robot_radius_m + 0.5 * self.p.cell_m, near=(x, y), near_m=0.35,
+                          near_clearance_m=self.p.cell_m)
+        goal = self._goal_cells(start, safe)
+        if self.plan and self.target is not None:
+            valid = self.wandering or (goal is not None and bool(goal[self.target]))
+            nxt = self.plan[0]
+            if valid and (nxt != int(Action.MOVE_FORWARD) or self._move_safe(safe, x, y, yaw)):
+                self.pursuit += 1
+                if self.pursuit <= self.p.give_up_steps:
+                    return Action(self.plan.pop(0))
+                if not self.wandering:
+                    self._ignore_around(self.target)  # unreachable in practice
+                    goal = self._goal_cells(start, safe)
+            self.plan, self.target, self.wandering = [], None, False
+        return self._new_plan(safe, start, goal, x, y, yaw)
+
+    def _give_up(self) -> None:
+        """Drop the target (and the frontier around it) that neither moved it nor showed floor."""
+        for rc in (self.target, self.looked_at):
+            if rc is not None and not self.wandering:
+                self._ignore_around(rc)
+        self.plan, self.target, self.look_heading, self.looked_at = [], None, None, None
+        self.wandering = False
+        self.still = 0
+
+    def _look(self, x: float, y: float, yaw: float, blocked: bool) -> Action | None:
+        """The turn towards the unseen side of a frontier it has reached, while one is due."""
+        m = self.map
+        assert m is not None
         if self.look_heading is not None:
             turn = self._turn_towards(yaw, self.look_heading)
             if turn is not None:
@@ -289,21 +317,13 @@ class FrontierPolicy:
                 self._ignore_around(self.looked_at)
                 self.looked_at = None
             self.target, self.wandering = None, False
-        start = m.cell(x, y)
-        safe = safe_cells(m, self.p.robot_radius_m + 0.5 * self.p.cell_m, near=(x, y), near_m=0.35,
-                          near_clearance_m=self.p.cell_m)
-        goal = self._goal_cells(start, safe)
-        if self.plan and self.target is not None:
-            valid = self.wandering or (goal is not None and bool(goal[self.target]))
-            nxt = self.plan[0]
-            if valid and (nxt != int(Action.MOVE_FORWARD) or self._move_safe(safe, x, y, yaw)):
-                self.pursuit += 1
-                if self.pursuit <= self.p.give_up_steps:
-                    return Action(self.plan.pop(0))
-                if not self.wandering:
-                    self._ignore_around(self.target)  # unreachable in practice
-                    goal = self._goal_cells(start, safe)
-            self.plan, self.target, self.wandering = [], None, False
+        return None
+
+    def _new_plan(self, safe: np.ndarray, start: tuple[int, int], goal: np.ndarray | None,
+                  x: float, y: float, yaw: float) -> Action:
+        """Plan to the frontier cheapest in actions; with none left, to a far reachable cell."""
+        m = self.map
+        assert m is not None
         horizon = 200
         lat = self._search(safe, x, y, yaw, goal, horizon) if goal is not None else None
         if (lat is None or lat.goal_index < 0) and m.ignored.any():

@@ -25,17 +25,21 @@ measures with, seeded on its own) and runs it on the frame it sees, as a deploye
 run its detector on its camera image. It reads only what a detector reports: labels,
 confidences and boxes; it never reads instance ids, ``Frame.objects``, ``Frame.seg`` or the
 scene's object list. A detection is placed on its own map by the box's centre column and the
-median depth inside the box. Occupied and unknown cells that were within ``object_range_m`` in
-view of a detector-run frame are *scanned*; the rest (where the detector has had no chance to
-fire) are worth ``objects`` each, as are cells near a detection whose best confidence is still
-below ``confidence_target`` (a closer look would raise it), in proportion to the shortfall.
-Without a detector in the env (a bare scene) it plans as ``nbv``.
+median depth inside the box; detections of one label closer than ``2 · site_radius_m`` are
+taken for one object, which keeps its best confidence. Occupied and unknown cells that were
+within ``object_range_m`` in view of a detector-run frame are *scanned*; the rest (where the
+detector has had no chance to fire) are worth ``objects`` per m² when they come into such a
+view, and an object whose best confidence is still below ``confidence_target`` is worth
+``confidence_value`` m² per unit of the shortfall to a pose that has it in view from nearer
+than ``closer`` times the nearest distance it was looked at from, detected or not (a nearer
+look is what raises a detector's confidence; that distance only shrinks, so it cannot stare). Without a detector in the env (a bare scene) it
+plans as ``nbv``.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -76,7 +80,10 @@ class NbvParams(BaseModel):
     objects: float = Field(0.0, ge=0.0, le=100.0, description="Value per m² of space its detector has not yet scanned (0: plain nbv; nbv-objects defaults to 1).")
     object_range_m: float = Field(2.5, gt=0.0, le=20.0, description="A cell within this distance in view of a detector-run frame counts as scanned, metres.")
     object_height_m: float = Field(0.7, ge=0.0, le=3.0, description="Height at which objects are looked for (sets the blind zone of the object view), metres.")
-    confidence_target: float = Field(0.6, ge=0.0, le=1.0, description="Detections below this best confidence are still worth a closer look.")
+    confidence_target: float = Field(0.9, ge=0.0, le=1.0, description="A detected object whose best confidence is below this is still worth a closer look.")
+    confidence_value: float = Field(2.0, ge=0.0, le=1000.0, description="What a nearer look at a detected object is worth per unit of its confidence shortfall, in m² of new floor (only with objects > 0).")
+    closer: float = Field(0.6, gt=0.0, le=1.0, description="A look at a detected object counts when it is nearer than this times the nearest distance it was looked at from.")
+    site_radius_m: float = Field(0.3, gt=0.0, le=5.0, description="A detection is placed on its map as a disc of this radius; two of one label closer than twice this are one object, metres.")
 
 
 class NbvPolicy:
@@ -89,7 +96,7 @@ class NbvPolicy:
     def __init__(self, params: NbvParams | None = None, ctx: PluginContext | None = None):
         extras = dict(ctx.extras) if ctx is not None else {}
         self.name = self.default_name
-        self.p = params or self.Params()
+        self.p: NbvParams = cast(NbvParams, params or self.Params())
         self.ctx = ctx or PluginContext()
         self.camera: CameraIntrinsics | None = ctx.camera if ctx is not None else None
         self.extras = extras
@@ -110,7 +117,7 @@ class NbvPolicy:
         self.map: SeenMap | None = None
         self.viewed: np.ndarray | None = None
         self.scanned: np.ndarray | None = None
-        self.det_conf: np.ndarray | None = None  # best confidence of a detection placed near each cell
+        self.sites: list[list[Any]] = []  # [label, x, y, best confidence, nearest distance] per object it detected
         self.t = 0
         self.plan: list[int] = []
         self.played = 0  # actions of the plan played since it was made
@@ -154,14 +161,16 @@ class NbvPolicy:
         return det
 
     def _place_detections(self, frame: Frame, camera: CameraIntrinsics, dets: list[Any]) -> None:
-        """Each detection's box centre column and median depth in the box → a cell of its map."""
+        """Each detection's box centre column and median depth in the box → a point on its map;
+        detections of one label within ``2 · site_radius_m`` are one object (a *site*) keeping
+        its best confidence and the nearest distance it was seen from. Instance ids are never
+        read."""
         m = self.map
-        assert m is not None and self.det_conf is not None
+        assert m is not None
         depth = np.asarray(frame.depth, dtype=np.float64)
         h, w = depth.shape
         k = camera.resized(w, h)
         pose = frame.pose
-        rad = max(1, int(round(0.5 / m.p.cell_m)))
         for d in dets:
             x0, y0, x1, y1 = (int(v) for v in d.bbox)
             x0, x1 = max(0, min(w - 1, x0)), max(1, min(w, x1))
@@ -175,20 +184,57 @@ class NbvPolicy:
             left = (k.cx - u) * z / k.fx
             wx = pose.x + math.cos(pose.yaw) * z - math.sin(pose.yaw) * left
             wy = pose.y + math.sin(pose.yaw) * z + math.cos(pose.yaw) * left
-            r, c = m.cell(wx, wy)
-            if not (0 <= r < m.n and 0 <= c < m.n):
-                continue
-            sl = (slice(max(0, r - rad), r + rad + 1), slice(max(0, c - rad), c + rad + 1))
-            self.det_conf[sl] = np.maximum(self.det_conf[sl], float(d.confidence))
+            conf, dist = float(d.confidence), math.hypot(z, left)
+            for site in self.sites:
+                if site[0] == d.label and math.hypot(site[1] - wx, site[2] - wy) <= 2 * self.p.site_radius_m:
+                    site[3], site[4] = max(site[3], conf), min(site[4], dist)
+                    break
+            else:
+                self.sites.append([d.label, wx, wy, conf, dist])
+
+    def _looked(self, x: float, y: float, yaw: float) -> None:
+        """Every site in this frame's object view was looked at from here, detected or not:
+        its nearest distance shrinks, so a pose that failed to show it better is not aimed at
+        again."""
+        assert self.obj_view is not None
+        for site in self.sites:
+            dx, dy = site[1] - x, site[2] - y
+            dist = math.hypot(dx, dy)
+            rel = (math.atan2(dy, dx) - yaw + math.pi) % (2 * math.pi) - math.pi
+            if (abs(rel) <= self.obj_view.half_fov - 0.1 and dist <= self.obj_view.radius_m
+                    and dist * math.cos(rel) >= self.obj_view.blind_m):
+                site[4] = min(site[4], dist)
 
     def _object_weight(self) -> np.ndarray:
+        """``objects`` per m² on occupied and unknown cells not yet scanned."""
         m = self.map
-        assert m is not None and self.scanned is not None and self.det_conf is not None
+        assert m is not None and self.scanned is not None
         surface = (m.state == OCCUPIED) | (m.state == UNKNOWN)
-        unscanned = np.where(surface & ~self.scanned, 1.0, 0.0)
-        target = max(self.p.confidence_target, 1e-6)
-        shortfall = np.clip((target - self.det_conf) / target, 0.0, 1.0) * surface
-        out: np.ndarray = np.where(self.det_conf > 0, shortfall, unscanned)
+        out: np.ndarray = np.where(surface & ~self.scanned, self.p.objects, 0.0)
+        return out
+
+    def _site_gain(self, pos: np.ndarray, yaw0: float) -> np.ndarray:
+        """``(P, K)``: for each candidate pose, ``confidence_value`` times the confidence
+        shortfall of every site it would see from nearer than ``closer`` times the nearest
+        distance that site was looked at from (a nearer look is what raises confidence)."""
+        assert self.obj_view is not None and self.view is not None
+        K = self.view.headings
+        out = np.zeros((len(pos), K))
+        live = [s for s in self.sites if s[3] < self.p.confidence_target]
+        if not live or self.p.confidence_value <= 0:
+            return out
+        sx = np.array([s[1] for s in live])
+        sy = np.array([s[2] for s in live])
+        value = self.p.confidence_value * (self.p.confidence_target - np.array([s[3] for s in live]))
+        nearest = np.array([s[4] for s in live])
+        dx, dy = sx[None, :] - pos[:, 0:1], sy[None, :] - pos[:, 1:2]
+        dist = np.hypot(dx, dy)
+        ok = (dist <= self.p.closer * nearest[None, :]) & (dist <= self.obj_view.radius_m)
+        bearing = np.arctan2(dy, dx)
+        for k in range(K):
+            rel = (bearing - (yaw0 + k * self.view.rotation) + math.pi) % (2 * math.pi) - math.pi
+            inside = ok & (np.abs(rel) <= self.view.half_fov - 0.1) & (dist * np.cos(rel) >= self.obj_view.blind_m)
+            out[:, k] = (inside * value[None, :]).sum(axis=1)
         return out
 
     # -- acting -------------------------------------------------------------------------------
@@ -212,7 +258,6 @@ class NbvPolicy:
             self.viewed = np.zeros(shape, bool)
             self.tabu = np.zeros(shape, bool)
             self.scanned = np.zeros(shape, bool)
-            self.det_conf = np.zeros(shape, np.float32)
         m = self.map
         moved = self.last_pose is not None and (
             abs(self.last_pose[0] - pose.x) + abs(self.last_pose[1] - pose.y) > 1e-6)
@@ -230,6 +275,7 @@ class NbvPolicy:
             r, c = view_mask(occ, m.origin, m.p.cell_m, (pose.x, pose.y, pose.yaw), self.obj_view,
                              count_occluder=True)
             self.scanned[r, c] = True
+            self._looked(pose.x, pose.y, pose.yaw)
             self._place_detections(frame, camera, list(det.detect(frame)))
         self.still = 0 if (moved or m.seen_count > self.last_seen) else self.still + 1
         self.last_seen = m.seen_count
@@ -309,8 +355,8 @@ class NbvPolicy:
         occ = m.state == OCCUPIED
         gain = view_gain(self.gain_weights(), occ, m.origin, m.p.cell_m, pos, self.view, yaw)
         if self.p.objects > 0 and self.detector is not None and self.obj_view is not None:
-            gain = gain + self.p.objects * view_gain(self._object_weight(), occ, m.origin, m.p.cell_m, pos,
-                                                     self.obj_view, yaw, count_occluder=True)
+            gain = gain + view_gain(self._object_weight(), occ, m.origin, m.p.cell_m, pos,
+                                    self.obj_view, yaw, count_occluder=True) + self._site_gain(pos, yaw)
         slot = np.full(len(cells), -1)
         slot[keep] = np.arange(len(keep))
         s = slot[inv]

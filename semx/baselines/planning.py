@@ -211,6 +211,35 @@ def turn_quanta(turn_cost: float) -> tuple[int, int]:
     return f.denominator, f.numerator
 
 
+def _forward(
+    ok: np.ndarray, origin: tuple[float, float], cell_m: float,
+    x: np.ndarray, y: np.ndarray, dx: np.ndarray, dy: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where a move from (x, y) by (dx, dy) ends, its cell, and whether its end and midpoint
+    lie on ``ok`` cells (cells outside the grid are 0 and never ok)."""
+    n_r, n_c = ok.shape
+    nx, ny = x + dx, y + dy
+    nr = np.floor((ny - origin[1]) / cell_m).astype(np.int64)
+    nc = np.floor((nx - origin[0]) / cell_m).astype(np.int64)
+    mr = np.floor((y + 0.5 * dy - origin[1]) / cell_m).astype(np.int64)
+    mc = np.floor((x + 0.5 * dx - origin[0]) / cell_m).astype(np.int64)
+    inside = (nr >= 0) & (nr < n_r) & (nc >= 0) & (nc < n_c) & (mr >= 0) & (mr < n_r) & (mc >= 0) & (mc < n_c)
+    nr, nc, mr, mc = (np.where(inside, a, 0) for a in (nr, nc, mr, mc))
+    can = inside & ok[nr, nc] & ok[mr, mc]
+    return nx, ny, nr, nc, can
+
+
+def _first_goal(goal: np.ndarray | None, rr: np.ndarray, cc: np.ndarray, st: np.ndarray,
+                me: np.ndarray, exclude_start: bool) -> int:
+    """The index of the first of these settled states on a goal cell, or -1."""
+    if goal is None:
+        return -1
+    hit = goal[rr, cc]
+    if exclude_start:
+        hit &= st > 0
+    return int(me[np.argmax(hit)]) if hit.any() else -1
+
+
 def lattice_search(
     safe: np.ndarray,
     origin: tuple[float, float],
@@ -276,13 +305,9 @@ def lattice_search(
                               (np.full(len(idx), cost), st, kk, xx, yy, rr, cc, par, act)):
                 out[key].append(a)
             settled += len(idx)
-            if goal is not None:
-                hit = goal[rr, cc]
-                if exclude_start_goal:
-                    hit &= st > 0
-                if hit.any():
-                    goal_index = int(me[np.argmax(hit)])
-                    break
+            goal_index = _first_goal(goal, rr, cc, st, me, exclude_start_goal)
+            if goal_index >= 0:
+                break
             more = st < max_steps
             if more.any():
                 st1, kk1, xx1, yy1, rr1, cc1, me1 = (a[more] for a in (st, kk, xx, yy, rr, cc, me))
@@ -296,15 +321,7 @@ def lattice_search(
                             best[i2[better]] = cost + tq
                             push(cost + tq, (i2[better], st1[better] + 1, k2[better], xx1[better], yy1[better],
                                              rr1[better], cc1[better], me1[better], np.full(int(better.sum()), turn)))
-                nx, ny = xx1 + dx[kk1], yy1 + dy[kk1]
-                mx, my = xx1 + 0.5 * dx[kk1], yy1 + 0.5 * dy[kk1]
-                nr = np.floor((ny - origin[1]) / cell_m).astype(np.int64)
-                nc = np.floor((nx - origin[0]) / cell_m).astype(np.int64)
-                mr = np.floor((my - origin[1]) / cell_m).astype(np.int64)
-                mc = np.floor((mx - origin[0]) / cell_m).astype(np.int64)
-                inside = (nr >= 0) & (nr < n_r) & (nc >= 0) & (nc < n_c) & (mr >= 0) & (mr < n_r) & (mc >= 0) & (mc < n_c)
-                nr_, nc_, mr_, mc_ = (np.where(inside, a, 0) for a in (nr, nc, mr, mc))
-                can = inside & ok[nr_, nc_] & ok[mr_, mc_]
+                nx, ny, nr_, nc_, can = _forward(ok, origin, cell_m, xx1, yy1, dx[kk1], dy[kk1])
                 i2 = (nr_ * n_c + nc_) * K + kk1
                 can &= best[i2] > cost + mq
                 if can.any():

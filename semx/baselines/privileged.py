@@ -136,10 +136,10 @@ class PrivilegedTourPolicy:
             step = float(self.extras.get("step_size_m", 0.25))
             fine = self.fine
             for f in (0.5, 1.0):
-                r = int(math.floor((pose.y + f * step * math.sin(pose.yaw) - fine.origin[1]) / fine.cell_size))
-                c = int(math.floor((pose.x + f * step * math.cos(pose.yaw) - fine.origin[0]) / fine.cell_size))
-                if 0 <= r < self.safe.shape[0] and 0 <= c < self.safe.shape[1]:
-                    self.safe[r, c] = False
+                row = int(math.floor((pose.y + f * step * math.sin(pose.yaw) - fine.origin[1]) / fine.cell_size))
+                col = int(math.floor((pose.x + f * step * math.cos(pose.yaw) - fine.origin[0]) / fine.cell_size))
+                if 0 <= row < self.safe.shape[0] and 0 <= col < self.safe.shape[1]:
+                    self.safe[row, col] = False
         action = self._decide(pose.x, pose.y, pose.yaw, blocked)
         self.t += 1
         self.last_action, self.last_pose = action, (pose.x, pose.y, pose.yaw)
