@@ -66,7 +66,7 @@ def _base() -> dict:
         "agent": {"batch_size": 8, "noise": {"sigma": 0.3}},
         "curriculum": [{"name": "p1", "steps": 10, "weights": {"geometric": 1.0}}],
         "train": {"log_every": 5},
-        "eval": {"episodes": 1},
+        "eval": {"episodes": 1, "baselines": [{"name": "random"}]},
     }
 
 
