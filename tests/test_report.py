@@ -49,7 +49,7 @@ def test_html_report_is_one_file_with_embedded_images(run: Path, tmp_path: Path)
     assert res.exit_code == 0, res.output
     page = out.read_text()
     images = re.findall(r"src='data:image/png;base64,([A-Za-z0-9+/=]+)'", page)
-    assert len(images) == 2  # training curves and trajectories
+    assert len(images) == 3  # training curves, trajectories and coverage against steps
     assert all(base64.b64decode(i)[:4] == b"\x89PNG" for i in images)
     assert "<table>" in page and "src='http" not in page and not (tmp_path / "report_files").exists()
 

@@ -19,7 +19,7 @@ from typing import Any, Sequence
 
 from semx.errors import RunError, SemxError
 from semx.evaluation.metrics import EpisodeRecord
-from semx.evaluation.tables import TABLE1_PAPER, Table, read_records, table1, table2, to_markdown
+from semx.evaluation.tables import TABLE1_PAPER, Table, evaluation_tables, read_records, table1, to_markdown
 
 EVAL_DIR = "eval"
 FORMATS = ("md", "html")
@@ -173,14 +173,17 @@ def _summary_blocks(run_dir: Path, spec: Any, meta: dict[str, Any], records: lis
 
 
 def _evaluation_blocks(run_dir: Path, assets: Path, records: list[EpisodeRecord]) -> list[Block]:
-    """Tables 1 and 2, and the trajectories figure where the evaluation drew one."""
-    blocks = [Block("h2", "Evaluation"), Block("table", table=table1(records)), Block("table", table=table2(records))]
-    fig = run_dir / EVAL_DIR / "trajectories.png"
-    if fig.is_file():
-        shutil.copyfile(fig, assets / "trajectories.png")
-        blocks.append(Block("img", "Trajectories (Fig. 4 layout): one row per scene, one column per phase "
-                                   "or baseline; orange rings: detections, purple stars: VLM queries.",
-                            image=assets / "trajectories.png"))
+    """Tables 1 and 2, the paired comparison (a phase and a baseline evaluated), and the
+    trajectories and coverage figures where the evaluation drew them."""
+    blocks = [Block("h2", "Evaluation")] + [Block("table", table=t) for t in evaluation_tables(records)]
+    figures = (("trajectories.png", "Trajectories (Fig. 4 layout): one row per scene, one column per phase or "
+                                    "baseline; orange rings: detections, purple stars: VLM queries."),
+               ("coverage.png", "Coverage against steps: the mean curve per row over its episodes, ±1 s.e."))
+    for name, caption in figures:
+        fig = run_dir / EVAL_DIR / name
+        if fig.is_file():
+            shutil.copyfile(fig, assets / name)
+            blocks.append(Block("img", caption, image=assets / name))
     return blocks
 
 
