@@ -115,6 +115,14 @@ def _check_options(executor: str, workers: int | None, threads: int, max_failure
         raise SemxError("; ".join(problems))
 
 
+def seed_major(cells: Sequence[Any]) -> list[tuple[Any, Any]]:
+    """``(cell, trial)`` pairs, every cell's first seed, then every cell's second, ...: a grid
+    stopped part-way (a session's end, a Ctrl-C) leaves its cells at equal seed counts, paired
+    by seed."""
+    depth = max((len(c.trials) for c in cells), default=0)
+    return [(c, t) for i in range(depth) for c in cells for t in c.trials[i:i + 1]]
+
+
 def run_ablation(
     grid_path: str | Path,
     *,
@@ -145,10 +153,7 @@ def run_ablation(
         _require_ray()  # not installed: say so before anything is written
     grid, cells = _load_checked(grid_path, overrides)
     store = _open_store(grid, output_dir)
-    # seed-major: every cell's first seed, then every cell's second, ... so that a grid stopped
-    # part-way (a session's end, a Ctrl-C) leaves its cells at equal seed counts, paired by seed
-    trials = [(c, t) for i in range(max((len(c.trials) for c in cells), default=0))
-              for c in cells for t in c.trials[i:i + 1]]
+    trials = seed_major(cells)
     statuses = {t.key: store.status(t.key) for _, t in trials}
     results = {k: r for k in statuses if (r := store.result(k)) is not None}
     out = AblationResult(grid, cells, store.path, results, statuses, dry_run, include_degraded=include_degraded)
