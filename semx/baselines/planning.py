@@ -240,6 +240,74 @@ def _first_goal(goal: np.ndarray | None, rr: np.ndarray, cc: np.ndarray, st: np.
     return int(me[np.argmax(hit)]) if hit.any() else -1
 
 
+@dataclass
+class _Search:
+    """What one :func:`lattice_search` shares with :func:`_expand`: the grid, the action costs,
+    the best cost found per state and the buckets of states still to settle, by cost."""
+
+    ok: np.ndarray
+    origin: tuple[float, float]
+    cell_m: float
+    n_c: int
+    headings: int
+    move_q: int
+    turn_q: int
+    dx: np.ndarray
+    dy: np.ndarray
+    best: np.ndarray
+    buckets: dict[int, list[tuple[np.ndarray, ...]]]
+
+    def push(self, cost: int, arrs: tuple[np.ndarray, ...]) -> None:
+        self.buckets.setdefault(cost, []).append(arrs)
+
+
+def _expand(s: _Search, cost: int, st1: np.ndarray, kk1: np.ndarray, xx1: np.ndarray, yy1: np.ndarray,
+            rr1: np.ndarray, cc1: np.ndarray, me1: np.ndarray) -> None:
+    """Queue the turns and the forward move out of these settled states (``me1`` their indices)
+    wherever they improve on the best cost known."""
+    best, K, tq, mq = s.best, s.headings, s.turn_q, s.move_q
+    base = (rr1 * s.n_c + cc1) * K
+    if tq:
+        for turn, dk in ((LEFT, 1), (RIGHT, -1)):
+            k2 = (kk1 + dk) % K
+            i2 = base + k2
+            better = best[i2] > cost + tq
+            if better.any():
+                best[i2[better]] = cost + tq
+                s.push(cost + tq, (i2[better], st1[better] + 1, k2[better], xx1[better], yy1[better],
+                                   rr1[better], cc1[better], me1[better], np.full(int(better.sum()), turn)))
+    nx, ny, nr_, nc_, can = _forward(s.ok, s.origin, s.cell_m, xx1, yy1, s.dx[kk1], s.dy[kk1])
+    i2 = (nr_ * s.n_c + nc_) * K + kk1
+    can &= best[i2] > cost + mq
+    if can.any():
+        # several moves may land on one state in this round: the first one wins
+        i2c = i2[can]
+        best[i2c] = cost + mq
+        s.push(cost + mq, (i2c, st1[can] + 1, kk1[can], nx[can], ny[can], nr_[can], nc_[can],
+                           me1[can], np.full(int(can.sum()), FORWARD)))
+
+
+def _settle(s: _Search, done: np.ndarray, out: dict[str, list[np.ndarray]], cost: int, settled: int
+            ) -> tuple[np.ndarray, ...] | None:
+    """Settle the states queued at ``cost`` that are still the best known and not settled yet
+    (the first of several landing on one state), appending them to ``out``; their
+    ``(steps, k, x, y, r, c, index)`` arrays, or None when none is left."""
+    parts = s.buckets.pop(cost)
+    idx, st, kk, xx, yy, rr, cc, par, act = (np.concatenate(a) for a in zip(*parts))
+    keep = ~done[idx] & (s.best[idx] == cost)
+    idx, st, kk, xx, yy, rr, cc, par, act = (a[keep] for a in (idx, st, kk, xx, yy, rr, cc, par, act))
+    if not len(idx):
+        return None
+    idx, first = np.unique(idx, return_index=True)
+    st, kk, xx, yy, rr, cc, par, act = (a[first] for a in (st, kk, xx, yy, rr, cc, par, act))
+    done[idx] = True
+    me = np.arange(settled, settled + len(idx))
+    for key, a in zip(("cost", "steps", "k", "x", "y", "r", "c", "parent", "action"),
+                      (np.full(len(idx), cost), st, kk, xx, yy, rr, cc, par, act)):
+        out[key].append(a)
+    return st, kk, xx, yy, rr, cc, me
+
+
 def lattice_search(
     safe: np.ndarray,
     origin: tuple[float, float],
@@ -270,19 +338,14 @@ def lattice_search(
         ok[r0, c0] = True
     dirs = yaw0 + np.arange(K) * view.rotation
     dx, dy = view.step_m * np.cos(dirs), view.step_m * np.sin(dirs)
-    n_states = n_r * n_c * K
-    best = np.full(n_states, np.iinfo(np.int32).max, dtype=np.int32)
-    done = np.zeros(n_states, dtype=bool)
+    best = np.full(n_r * n_c * K, np.iinfo(np.int32).max, dtype=np.int32)
+    done = np.zeros(n_r * n_c * K, dtype=bool)
     out: dict[str, list[np.ndarray]] = {k: [] for k in ("cost", "steps", "k", "x", "y", "r", "c", "parent", "action")}
-    settled = 0
     # buckets: cost -> list of candidate arrays (idx, steps, k, x, y, r, c, parent, action)
     buckets: dict[int, list[tuple[np.ndarray, ...]]] = {}
-
-    def push(cost: int, arrs: tuple[np.ndarray, ...]) -> None:
-        buckets.setdefault(cost, []).append(arrs)
-
+    search, settled = _Search(ok, origin, cell_m, n_c, K, mq, tq, dx, dy, best, buckets), 0
     idx0 = (r0 * n_c + c0) * K if (0 <= r0 < n_r and 0 <= c0 < n_c) else 0
-    push(0, (np.array([idx0]), np.array([0]), np.array([0]), np.array([x0]), np.array([y0]),
+    search.push(0, (np.array([idx0]), np.array([0]), np.array([0]), np.array([x0]), np.array([y0]),
              np.array([r0]), np.array([c0]), np.array([-1]), np.array([-1])))
     best[idx0] = 0
     max_cost = max_steps * max(mq, tq if tq else mq)
@@ -292,46 +355,22 @@ def lattice_search(
         if cost not in buckets:
             cost += 1
             continue
-        parts = buckets.pop(cost)
-        idx, st, kk, xx, yy, rr, cc, par, act = (np.concatenate(a) for a in zip(*parts))
-        keep = ~done[idx] & (best[idx] == cost)
-        idx, st, kk, xx, yy, rr, cc, par, act = (a[keep] for a in (idx, st, kk, xx, yy, rr, cc, par, act))
-        if len(idx):
-            idx, first = np.unique(idx, return_index=True)
-            st, kk, xx, yy, rr, cc, par, act = (a[first] for a in (st, kk, xx, yy, rr, cc, par, act))
-            done[idx] = True
-            me = np.arange(settled, settled + len(idx))
-            for key, a in zip(("cost", "steps", "k", "x", "y", "r", "c", "parent", "action"),
-                              (np.full(len(idx), cost), st, kk, xx, yy, rr, cc, par, act)):
-                out[key].append(a)
-            settled += len(idx)
+        now = _settle(search, done, out, cost, settled)
+        if now is not None:
+            st, kk, xx, yy, rr, cc, me = now
+            settled += len(me)
             goal_index = _first_goal(goal, rr, cc, st, me, exclude_start_goal)
             if goal_index >= 0:
                 break
             more = st < max_steps
             if more.any():
-                st1, kk1, xx1, yy1, rr1, cc1, me1 = (a[more] for a in (st, kk, xx, yy, rr, cc, me))
-                base = (rr1 * n_c + cc1) * K
-                if tq:
-                    for turn, dk in ((LEFT, 1), (RIGHT, -1)):
-                        k2 = (kk1 + dk) % K
-                        i2 = base + k2
-                        better = best[i2] > cost + tq
-                        if better.any():
-                            best[i2[better]] = cost + tq
-                            push(cost + tq, (i2[better], st1[better] + 1, k2[better], xx1[better], yy1[better],
-                                             rr1[better], cc1[better], me1[better], np.full(int(better.sum()), turn)))
-                nx, ny, nr_, nc_, can = _forward(ok, origin, cell_m, xx1, yy1, dx[kk1], dy[kk1])
-                i2 = (nr_ * n_c + nc_) * K + kk1
-                can &= best[i2] > cost + mq
-                if can.any():
-                    # several moves may land on one state in this round: the first one wins
-                    i2c = i2[can]
-                    best[i2c] = cost + mq
-                    push(cost + mq, (i2c, st1[can] + 1, kk1[can], nx[can], ny[can], nr_[can], nc_[can],
-                                     me1[can], np.full(int(can.sum()), FORWARD)))
+                _expand(search, cost, *(a[more] for a in (st, kk, xx, yy, rr, cc, me)))
         cost += 1
+    return _lattice(out, search, float(yaw0), view.rotation, goal_index)
 
+
+def _lattice(out: dict[str, list[np.ndarray]], s: _Search, yaw0: float, rotation: float, goal_index: int) -> Lattice:
+    """The settled states of a search, in settling order, as a :class:`Lattice`."""
     def cat(key: str, dtype: Any) -> np.ndarray:
         return np.concatenate(out[key]).astype(dtype) if out[key] else np.zeros(0, dtype)
 
@@ -340,7 +379,7 @@ def lattice_search(
         x=cat("x", np.float64), y=cat("y", np.float64),
         rc=np.stack([cat("r", np.int64), cat("c", np.int64)], axis=1),
         parent=cat("parent", np.int64), action=cat("action", np.int64),
-        move_q=mq, turn_q=tq, headings=K, yaw0=float(yaw0), rotation=view.rotation, goal_index=goal_index,
+        move_q=s.move_q, turn_q=s.turn_q, headings=s.headings, yaw0=yaw0, rotation=rotation, goal_index=goal_index,
     )
 
 
