@@ -215,6 +215,22 @@ def test_repaired_frontier_is_never_stuck_and_moves_more(env):
     assert np.mean([r.coverage for r in new]) >= np.mean([r.coverage for r in old]) - 0.02
 
 
+def test_a_wedged_agent_tries_every_heading_until_one_moves():
+    from semx.baselines.planning import FORWARD, LEFT, Prober, ViewModel
+
+    view = ViewModel(half_fov=0.9, blind_m=1.5, radius_m=3.0, rotation=np.radians(30), step_m=0.25)
+    prober = Prober(view)
+    prober.start(1.0, 1.0, 0.2)
+    yaw, acts = 0.2, []
+    while (a := prober.next(1.0, 1.0, yaw)) is not None:  # every try is blocked
+        acts.append(a)
+        yaw += view.rotation if a == LEFT else 0.0
+    assert acts.count(FORWARD) == 12 and acts.count(LEFT) == 11 and not prober.active
+    prober.start(1.0, 1.0, 0.2)
+    assert prober.next(1.0, 1.0, 0.2) == FORWARD
+    assert prober.next(1.25, 1.0, 0.2) is None and not prober.active  # that try moved
+
+
 def test_nbv_reads_only_its_frame_and_covers_at_least_as_much_as_the_old_frontier(env):
     nbv = run(env, Blindfolded(make_baseline("nbv", ctx=ctx_of(env))), BOXES, 1)
     old = run(env, make_baseline("frontier", {"legacy": True}, ctx_of(env)), BOXES, 1)

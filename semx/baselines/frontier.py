@@ -23,6 +23,8 @@ truth.
 5. Stuck: after ``stuck_steps`` steps without moving and without new seen floor it gives up its
    target (and the frontier around it) and plans again; with no frontier left it retries the
    given-up ones once, then walks to a far reachable cell rather than turning on the spot.
+   Where its map shows no free move (a start wedged between obstacles), or after
+   ``probe_steps`` steps without moving, it tries a move in every heading in turn.
 
 ``legacy: true`` is the frontier explorer as it was before these repairs, action for action: a
 full turn at the start, seen floor mapped out to ``max_range_m`` (4 m, while coverage counts
@@ -38,7 +40,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from semx.baselines.planning import SeenMap, ViewModel, lattice_search, safe_cells, view_gain
+from semx.baselines.planning import Prober, SeenMap, ViewModel, lattice_search, safe_cells, view_gain
 from semx.errors import SemxError
 from semx.scenes.base import wrap_angle
 from semx.perception.mapping import FREE, OCCUPIED, UNKNOWN, OccupancyMap, dilate as _dilate  # noqa: F401 (re-exported)
@@ -66,6 +68,7 @@ class FrontierParams(BaseModel):
     start_gain_m2: float = Field(0.25, ge=0.0, le=100.0, description="auto start turn: stop once the headings left would show less new floor than this, m² (unknown cells counted as floor).")
     stuck_steps: int = Field(6, ge=1, le=10_000, description="Steps without moving and without new seen floor after which it gives up its target and plans again.")
     wander_steps: int = Field(12, ge=1, le=1000, description="With no frontier left it walks to a reachable cell about this many actions away rather than turning on the spot.")
+    probe_steps: int = Field(12, ge=1, le=10_000, description="After this many steps without moving (the last 3 without new seen floor), or when its map shows no free move, it tries a move in every heading in turn.")
 
 
 class FrontierPolicy:
@@ -105,6 +108,8 @@ class FrontierPolicy:
         self.spun = 0  # turns of the start turn so far
         self.spin_dir = 0
         self.started = False  # the start turn is over
+        self.unmoved = 0  # steps in a row without moving
+        self.prober = Prober(self.view)
 
     # -- planning -------------------------------------------------------------------------
 
@@ -178,6 +183,7 @@ class FrontierPolicy:
         else:
             seen = int(self.map.seen_count) if isinstance(self.map, SeenMap) else 0
             self.still = 0 if (moved or seen > self.last_seen) else self.still + 1
+            self.unmoved = 0 if moved else self.unmoved + 1
             self.last_seen = seen
             action = self._decide_repaired(pose.x, pose.y, pose.yaw, blocked)
         self.last_action, self.last_pose = action, (pose.x, pose.y, pose.yaw)
@@ -261,6 +267,9 @@ class FrontierPolicy:
             self.started = True
         if blocked:
             self.plan = []
+        probe = self._probe(x, y, yaw)
+        if probe is not None:
+            return probe
         if self.still >= self.p.stuck_steps:  # neither moving nor seeing anything new: give up
             self._give_up()
         turn = self._look(x, y, yaw, blocked)
@@ -282,6 +291,20 @@ class FrontierPolicy:
                     goal = self._goal_cells(start, safe)
             self.plan, self.target, self.wandering = [], None, False
         return self._new_plan(safe, start, goal, x, y, yaw)
+
+    def _probe(self, x: float, y: float, yaw: float, start: bool = False) -> Action | None:
+        """The next try of a sweep over the headings (started here when ``start``, or after
+        ``probe_steps`` steps without moving); None when there is none to make."""
+        if not self.prober.active and (start or (self.unmoved >= self.p.probe_steps and self.still >= 3)):
+            self.prober.start(x, y, yaw)
+            self.plan, self.target, self.look_heading, self.looked_at = [], None, None, None
+        if not self.prober.active:
+            return None
+        a = self.prober.next(x, y, yaw)
+        if a is None:
+            self.unmoved = 0
+            return None
+        return Action(a)
 
     def _give_up(self) -> None:
         """Drop the target (and the frontier around it) that neither moved it nor showed floor."""
@@ -336,8 +359,9 @@ class FrontierPolicy:
         else:  # no frontier left: walk somewhere far rather than turning on the spot
             lat = self._search(safe, x, y, yaw, None, 2 * self.p.wander_steps)
             far = np.nonzero(lat.steps >= max(1, self.p.wander_steps // 2))[0]
-            if not len(far):
-                return Action.ROTATE_LEFT
+            far = far[np.hypot(lat.x[far] - x, lat.y[far] - y) > 1e-6]
+            if not len(far):  # its map shows no free move: try every heading
+                return self._probe(x, y, yaw, start=True) or Action.ROTATE_LEFT
             d = np.hypot(lat.x[far] - x, lat.y[far] - y)
             best = far[d >= d.max() - self.p.cell_m]
             i = int(best[int(self.rng.integers(len(best)))])

@@ -17,7 +17,11 @@ It reads the env's ``last_frame`` (depth, pose, camera) and never the scene's gr
    floor), seen or viewed cells 0; occupied cells stop a ray.
 4. It picks the pose with the highest ``gain / (actions + step_bias)`` and plays the first
    actions towards it. When nothing within the horizon is worth ``min_gain_m2`` it searches the
-   whole remaining episode; with nothing left at all it walks to a far reachable cell.
+   whole remaining episode; with nothing left at all it walks to a far reachable cell. After
+   ``stuck_steps`` steps without moving or new seen floor it drops its plan, and the cells
+   around the pose it aimed for stop counting. Where its map shows no free move (a start
+   wedged between obstacles), or after ``probe_steps`` steps without moving, it tries a move
+   in every heading in turn.
 
 ``nbv-objects`` (:class:`NbvObjectsPolicy`) also values what its *detector* has not yet
 covered. It builds the spec's detector (``env.run_spec.detector``, the detector the evaluator
@@ -32,8 +36,8 @@ detector has had no chance to fire) are worth ``objects`` per m² when they come
 view, and an object whose best confidence is still below ``confidence_target`` is worth
 ``confidence_value`` m² per unit of the shortfall to a pose that has it in view from nearer
 than ``closer`` times the nearest distance it was looked at from, detected or not (a nearer
-look is what raises a detector's confidence; that distance only shrinks, so it cannot stare). Without a detector in the env (a bare scene) it
-plans as ``nbv``.
+look is what raises a detector's confidence; that distance only shrinks, so it cannot stare).
+Without a detector in the env (a bare scene) it plans as ``nbv``.
 """
 
 from __future__ import annotations
@@ -45,6 +49,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from semx.baselines.planning import (
+    Prober,
     SeenMap,
     ViewModel,
     lattice_search,
@@ -77,6 +82,7 @@ class NbvParams(BaseModel):
     min_gain_m2: float = Field(0.05, ge=0.0, le=100.0, description="A pose showing less new floor than this is not worth the trip, m².")
     stuck_steps: int = Field(6, ge=1, le=10_000, description="Steps without moving and without new seen floor after which it drops its plan and the cells it aimed at.")
     wander_steps: int = Field(12, ge=1, le=1000, description="With nothing left to see it walks to a reachable cell about this many actions away.")
+    probe_steps: int = Field(12, ge=1, le=10_000, description="After this many steps without moving (the last 3 without new seen floor), or when its map shows no free move, it tries a move in every heading in turn.")
     objects: float = Field(0.0, ge=0.0, le=100.0, description="Value per m² of space its detector has not yet scanned (0: plain nbv; nbv-objects defaults to 1).")
     object_range_m: float = Field(2.5, gt=0.0, le=20.0, description="A cell within this distance in view of a detector-run frame counts as scanned, metres.")
     object_height_m: float = Field(0.7, ge=0.0, le=3.0, description="Height at which objects are looked for (sets the blind zone of the object view), metres.")
@@ -126,6 +132,8 @@ class NbvPolicy:
         self.last_action: Action | None = None
         self.last_pose: tuple[float, float, float] | None = None
         self.still = 0
+        self.unmoved = 0
+        self.prober: Prober | None = None
         self.last_seen = 0
         self.tabu: np.ndarray | None = None
         self.plan_s = 0.0
@@ -278,6 +286,7 @@ class NbvPolicy:
             self._looked(pose.x, pose.y, pose.yaw)
             self._place_detections(frame, camera, list(det.detect(frame)))
         self.still = 0 if (moved or m.seen_count > self.last_seen) else self.still + 1
+        self.unmoved = 0 if moved else self.unmoved + 1
         self.last_seen = m.seen_count
         action = self._decide(pose.x, pose.y, pose.yaw, blocked)
         self.t += 1
@@ -304,6 +313,9 @@ class NbvPolicy:
         assert m is not None and self.tabu is not None
         if blocked:
             self.plan = []
+        probe = self._probe(x, y, yaw)
+        if probe is not None:
+            return probe
         if self.still >= self.p.stuck_steps:
             if self.target is not None:  # what it aimed at did not come into view: drop it
                 r, c = self.target
@@ -323,11 +335,28 @@ class NbvPolicy:
             plan = self._choose(safe, x, y, yaw, left)
         if plan is None:
             plan = self._wander(safe, x, y, yaw)
-        if not plan:
-            return Action.ROTATE_LEFT
+        if not plan:  # its map shows no free move: try every heading
+            return self._probe(x, y, yaw, start=True) or Action.ROTATE_LEFT
         self.plan = plan
         self.played = 1
         return Action(self.plan.pop(0))
+
+    def _probe(self, x: float, y: float, yaw: float, start: bool = False) -> Action | None:
+        """The next try of a sweep over the headings (started here when ``start``, or after
+        ``probe_steps`` steps without moving); None when there is none to make."""
+        assert self.view is not None
+        if self.prober is None:
+            self.prober = Prober(self.view)
+        if not self.prober.active and (start or (self.unmoved >= self.p.probe_steps and self.still >= 3)):
+            self.prober.start(x, y, yaw)
+            self.plan, self.target = [], None
+        if not self.prober.active:
+            return None
+        a = self.prober.next(x, y, yaw)
+        if a is None:
+            self.unmoved = 0
+            return None
+        return Action(a)
 
     def gain_weights(self) -> np.ndarray:
         """What each cell of its map is worth when it comes into view (see the module doc)."""
@@ -377,6 +406,7 @@ class NbvPolicy:
         assert m is not None and self.view is not None
         lat = lattice_search(safe, m.origin, m.p.cell_m, (x, y, yaw), self.view, max_steps=2 * self.p.wander_steps)
         far = np.nonzero(lat.steps >= max(1, self.p.wander_steps // 2))[0]
+        far = far[np.hypot(lat.x[far] - x, lat.y[far] - y) > 1e-6]
         if not len(far):
             return None
         d = np.hypot(lat.x[far] - x, lat.y[far] - y)

@@ -518,3 +518,49 @@ def unique_cells(rc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def heading_of(yaw0: float, k: Sequence[int] | np.ndarray, rotation: float) -> np.ndarray:
     return yaw0 + np.asarray(k) * rotation
+
+
+# ---------------------------------------------------------------------------------------------
+# Trying every heading when the map shows no way out
+# ---------------------------------------------------------------------------------------------
+
+
+class Prober:
+    """Tries a forward move in each heading in turn, sweeping one way round, until one moves.
+
+    For a start pose wedged between obstacles, where the map (walls inflated by the body's
+    radius) shows no free move although one exists: a blocked try marks nothing here (the
+    caller's map marks the cell it hit); a try that moves ends the sweep. ``active`` while a
+    sweep is under way; :meth:`next` returns None once every heading was tried from here."""
+
+    def __init__(self, view: ViewModel):
+        self.view = view
+        self.active = False
+        self.tried: set[int] = set()
+        self.here: tuple[float, float] | None = None
+        self.yaw0 = 0.0
+        self.direction = 1
+
+    def start(self, x: float, y: float, yaw: float, direction: int = 1) -> None:
+        self.active, self.tried, self.here, self.yaw0 = True, set(), (x, y), yaw
+        self.direction = 1 if direction >= 0 else -1
+
+    def stop(self) -> None:
+        self.active = False
+
+    def next(self, x: float, y: float, yaw: float) -> int | None:
+        """The next action of the sweep, or None (moved away, or every heading tried)."""
+        if not self.active or self.here is None:
+            return None
+        if abs(x - self.here[0]) + abs(y - self.here[1]) > 1e-6:
+            self.active = False  # a try moved: the sweep is over
+            return None
+        K = self.view.headings
+        k = int(round((yaw - self.yaw0) / self.view.rotation)) % K
+        if k not in self.tried:
+            self.tried.add(k)
+            return FORWARD
+        if len(self.tried) >= K:
+            self.active = False
+            return None
+        return LEFT if self.direction > 0 else RIGHT
