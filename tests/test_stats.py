@@ -144,3 +144,9 @@ def test_power_line_reads_the_spread_of_the_per_seed_differences():
     assert line.power_now == pytest.approx(stats.paired_t_power(5.0, 3.0, 3))
     one = stats.power_line([4.0], 5.0)
     assert one.needed is None and math.isnan(one.sd)
+
+
+def test_power_stays_a_number_where_scipy_s_far_tail_underflows():
+    # noncentrality ≈ 10 with 2 degrees of freedom: scipy's nct.cdf of the far tail is NaN there
+    p = stats.paired_t_power(1.38, 0.24, 3)
+    assert 0.99 < p <= 1.0

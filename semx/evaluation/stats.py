@@ -421,7 +421,8 @@ def paired_t_power(effect: float, sd: float, n: int, alpha: float = 0.05) -> flo
     dof = n - 1
     crit = sps.t.ppf(1 - alpha / 2, dof)
     nc = abs(effect) / sd * math.sqrt(n)
-    return float(sps.nct.sf(crit, dof, nc) + sps.nct.cdf(-crit, dof, nc))
+    lower = float(sps.nct.cdf(-crit, dof, nc))  # the far tail: scipy returns NaN where it underflows
+    return float(sps.nct.sf(crit, dof, nc)) + (0.0 if math.isnan(lower) else lower)
 
 
 def seeds_needed(effect: float, sd: float, power: float = 0.8, alpha: float = 0.05,
