@@ -33,6 +33,23 @@ import numpy as np
 
 from semx.errors import SemxError
 
+
+def start_ignoring_sigint(proc: Any) -> None:
+    """Start ``proc`` with SIGINT ignored from its first instruction: a Ctrl-C to the process
+    group must not kill a worker while it still imports (before its own handler is set). A
+    blocked signal mask does not survive multiprocessing's spawn (``fork_exec`` resets it), an
+    ignored disposition does, and Python then keeps it ignored. This process ignores SIGINT only
+    for the fork and exec of ``start()``."""
+    try:
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread: signals are the main thread's to change
+        proc.start()
+        return
+    try:
+        proc.start()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
 #: the keys of ``info`` a step reply carries (everything a collector reads)
 INFO_KEYS = ("reward_terms", "reward_metrics", "collided", "vlm_queried", "vlm", "detector_called",
              "detector_ran", "sanitised", "scene_id", "action")
@@ -153,7 +170,7 @@ class EnvPool:
                 parent, child = ctx.Pipe()
                 proc = ctx.Process(target=_worker_main, args=(child, factory, args_for(i)),
                                    name=f"semx-env-{i}", daemon=True)
-                proc.start()
+                start_ignoring_sigint(proc)
                 child.close()
                 self._conns.append(parent)
                 self._procs.append(proc)

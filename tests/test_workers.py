@@ -163,3 +163,29 @@ def test_to_sb3_refuses_a_next_step_autoreset_vector_env():
             to_sb3(venv)
     finally:
         venv.close()
+
+
+def _report_sigint(conn):
+    import signal
+
+    conn.send(signal.getsignal(signal.SIGINT) == signal.SIG_IGN)
+
+
+def test_a_worker_is_born_ignoring_sigint_and_the_parent_keeps_its_handler():
+    # a blocked mask does not survive multiprocessing's spawn; an ignored SIGINT does, so a
+    # Ctrl-C while a worker still imports cannot print a traceback from it
+    import multiprocessing as mp
+    import signal
+
+    from semx.envpool import start_ignoring_sigint
+
+    ctx = mp.get_context("spawn")
+    mine, theirs = ctx.Pipe()
+    before = signal.getsignal(signal.SIGINT)
+    proc = ctx.Process(target=_report_sigint, args=(theirs,))
+    start_ignoring_sigint(proc)
+    try:
+        assert mine.recv() is True
+    finally:
+        proc.join(30)
+    assert signal.getsignal(signal.SIGINT) is before

@@ -24,6 +24,7 @@ from typing import Any, Callable, Sequence
 
 from semx.ablation.jobs import FinishFn, Job, StartFn, TrialFn, describe_exit
 from semx.ablation.trial import failure, train_and_evaluate
+from semx.envpool import start_ignoring_sigint
 
 
 def _worker(conn: Any, fn: TrialFn, threads: int) -> None:
@@ -96,7 +97,7 @@ class _Pool:
         mine, theirs = self.ctx.Pipe(duplex=True)
         proc = self.ctx.Process(target=_worker, args=(theirs, self.fn, self.threads), name="semx-ablate-worker",
                                 daemon=True)
-        proc.start()
+        start_ignoring_sigint(proc)
         theirs.close()
         return _Slot(proc, mine)
 

@@ -27,7 +27,6 @@ every episode is back, so an interrupted evaluation leaves earlier outputs as th
 from __future__ import annotations
 
 import collections
-import contextlib
 import multiprocessing as mp
 import signal
 import sys
@@ -35,10 +34,11 @@ import traceback
 from dataclasses import dataclass, field
 from multiprocessing.connection import wait
 from pathlib import Path
-from typing import Any, Iterator, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 from semx.envpool import _portable, usable_cpus
 from semx.errors import SemxError
+from semx.envpool import start_ignoring_sigint
 from semx.evaluation.evaluator import (
     AgentPolicy,
     EvalPlan,
@@ -237,22 +237,6 @@ def _worker_main(conn: Any, spec: RunSpec, run_dir: str | None, plan: EvalPlan, 
 # ---------------------------------------------------------------------------------------------
 
 
-@contextlib.contextmanager
-def _sigint_held() -> Iterator[None]:
-    """SIGINT blocked while workers start: a worker is born with it blocked (the mask survives
-    fork and exec), so a Ctrl-C to the process group cannot kill one before it ignores SIGINT;
-    this process gets a Ctrl-C that came meanwhile when the block ends."""
-    mask = getattr(signal, "pthread_sigmask", None)
-    if mask is None:  # pragma: no cover - not on Linux
-        yield
-        return
-    previous = mask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        mask(signal.SIG_SETMASK, previous)
-
-
 def _where(job: EpisodeJob, plan: EvalPlan) -> str:
     return f"{job.policy.label} on {job.scene_id}, episode {job.episode + 1}/{plan.episodes}"
 
@@ -266,15 +250,14 @@ class _Workers:
         self.conns: list[Any] = []
         self.procs: list[Any] = []
         try:
-            with _sigint_held():
-                for i in range(n):
-                    parent, child = ctx.Pipe()
-                    proc = ctx.Process(target=_worker_main, args=(child, spec, run_dir, plan, i, n),
-                                       name=f"semx-eval-{i}", daemon=True)
-                    proc.start()
-                    child.close()
-                    self.conns.append(parent)
-                    self.procs.append(proc)
+            for i in range(n):
+                parent, child = ctx.Pipe()
+                proc = ctx.Process(target=_worker_main, args=(child, spec, run_dir, plan, i, n),
+                                   name=f"semx-eval-{i}", daemon=True)
+                start_ignoring_sigint(proc)
+                child.close()
+                self.conns.append(parent)
+                self.procs.append(proc)
         except BaseException:
             self.close(abort=True)
             raise
