@@ -24,7 +24,8 @@ truth.
    target (and the frontier around it) and plans again; with no frontier left it retries the
    given-up ones once, then walks to a far reachable cell rather than turning on the spot.
    Where its map shows no free move (a start wedged between obstacles), or after
-   ``probe_steps`` steps without moving, it tries a move in every heading in turn.
+   ``probe_steps`` steps without moving, it tries a move in every heading in turn, the most
+   open by its map first; a blocked move is never planned again.
 
 ``legacy: true`` is the frontier explorer as it was before these repairs, action for action: a
 full turn at the start, seen floor mapped out to ``max_range_m`` (4 m, while coverage counts
@@ -40,7 +41,15 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from semx.baselines.planning import Prober, SeenMap, ViewModel, lattice_search, safe_cells, view_gain
+from semx.baselines.planning import (
+    Prober,
+    move_clearance,
+    SeenMap,
+    ViewModel,
+    lattice_search,
+    safe_cells,
+    view_gain,
+)
 from semx.errors import SemxError
 from semx.scenes.base import wrap_angle
 from semx.perception.mapping import FREE, OCCUPIED, UNKNOWN, OccupancyMap, dilate as _dilate  # noqa: F401 (re-exported)
@@ -109,6 +118,7 @@ class FrontierPolicy:
         self.spin_dir = 0
         self.started = False  # the start turn is over
         self.unmoved = 0  # steps in a row without moving
+        self.visited: set[tuple[int, int]] = set()  # cells it has stood on
         self.prober = Prober(self.view)
 
     # -- planning -------------------------------------------------------------------------
@@ -177,6 +187,8 @@ class FrontierPolicy:
         if blocked:
             ahead = self.p.robot_radius_m + 0.5 * self.step_size_m
             self.map.mark_blocked(pose.x + ahead * math.cos(pose.yaw), pose.y + ahead * math.sin(pose.yaw))
+            if isinstance(self.map, SeenMap):
+                self.map.mark_move_blocked(pose.x, pose.y, pose.yaw, self.view.rotation)
         self.map.integrate(frame, camera)
         if self.p.legacy:
             action = self._decide(pose.x, pose.y, pose.yaw)
@@ -184,6 +196,7 @@ class FrontierPolicy:
             seen = int(self.map.seen_count) if isinstance(self.map, SeenMap) else 0
             self.still = 0 if (moved or seen > self.last_seen) else self.still + 1
             self.unmoved = 0 if moved else self.unmoved + 1
+            self.visited.add(self.map.cell(pose.x, pose.y))
             self.last_seen = seen
             action = self._decide_repaired(pose.x, pose.y, pose.yaw, blocked)
         self.last_action, self.last_pose = action, (pose.x, pose.y, pose.yaw)
@@ -254,8 +267,9 @@ class FrontierPolicy:
     def _search(self, safe: np.ndarray, x: float, y: float, yaw: float, goal: np.ndarray | None, horizon: int) -> Any:
         m = self.map
         assert m is not None
+        blocked = m.blocked_mask(yaw, self.view.rotation) if isinstance(m, SeenMap) else None
         return lattice_search(safe, m.origin, self.p.cell_m, (x, y, yaw), self.view,
-                              turn_cost=self.p.turn_cost, max_steps=horizon, goal=goal)
+                              turn_cost=self.p.turn_cost, max_steps=horizon, goal=goal, blocked=blocked)
 
     def _decide_repaired(self, x: float, y: float, yaw: float, blocked: bool) -> Action:
         m = self.map
@@ -296,7 +310,8 @@ class FrontierPolicy:
         """The next try of a sweep over the headings (started here when ``start``, or after
         ``probe_steps`` steps without moving); None when there is none to make."""
         if not self.prober.active and (start or (self.unmoved >= self.p.probe_steps and self.still >= 3)):
-            self.prober.start(x, y, yaw)
+            assert self.map is not None
+            self.prober.start(x, y, yaw, move_clearance(self.map, x, y, yaw, self.view, self.visited))
             self.plan, self.target, self.look_heading, self.looked_at = [], None, None, None
         if not self.prober.active:
             return None

@@ -21,7 +21,8 @@ It reads the env's ``last_frame`` (depth, pose, camera) and never the scene's gr
    ``stuck_steps`` steps without moving or new seen floor it drops its plan, and the cells
    around the pose it aimed for stop counting. Where its map shows no free move (a start
    wedged between obstacles), or after ``probe_steps`` steps without moving, it tries a move
-   in every heading in turn.
+   in every heading in turn, the most open by its map first; a blocked move is never planned
+   again.
 
 ``nbv-objects`` (:class:`NbvObjectsPolicy`) also values what its *detector* has not yet
 covered. It builds the spec's detector (``env.run_spec.detector``, the detector the evaluator
@@ -50,6 +51,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from semx.baselines.planning import (
     Prober,
+    move_clearance,
     SeenMap,
     ViewModel,
     lattice_search,
@@ -133,6 +135,7 @@ class NbvPolicy:
         self.last_pose: tuple[float, float, float] | None = None
         self.still = 0
         self.unmoved = 0
+        self.visited: set[tuple[int, int]] = set()  # cells it has stood on
         self.prober: Prober | None = None
         self.last_seen = 0
         self.tabu: np.ndarray | None = None
@@ -273,6 +276,7 @@ class NbvPolicy:
         if blocked:
             ahead = self.p.robot_radius_m + 0.5 * self.step_size_m
             m.mark_blocked(pose.x + ahead * math.cos(pose.yaw), pose.y + ahead * math.sin(pose.yaw))
+            m.mark_move_blocked(pose.x, pose.y, pose.yaw, self.view.rotation)
         m.integrate(frame, camera)
         occ = m.state == OCCUPIED
         assert self.view is not None and self.viewed is not None
@@ -287,6 +291,7 @@ class NbvPolicy:
             self._place_detections(frame, camera, list(det.detect(frame)))
         self.still = 0 if (moved or m.seen_count > self.last_seen) else self.still + 1
         self.unmoved = 0 if moved else self.unmoved + 1
+        self.visited.add(m.cell(pose.x, pose.y))
         self.last_seen = m.seen_count
         action = self._decide(pose.x, pose.y, pose.yaw, blocked)
         self.t += 1
@@ -348,7 +353,8 @@ class NbvPolicy:
         if self.prober is None:
             self.prober = Prober(self.view)
         if not self.prober.active and (start or (self.unmoved >= self.p.probe_steps and self.still >= 3)):
-            self.prober.start(x, y, yaw)
+            assert self.map is not None
+            self.prober.start(x, y, yaw, move_clearance(self.map, x, y, yaw, self.view, self.visited))
             self.plan, self.target = [], None
         if not self.prober.active:
             return None
@@ -369,7 +375,8 @@ class NbvPolicy:
     def _choose(self, safe: np.ndarray, x: float, y: float, yaw: float, horizon: int) -> list[int] | None:
         m = self.map
         assert m is not None and self.view is not None
-        lat = lattice_search(safe, m.origin, m.p.cell_m, (x, y, yaw), self.view, max_steps=horizon)
+        lat = lattice_search(safe, m.origin, m.p.cell_m, (x, y, yaw), self.view, max_steps=horizon,
+                             blocked=m.blocked_mask(yaw, self.view.rotation))
         cells, inv = unique_cells(lat.rc)
         keep = subsample(cells, self.p.stride)
         here = m.cell(x, y)
@@ -404,7 +411,8 @@ class NbvPolicy:
     def _wander(self, safe: np.ndarray, x: float, y: float, yaw: float) -> list[int] | None:
         m = self.map
         assert m is not None and self.view is not None
-        lat = lattice_search(safe, m.origin, m.p.cell_m, (x, y, yaw), self.view, max_steps=2 * self.p.wander_steps)
+        lat = lattice_search(safe, m.origin, m.p.cell_m, (x, y, yaw), self.view, max_steps=2 * self.p.wander_steps,
+                             blocked=m.blocked_mask(yaw, self.view.rotation))
         far = np.nonzero(lat.steps >= max(1, self.p.wander_steps // 2))[0]
         far = far[np.hypot(lat.x[far] - x, lat.y[far] - y) > 1e-6]
         if not len(far):

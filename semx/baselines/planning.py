@@ -91,6 +91,34 @@ class SeenMap(OccupancyMap):
         super().__init__(centre, params)
         self.seen_range = float(seen_range)
         self.seen_count = 0
+        #: (row, col, heading) of moves that were blocked; a heading is counted in turns from
+        #: ``base_yaw``, the first pose's (the agent only ever faces base_yaw + whole turns)
+        self.blocked_moves: set[tuple[int, int, int]] = set()
+        self.base_yaw: float | None = None
+
+    def heading_index(self, yaw: float, rotation: float) -> int:
+        if self.base_yaw is None:
+            self.base_yaw = yaw
+        return int(round((yaw - self.base_yaw) / rotation)) % max(1, int(round(2 * math.pi / rotation)))
+
+    def mark_move_blocked(self, x: float, y: float, yaw: float, rotation: float) -> None:
+        """A move from (x, y) along ``yaw`` was blocked: no plan makes that move from that cell
+        again (the obstacle may be one the camera cannot see, below it in the blind zone)."""
+        r, c = self.cell(x, y)
+        self.blocked_moves.add((r, c, self.heading_index(yaw, rotation)))
+
+    def blocked_mask(self, yaw: float, rotation: float) -> np.ndarray | None:
+        """The blocked moves as a mask over :func:`lattice_search`'s states for a search that
+        starts facing ``yaw`` (its heading 0), or None when there are none."""
+        if not self.blocked_moves:
+            return None
+        K = max(1, int(round(2 * math.pi / rotation)))
+        offset = self.heading_index(yaw, rotation)
+        mask = np.zeros(self.n * self.n * K, dtype=bool)
+        for r, c, k in self.blocked_moves:
+            if 0 <= r < self.n and 0 <= c < self.n:
+                mask[(r * self.n + c) * K + (k - offset) % K] = True
+        return mask
 
     def integrate(self, frame: Frame, camera: CameraIntrinsics) -> None:
         p = self.p
@@ -256,6 +284,7 @@ class _Search:
     dy: np.ndarray
     best: np.ndarray
     buckets: dict[int, list[tuple[np.ndarray, ...]]]
+    blocked: np.ndarray | None = None  # states whose forward move is forbidden
 
     def push(self, cost: int, arrs: tuple[np.ndarray, ...]) -> None:
         self.buckets.setdefault(cost, []).append(arrs)
@@ -277,6 +306,8 @@ def _expand(s: _Search, cost: int, st1: np.ndarray, kk1: np.ndarray, xx1: np.nda
                 s.push(cost + tq, (i2[better], st1[better] + 1, k2[better], xx1[better], yy1[better],
                                    rr1[better], cc1[better], me1[better], np.full(int(better.sum()), turn)))
     nx, ny, nr_, nc_, can = _forward(s.ok, s.origin, s.cell_m, xx1, yy1, s.dx[kk1], s.dy[kk1])
+    if s.blocked is not None:
+        can &= ~s.blocked[base + kk1]
     i2 = (nr_ * s.n_c + nc_) * K + kk1
     can &= best[i2] > cost + mq
     if can.any():
@@ -319,14 +350,15 @@ def lattice_search(
     max_steps: int = 60,
     goal: np.ndarray | None = None,
     exclude_start_goal: bool = True,
+    blocked: np.ndarray | None = None,
 ) -> Lattice:
     """Cheapest action sequences from ``start = (x, y, yaw)`` to every (cell, heading) over the
     ``safe`` cells (the start's own cell always counts as safe), up to ``max_steps`` actions.
 
-    A move is kept when its end and its midpoint lie on safe cells. With ``goal`` (a cell mask)
-    the search stops at the first settled state on a goal cell (``goal_index``); the start
-    state itself never counts as reaching the goal when ``exclude_start_goal``.
-    """
+    A move is kept when its end and its midpoint lie on safe cells, and not from a state in
+    ``blocked`` (a mask over ``(row · cols + col) · K + k``). With ``goal`` (a cell mask) it stops
+    at the first settled state on a goal cell (``goal_index``), the start not counted when
+    ``exclude_start_goal``."""
     n_r, n_c = safe.shape
     K = view.headings
     mq, tq = turn_quanta(turn_cost)
@@ -343,7 +375,7 @@ def lattice_search(
     out: dict[str, list[np.ndarray]] = {k: [] for k in ("cost", "steps", "k", "x", "y", "r", "c", "parent", "action")}
     # buckets: cost -> list of candidate arrays (idx, steps, k, x, y, r, c, parent, action)
     buckets: dict[int, list[tuple[np.ndarray, ...]]] = {}
-    search, settled = _Search(ok, origin, cell_m, n_c, K, mq, tq, dx, dy, best, buckets), 0
+    search, settled = _Search(ok, origin, cell_m, n_c, K, mq, tq, dx, dy, best, buckets, blocked), 0
     idx0 = (r0 * n_c + c0) * K if (0 <= r0 < n_r and 0 <= c0 < n_c) else 0
     search.push(0, (np.array([idx0]), np.array([0]), np.array([0]), np.array([x0]), np.array([y0]),
              np.array([r0]), np.array([c0]), np.array([-1]), np.array([-1])))
@@ -526,12 +558,15 @@ def heading_of(yaw0: float, k: Sequence[int] | np.ndarray, rotation: float) -> n
 
 
 class Prober:
-    """Tries a forward move in each heading in turn, sweeping one way round, until one moves.
+    """Tries a forward move in each heading in turn until one moves: the heading it faces (unless
+    ``scores`` says that move was blocked before), then the most open by ``scores`` (the map's
+    clearance ahead, :func:`move_clearance`), ties the fewest turns away, turning the short way.
 
     For a start pose wedged between obstacles, where the map (walls inflated by the body's
     radius) shows no free move although one exists: a blocked try marks nothing here (the
-    caller's map marks the cell it hit); a try that moves ends the sweep. ``active`` while a
-    sweep is under way; :meth:`next` returns None once every heading was tried from here."""
+    caller's map marks the cell it hit and the move); a try that moves ends the sweep.
+    ``active`` while a sweep is under way; :meth:`next` returns None once every heading was
+    tried from here."""
 
     def __init__(self, view: ViewModel):
         self.view = view
@@ -539,11 +574,12 @@ class Prober:
         self.tried: set[int] = set()
         self.here: tuple[float, float] | None = None
         self.yaw0 = 0.0
-        self.direction = 1
+        self.scores = np.zeros(view.headings)
 
-    def start(self, x: float, y: float, yaw: float, direction: int = 1) -> None:
+    def start(self, x: float, y: float, yaw: float, scores: np.ndarray | None = None) -> None:
+        """Start a sweep here; ``scores[k]`` rates heading ``yaw + k · rotation`` (higher first)."""
         self.active, self.tried, self.here, self.yaw0 = True, set(), (x, y), yaw
-        self.direction = 1 if direction >= 0 else -1
+        self.scores = np.zeros(self.view.headings) if scores is None else np.asarray(scores, float)
 
     def stop(self) -> None:
         self.active = False
@@ -557,10 +593,45 @@ class Prober:
             return None
         K = self.view.headings
         k = int(round((yaw - self.yaw0) / self.view.rotation)) % K
-        if k not in self.tried:
-            self.tried.add(k)
-            return FORWARD
-        if len(self.tried) >= K:
+        left = [j for j in range(K) if j not in self.tried]
+        if not left:
             self.active = False
             return None
-        return LEFT if self.direction > 0 else RIGHT
+
+        def turns(j: int) -> int:
+            return min((j - k) % K, (k - j) % K)
+
+        # the heading it faces first (where its plan was heading), unless that move was blocked
+        # before; then the most open
+        best = max(left, key=lambda j: (j == 0 and bool(self.scores[0] >= 0), round(float(self.scores[j]), 1), -turns(j)))
+        if best == k:
+            self.tried.add(k)
+            return FORWARD
+        return LEFT if (best - k) % K <= (k - best) % K else RIGHT
+
+
+def move_clearance(m: OccupancyMap, x: float, y: float, yaw0: float, view: ViewModel,
+                   visited: set[tuple[int, int]] | None = None) -> np.ndarray:
+    """``(K,)``: for each heading ``yaw0 + k · rotation``, the map's clearance (m) at the worse of
+    a move's midpoint and end; -0.5 where the move ends on a ``visited`` cell (back where it came
+    from: tried after the others), -1 outside the map or where that move was blocked before."""
+    clear = clearance(m.state == OCCUPIED, m.p.cell_m)
+    blocked: set[tuple[int, int, int]] = getattr(m, "blocked_moves", set())
+    here = m.cell(x, y)
+    out = np.zeros(view.headings)
+    for k in range(view.headings):
+        yaw = yaw0 + k * view.rotation
+        if blocked and isinstance(m, SeenMap) and (*here, m.heading_index(yaw, view.rotation)) in blocked:
+            out[k] = -1.0
+            continue
+        worst = 10.0
+        for f in (0.5, 1.0):
+            r, c = m.cell(x + f * view.step_m * math.cos(yaw), y + f * view.step_m * math.sin(yaw))
+            if not (0 <= r < m.n and 0 <= c < m.n):
+                worst = -1.0
+                break
+            worst = min(worst, float(clear[r, c]))
+        if worst >= 0 and visited and (r, c) in visited and (r, c) != here:
+            worst = -0.5
+        out[k] = worst
+    return out
