@@ -36,6 +36,11 @@ if TYPE_CHECKING:
 ENV_ID = "semx/Explore-v0"
 
 
+def unwrap_env(env: Any) -> Any:
+    """The innermost env under any gymnasium wrappers (``env`` itself when it has none)."""
+    return getattr(env, "unwrapped", env)
+
+
 def depth_state(depth: np.ndarray, n: int, depth_max: float) -> np.ndarray:
     """The depth state vector: N column bins of the frame's central horizontal band.
 
