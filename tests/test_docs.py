@@ -31,3 +31,12 @@ def test_every_docs_page_the_readme_names_exists():
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     for page in set(re.findall(r"`(docs/[a-z_]+\.md)`", text)):
         assert (ROOT / page).exists(), page
+
+
+def test_docs_index_names_every_page_once_and_only_pages_that_exist():
+    index = (ROOT / "docs" / "README.md").read_text(encoding="utf-8")
+    linked = re.findall(r"\]\(([a-z_]+\.md)\)", index)
+    pages = sorted(p.name for p in (ROOT / "docs").glob("*.md") if p.name != "README.md")
+    assert sorted(linked) == pages, "docs/README.md must link every page under docs/ exactly once"
+    for target in re.findall(r"\]\((\.\./[A-Za-z_]+\.md)\)", index):
+        assert (ROOT / "docs" / target).resolve().exists(), target
