@@ -290,21 +290,12 @@ def _print_rows(head: list[str], rows: list[list[str]]) -> None:
 
 def print_comparisons(comps: list[Any]) -> None:
     """The paired differences (phase − baseline, on the same start poses) and the power lines."""
-    from semx.evaluation.measures import MEASURES
-    from semx.evaluation.stats import format_interval
+    from semx.evaluation.tables import PAIRED_HEAD, paired_cells, paired_rows, power_lines
 
-    head = ["phase − baseline", "measure", "seeds × episodes", "Δ ± over seeds", "Δ ± over episodes",
-            "Δ [bootstrap]", "P(phase better)"]
-    rows = []
-    for c in comps:
-        for key, d in c.differences.items():
-            m = MEASURES[key]
-            rows.append([f"{c.label} − {c.baseline}", m.header, f"{d.seeds} × {d.over_episodes.n}",
-                         m.format(d.over_seeds, sign=True), m.format(d.over_episodes, sign=True),
-                         m.format(d.bootstrap, sign=True), format_interval(c.better[key], 2)])
+    rows = [paired_cells(r) for r in paired_rows(comps)]
     if rows:
-        _print_rows(head, rows)
-    lines = [f"{c.label} − {c.baseline}, {p.text}" for c in comps for p in c.powers]
+        _print_rows(["phase − baseline", *PAIRED_HEAD, "P(phase better)"], rows)
+    lines = power_lines(comps, sep=" − ")
     if lines:
         print("\nseeds needed for 80 % power (paired t-test, two-sided α = 0.05), from the spread of the "
               "per-seed differences:")

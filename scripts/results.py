@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from semx.evaluation import stats
+from semx.evaluation import tables as evaluation_tables
 from semx.evaluation.measures import MEASURES, Comparison, compare, interval_text, seed_groups
 from semx.evaluation.metrics import EpisodeRecord
 from semx.evaluation.stats import Estimate
@@ -453,17 +454,9 @@ def table2_markdown(t2: dict[str, dict[str, Any]]) -> str:
 
 def paired_markdown(comps: Sequence[Comparison], what: str = "phase − baseline") -> str:
     """Each phase minus each baseline (or arm minus arm) on the same start poses, and the power lines."""
-    head = [what, "measure", "seeds × episodes", "Δ ± over seeds", "Δ ± over episodes",
-            "Δ [bootstrap]", f"P({what.split(' ')[0]} better)"]
-    rows = []
-    for c in comps:
-        for key, d in c.differences.items():
-            m = MEASURES[key]
-            rows.append([f"{c.label} − {c.baseline}", m.header, f"{d.seeds} × {d.over_episodes.n}",
-                         m.format(d.over_seeds, sign=True), m.format(d.over_episodes, sign=True),
-                         m.format(d.bootstrap, sign=True), stats.format_interval(c.better[key], 2)])
-    lines = _md_table(head, rows)
-    powers = [f"- {c.label} − {c.baseline}, {p.text}" for c in comps for p in c.powers]
+    head = [what, *evaluation_tables.PAIRED_HEAD, f"P({what.split(' ')[0]} better)"]
+    lines = _md_table(head, [evaluation_tables.paired_cells(r) for r in evaluation_tables.paired_rows(comps)])
+    powers = [f"- {line}" for line in evaluation_tables.power_lines(comps, sep=" − ")]
     if powers:
         lines += ["", "Seeds needed (paired t-test, two-sided α = 0.05, 80 % power), from the spread of the "
                       "per-seed differences:", "", *powers]

@@ -19,7 +19,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
 
 from semx.evaluation.measures import MEASURES, Comparison, Measure, compare, interval_text
 from semx.evaluation.metrics import EpisodeRecord, group
@@ -208,12 +208,10 @@ PAIRED_COLUMNS = [
 ]
 
 
-def paired_table(records: Sequence[EpisodeRecord], comps: Sequence[Comparison] | None = None) -> Table:
-    """Each phase minus each baseline, measure by measure, on the same start poses (a baseline
-    evaluated once pairs with every seed's episode of the same scene and episode): the mean
-    difference with its 95 % interval over training seeds, over episodes, and a stratified
-    bootstrap; P(better) as rliable defines it. The note holds the power lines."""
-    comps = comparisons(records) if comps is None else comps
+def paired_rows(comps: Sequence[Comparison]) -> list[dict[str, Any]]:
+    """One row per comparison and measure: the phase (or arm) and its baseline, the seeds and
+    episodes the difference rests on, the difference over seeds, over episodes and bootstrapped
+    (formatted in the measure's unit), and P(better) as an interval."""
     rows = []
     for c in comps:
         for key, d in c.differences.items():
@@ -222,12 +220,31 @@ def paired_table(records: Sequence[EpisodeRecord], comps: Sequence[Comparison] |
                          "episodes": d.over_episodes.n, "over_seeds": m.format(d.over_seeds, sign=True),
                          "over_episodes": m.format(d.over_episodes, sign=True),
                          "bootstrap": m.format(d.bootstrap, sign=True), "better": c.better[key]})
+    return rows
+
+
+PAIRED_HEAD = ["measure", "seeds × episodes", "Δ ± over seeds", "Δ ± over episodes", "Δ [bootstrap]"]
+
+
+def paired_cells(row: Mapping[str, Any]) -> list[str]:
+    """A :func:`paired_rows` row as the text cells of a plain table (after :data:`PAIRED_HEAD`'s
+    first column, which names the pair, and before the P(better) column)."""
+    return [f"{row['label']} − {row['baseline']}", row["measure"], f"{row['seeds']} × {row['episodes']}",
+            row["over_seeds"], row["over_episodes"], row["bootstrap"], format_interval(row["better"], 2)]
+
+
+def paired_table(records: Sequence[EpisodeRecord], comps: Sequence[Comparison] | None = None) -> Table:
+    """Each phase minus each baseline, measure by measure, on the same start poses (a baseline
+    evaluated once pairs with every seed's episode of the same scene and episode): the mean
+    difference with its 95 % interval over training seeds, over episodes, and a stratified
+    bootstrap; P(better) as rliable defines it. The note holds the power lines."""
+    comps = comparisons(records) if comps is None else comps
     lines = power_lines(comps)
     return Table(
         "paired",
         "Paired differences, each phase minus each baseline",
         list(PAIRED_COLUMNS),
-        rows,
+        paired_rows(comps),
         note="Δ: the phase's value minus the baseline's on the same start poses, in the measure's unit "
         "(coverage in points). ± over seeds: 95 % Student-t interval of the per-seed mean differences; "
         "over episodes: of the per-episode differences averaged over seeds; bootstrap: resampling seeds, "
@@ -238,14 +255,10 @@ def paired_table(records: Sequence[EpisodeRecord], comps: Sequence[Comparison] |
     )
 
 
-def power_lines(comps: Sequence[Comparison]) -> list[str]:
+def power_lines(comps: Sequence[Comparison], sep: str = " vs ") -> list[str]:
     """One line per comparison and planned effect (:data:`~semx.evaluation.measures.POWER_EFFECTS`):
     the training seeds needed for 80 % power given the observed per-seed variance."""
-    out = []
-    for c in comps:
-        for p in c.powers:
-            out.append(f"{c.label} vs {c.baseline}, {p.text}")
-    return out
+    return [f"{c.label}{sep}{c.baseline}, {p.text}" for c in comps for p in c.powers]
 
 
 def evaluation_tables(records: Sequence[EpisodeRecord]) -> list[Table]:
