@@ -41,6 +41,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from semx.errors import SemxError
 from semx.protocols import PluginContext, VlmBackend, VlmRequest, VlmResult
+from semx.vlm.scrub import internal_failure, scrub_result, scrub_secrets
 
 if TYPE_CHECKING:
     from semx.vlm import UnbuiltBackend
@@ -190,8 +191,6 @@ class CachedBackend:
             return VlmResult(ok=False, error="cache", reason=f"cache read failed: {type(err).__name__}: {err}"[:300])
         if row is not None:
             self._c["hits"] += 1
-            from semx.vlm import scrub_secrets
-
             # a file recorded before replies were scrubbed may still hold a key
             return VlmResult(ok=True, score=float(row[0]), reason=scrub_secrets(str(row[1]), self._key_env),
                              cached=True)
@@ -203,8 +202,6 @@ class CachedBackend:
         return self._live(request, (key, psha, isha))
 
     def _live(self, request: VlmRequest, key: tuple[str, str, str] | None) -> VlmResult:
-        from semx.vlm import internal_failure, scrub_result
-
         try:
             result = self.inner.query(request)
         except Exception as err:  # noqa: BLE001 - a backend that raises is a counted failure
