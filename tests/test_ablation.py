@@ -166,6 +166,21 @@ def test_bad_grids_report_every_problem_with_its_field():
     assert "cells 1 and 2 resolve to the same run spec" in err.value.lines()[0]
 
 
+def test_grid_overrides_follow_the_spec_rules(tmp_path):
+    """``--set`` on a grid reads values with the spec files' reader and takes either path form,
+    as ``--set`` on a spec does."""
+    path = write_grid(tmp_path)
+    cells = expand(load_grid(path, ["curriculum[1].steps=50", "agent.noise={sigma: 0.1}"]))
+    assert {(c.spec.curriculum[1].steps, c.spec.agent.noise.sigma) for c in cells} == {(50, 0.1)}
+    with pytest.raises(SpecError) as err:
+        load_grid(path, ["agent.gamma=.nan", "env.width=064", "x=!!python/name:os.system"])
+    assert [(p.source, p.path) for p in err.value.problems] == [
+        ("--set", "agent.gamma"), ("--set", "env.width"), ("--set", "x")]
+    with pytest.raises(SpecError) as err:
+        expand(load_grid(path, ["curriculum.5.steps=1"]))
+    assert err.value.lines() == ["--set: curriculum.5.steps: curriculum is a list of 2; '5' is not an index into it"]
+
+
 def test_cli_bad_grid_is_one_line_per_problem_and_exit_2(tmp_path):
     path = write_grid(tmp_path, {**GRID, "seeds": -1, "colour": "red"})
     result = runner.invoke(app, ["ablate", str(path), "--dry-run"])

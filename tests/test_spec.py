@@ -130,6 +130,30 @@ def test_overrides_apply_and_validate(tmp_path):
         load_spec(path, ["agent.batch_size"])
 
 
+def test_overrides_take_either_path_form_and_merge_mappings(tmp_path):
+    path = write(tmp_path, {"agent": {"noise": {"kind": "ou"}}, "scene": {"params": {"renderer": "tiny"}}})
+    spec = load_spec(path, ["curriculum[0].steps=7", "curriculum.1.steps=8", "agent.noise={sigma: 0.1}",
+                            "scene.params={layout_cache: 4}", "curriculum[2]={steps: 9}"])
+    assert [p.steps for p in spec.curriculum] == [7, 8, 9]
+    assert spec.curriculum[2].weights["semantic"] == 2.0  # a mapping laid over a phase keeps its other keys
+    assert (spec.agent.noise.kind, spec.agent.noise.sigma) == ("ou", 0.1)
+    assert spec.scene.params == {"layout_cache": 4}  # a plugin's params are replaced whole
+
+
+def test_overrides_that_miss_name_the_path(tmp_path):
+    from semx.spec import apply_overrides
+
+    with pytest.raises(SpecError) as info:
+        load_spec(write(tmp_path, {}), ["curriculum.9.steps=1", "seed.x=1", "=5"])
+    assert info.value.lines() == [
+        "--set: curriculum.9.steps: curriculum is a list of 3; '9' is not an index into it",
+        "--set: seed.x: seed is '0', not a mapping; it cannot hold 'x'",
+        "--set: =5: expected KEY.PATH=VALUE",
+    ]
+    # a mapping that is missing (or null) on the way is created
+    assert apply_overrides({"eval": None}, ["eval.episodes=2"], "<spec>") == {"eval": {"episodes": 2}}
+
+
 def test_every_field_has_a_description():
     missing = []
 

@@ -18,21 +18,28 @@ A grid file (YAML) names a base spec and its axes::
 function from a :class:`Grid` to its :class:`Cell` list, each with one validated
 :class:`~semx.spec.RunSpec` per seed. Every problem is a :class:`~semx.errors.Problem`
 (``file: field.path: message``), raised together in one :class:`~semx.errors.SpecError`.
+
+Paths (``curriculum.0.steps`` or ``curriculum[0].steps``), how a value is laid over what is
+there, and how ``--set`` values are read are :mod:`semx.config.paths`'s rules, the same as for a
+spec's ``--set``.
 """
 
 from __future__ import annotations
 
 import copy
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-import yaml
 from pydantic import Field, ValidationError, field_validator
 
+from semx.config.base import StrictModel
+from semx.config.loading import load_spec, spec_from_mapping
+from semx.config.paths import merge, parse_overrides, set_path, shown
+from semx.config.problems import problems_from_validation
+from semx.config.runspec import RunSpec
+from semx.config.yamlsafe import read_yaml
 from semx.errors import Problem, SpecError, did_you_mean
-from semx.spec import RunSpec, StrictModel, load_spec, problems_from_validation, read_yaml, spec_from_mapping
 
 #: the key of a variant (or of an entry of ``cells``) that holds its description, not a field
 INFO_KEY = "info"
@@ -195,65 +202,8 @@ def reward_type(spec: RunSpec) -> str:
 
 
 # --------------------------------------------------------------------------------------------
-# Dotted paths
-# --------------------------------------------------------------------------------------------
-
-
-def split_path(path: str) -> list[str]:
-    """``curriculum[1].steps`` or ``curriculum.1.steps`` → ``["curriculum", "1", "steps"]``."""
-    return [p for p in re.sub(r"\[(\d+)\]", r".\1", path.strip()).split(".") if p != ""]
-
-
-def _merge(base: Any, top: Any, key: str = "") -> Any:
-    """``top`` laid over ``base``: mappings merge (a plugin's ``params`` are replaced whole, as
-    :func:`semx.spec.load_spec` does), anything else replaces."""
-    if isinstance(base, dict) and isinstance(top, Mapping) and key != "params":
-        out = dict(base)
-        for k, v in top.items():
-            out[k] = _merge(out.get(k), v, str(k)) if k in out else copy.deepcopy(v)
-        return out
-    return copy.deepcopy(top)
-
-
-def set_path(data: dict[str, Any], path: str, value: Any) -> str | None:
-    """Set ``value`` at a dotted path of a nested mapping (lists by index); a message on failure."""
-    parts = split_path(path)
-    if not parts:
-        return "empty field path"
-    node: Any = data
-    for i, part in enumerate(parts):
-        last = i == len(parts) - 1
-        if isinstance(node, list):
-            if not part.isdigit() or int(part) >= len(node):
-                where = ".".join(parts[:i]) or "the spec"
-                return f"{where} is a list of {len(node)}; {part!r} is not an index into it"
-            if last:
-                node[int(part)] = _merge(node[int(part)], value)
-                return None
-            node = node[int(part)]
-        elif isinstance(node, dict):
-            if last:
-                node[part] = _merge(node[part], value, part) if part in node else copy.deepcopy(value)
-                return None
-            if node.get(part) is None:
-                node[part] = {}
-            elif not isinstance(node[part], (dict, list)):
-                return f"{'.'.join(parts[:i + 1])} is {_label(node[part])!r}, not a mapping; it cannot hold {parts[i + 1]!r}"
-            node = node[part]
-        else:
-            return f"{'.'.join(parts[:i])} is not a mapping, it cannot hold {part!r}"
-    return None
-
-
-# --------------------------------------------------------------------------------------------
 # Reading a grid
 # --------------------------------------------------------------------------------------------
-
-
-def _label(value: Any) -> str:
-    if isinstance(value, str):
-        return value
-    return yaml.safe_dump(value, default_flow_style=True, width=10_000).strip().removesuffix("...").strip()
 
 
 def _parse_axis(name: str, raw: Any, source: str) -> tuple[Axis | None, list[Problem]]:
@@ -287,7 +237,7 @@ def _parse_axis(name: str, raw: Any, source: str) -> tuple[Axis | None, list[Pro
                               "after, `{path: ..., values: [...]}`, or a mapping of named variants")]
     if not values:
         return None, [Problem(source, at, "an axis needs at least one value")]
-    choices = [Choice(_label(v), ((path, v),), None, v) for v in values]
+    choices = [Choice(shown(v), ((path, v),), None, v) for v in values]
     labels = [c.label for c in choices]
     dupes = sorted({x for x in labels if labels.count(x) > 1})
     if dupes:
@@ -325,24 +275,6 @@ def grid_from_mapping(data: Any, source: str = "<grid>", base_dir: str | Path = 
         raise SpecError(problems)
     name = g.name or Path(source).stem or "grid"
     return Grid(source, name, base, dict(g.set), axes, g.seeds, dict(g.eval), g.cells, g.output_dir)
-
-
-def parse_overrides(overrides: Sequence[str]) -> dict[str, Any]:
-    """``KEY.PATH=VALUE`` strings (values parsed as YAML) as a path → value mapping."""
-    out: dict[str, Any] = {}
-    problems = []
-    for item in overrides:
-        key, sep, raw = item.partition("=")
-        if not sep or not key.strip():
-            problems.append(Problem("--set", item, "expected KEY.PATH=VALUE"))
-            continue
-        try:
-            out[key.strip()] = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            out[key.strip()] = raw
-    if problems:
-        raise SpecError(problems)
-    return out
 
 
 def load_grid(path: str | Path, overrides: Sequence[str] = ()) -> Grid:
@@ -386,11 +318,11 @@ def _combinations(grid: Grid) -> tuple[list[tuple[dict[str, Choice], str | None]
                                         f"{did_you_mean(str(key), by_name)}; axes: {', '.join(by_name) or 'none'}"))
                 continue
             match = [c for c in axis.choices if (c.value is not None and c.value == want and
-                                                 type(c.value) is type(want)) or c.label == _label(want)]
+                                                 type(c.value) is type(want)) or c.label == shown(want)]
             if not match:
                 labels = [c.label for c in axis.choices]
-                problems.append(Problem(grid.source, f"{at}.{key}", f"{_label(want)!r} is not one of the "
-                                        f"axis's values ({', '.join(labels)}){did_you_mean(_label(want), labels)}"))
+                problems.append(Problem(grid.source, f"{at}.{key}", f"{shown(want)!r} is not one of the "
+                                        f"axis's values ({', '.join(labels)}){did_you_mean(shown(want), labels)}"))
                 continue
             combo[axis.name] = match[0]
         missing = [a.name for a in grid.axes if a.name not in combo and a.name not in entry]
@@ -442,13 +374,13 @@ def expand(grid: Grid) -> list[Cell]:
 def _common_data(grid: Grid, problems: list[Problem]) -> dict[str, Any]:
     """What every cell shares: the defaults, the base, the grid's ``set`` and its ``eval``."""
     defaults = RunSpec().model_dump(mode="json")
-    common: dict[str, Any] = _merge(defaults, grid.base)
+    common: dict[str, Any] = merge(defaults, grid.base)
     for path, value in grid.sets.items():
         msg = set_path(common, path, value)
         if msg:
             problems.append(Problem(grid.source, f"set.{path}", msg))
     if grid.eval:
-        common["eval"] = _merge(common.get("eval") or {}, grid.eval)
+        common["eval"] = merge(common.get("eval") or {}, grid.eval)
     return common
 
 
@@ -476,7 +408,7 @@ def _add_trials(grid: Grid, cell: Cell, data: dict[str, Any], seeds: list[int], 
         d = copy.deepcopy(data)
         d["seed"] = seed
         try:
-            spec = spec_from_mapping(d, source=grid.source)
+            spec = spec_from_mapping(d, source=grid.source, run=True)
         except SpecError as err:
             for p in err.problems:
                 if (p.path, p.message) not in reported:

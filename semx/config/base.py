@@ -1,0 +1,78 @@
+"""What every configuration model shares: the limits, the strict base models, and the error a
+model validator raises to put each cross-field problem on its own field path."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated, Sequence, Union
+
+from pydantic import BaseModel, ConfigDict, Field
+
+#: upper bounds of fields that have no natural one: far above any real run, low enough that a
+#: value that passes cannot crash training by size alone
+MAX_STEPS = 1_000_000_000  # env steps of a phase, decay and warm-up lengths, intervals
+MAX_BUFFER = 10_000_000  # replay-buffer transitions
+MAX_HIDDEN = 4096  # units of one hidden layer
+MAX_HIDDEN_LAYERS = 16
+MAX_SEED = 2**32 - 1
+MAX_NAME = 100  # phase, layer and run names
+MAX_PLUGIN_NAME = 200
+MAX_PATH = 4096
+MAX_WEIGHT = 1000.0  # |phase weight| and |R_C|
+MAX_LIST = 1000  # phases, layers, scene-selector items
+#: the longest string a plugin param takes unless its field sets its own ``max_length``
+MAX_PARAM_STRING = 4096
+
+Name = Annotated[str, Field(min_length=1, max_length=MAX_NAME)]
+PluginName = Annotated[str, Field(min_length=1, max_length=MAX_PLUGIN_NAME)]
+Selector = Annotated[str, Field(max_length=10_000)]
+SceneSelector = Union[Selector, Annotated[list[Selector], Field(max_length=MAX_LIST)]]
+Weight = Annotated[float, Field(ge=-MAX_WEIGHT, le=MAX_WEIGHT)]
+HiddenSizes = Annotated[list[Annotated[int, Field(ge=1, le=MAX_HIDDEN)]],
+                        Field(min_length=1, max_length=MAX_HIDDEN_LAYERS)]
+
+
+class StrictModel(BaseModel):
+    """Base of every spec model: unknown keys are errors, defaults are validated too.
+
+    Numbers are strict: a boolean is not a number, a string is never converted to one, an int
+    field refuses 64.0 (a float field takes 64), and NaN and infinities are refused.
+    """
+
+    model_config = ConfigDict(extra="forbid", validate_default=True, validate_assignment=True,
+                              strict=True, allow_inf_nan=False)
+
+
+class PluginParams(BaseModel):
+    """Base of a plugin's ``Params`` model: the run spec's own rules for the spec's ``params:``.
+
+    Unknown keys are errors and defaults are validated too; numbers are strict (a boolean is not
+    a number, a string is never converted to one, a float field takes an int, NaN and infinities
+    are refused); a string is at most :data:`MAX_PARAM_STRING` characters unless its field sets
+    its own ``max_length``. Every error names the field, e.g. ``spec.yaml: scene.params.layout_cache:
+    expected an integer, not a boolean (true); true and false are not numbers (plugin scene 'rooms')``.
+    """
+
+    model_config = ConfigDict(extra="forbid", validate_default=True, strict=True, allow_inf_nan=False,
+                              str_max_length=MAX_PARAM_STRING)
+
+
+@dataclass(frozen=True)
+class FieldProblem:
+    """One problem of a spec at its field path (relative to the model that found it)."""
+
+    path: str
+    message: str
+
+
+class CrossFieldError(ValueError):
+    """Every cross-field problem a model validator found, each with its field path.
+
+    pydantic keeps the exception in the error's context, and
+    :func:`semx.config.problems.problems_from_validation` reads the problems from it as they
+    are: nothing travels as text.
+    """
+
+    def __init__(self, problems: Sequence[FieldProblem]):
+        self.problems = list(problems)
+        super().__init__("; ".join(f"{p.path}: {p.message}" for p in self.problems))
