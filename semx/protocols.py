@@ -12,7 +12,8 @@ vlm_backend   ``semx.vlm_backends``   :class:`VlmBackend`
 ============  ======================  =========================================
 
 An entry point names a *factory*, normally a class. The factory has a class attribute ``Params``
-(a pydantic model, validated strictly by the registry) and is called as
+(a pydantic model, validated by the registry; subclass :class:`PluginParams` for the run spec's
+strict rules) and is called as
 ``factory(params, ctx)`` with the validated params and a :class:`PluginContext`. The returned
 object must satisfy the kind's protocol; the registry checks that at load time.
 
@@ -29,6 +30,9 @@ from typing import Any, ClassVar, Mapping, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 from pydantic import BaseModel
+
+# the base of a plugin's Params, importable from here with the protocols it serves
+from semx.config.base import PluginParams as PluginParams
 
 # --------------------------------------------------------------------------------------------
 # Actions

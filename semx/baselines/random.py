@@ -5,17 +5,16 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
+from semx.config.base import PluginParams
 from semx.protocols import Action, PluginContext
 
 
 class RandomPolicy:
     """Uniform over the actions in ``actions``, reseeded from the episode's seed."""
 
-    class Params(BaseModel):
-        model_config = ConfigDict(extra="forbid")
-
+    class Params(PluginParams):
         query: bool = Field(True, description="Include VLM-Query among the actions drawn (false: the three moves only).")
 
     privileged: ClassVar[bool] = False

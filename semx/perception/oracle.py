@@ -29,17 +29,16 @@ import math
 from typing import Sequence
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
+from semx.config.base import PluginParams
 from semx.protocols import Detection, Frame, PluginContext, VisibleObject
 
 
 class OracleSegDetector:
     """Ground-truth detections with a realistic confidence and miss model."""
 
-    class Params(BaseModel):
-        model_config = ConfigDict(extra="forbid")
-
+    class Params(PluginParams):
         max_confidence: float = Field(0.95, gt=0.0, le=1.0, description="Confidence of a large, near, whole object.")
         area_scale: float = Field(
             0.01, gt=0.0, le=1.0, description="Visible share of the frame at which f_area = 1 - 1/e."

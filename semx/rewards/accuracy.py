@@ -18,17 +18,16 @@ from __future__ import annotations
 
 from typing import ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
+from semx.config.base import PluginParams
 from semx.protocols import LayerOutput, PluginContext, StepContext
 
 
 class AccuracyLayer:
     """Confidence of new detections (see the module docstring for the formula)."""
 
-    class Params(BaseModel):
-        model_config = ConfigDict(extra="forbid")
-
+    class Params(PluginParams):
         mode: Literal["new", "improvement"] = Field(
             "new",
             description="`new`: sum of confidences of classes new this episode; `improvement`: "

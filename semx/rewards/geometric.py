@@ -16,8 +16,9 @@ import math
 from typing import ClassVar, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
+from semx.config.base import PluginParams
 from semx.errors import SemxError
 from semx.perception.keypoints import KeypointExtractor
 from semx.protocols import CameraIntrinsics, Frame, LayerOutput, PluginContext, Pose, StepContext
@@ -118,9 +119,7 @@ def back_project(
 class GeometricLayer:
     """``r_geom = C_t / normalizer``, with ``C_t`` the newly marked keypoint positions."""
 
-    class Params(BaseModel):
-        model_config = ConfigDict(extra="forbid")
-
+    class Params(PluginParams):
         mode: Literal["pixel", "world"] = Field(
             "pixel",
             description="`pixel`: the paper's binary feature map over frame pixels; `world`: "

@@ -13,17 +13,16 @@ from __future__ import annotations
 
 from typing import Any, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
+from semx.config.base import PluginParams
 from semx.protocols import LayerOutput, PluginContext, StepContext
 
 
 class ObjectsLayer:
     """``r_obj = min(N_new, n_max)`` against the episode's memory of classes (or instances)."""
 
-    class Params(BaseModel):
-        model_config = ConfigDict(extra="forbid")
-
+    class Params(PluginParams):
         n_max: int = Field(3, ge=1, le=1000, description="N_max: cap on new objects rewarded in one step.")
         count: Literal["classes", "instances"] = Field(
             "classes",

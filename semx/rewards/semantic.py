@@ -29,8 +29,9 @@ from __future__ import annotations
 import math
 from typing import ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
+from semx.config.base import PluginParams
 from semx.protocols import Action, LayerOutput, PluginContext, StepContext
 
 
@@ -46,9 +47,7 @@ def discretise(score: float, low: float = -0.3, high: float = 0.3) -> float:
 class SemanticLayer:
     """Discretised VLM score on a query, minus a penalty for a query right after a query."""
 
-    class Params(BaseModel):
-        model_config = ConfigDict(extra="forbid")
-
+    class Params(PluginParams):
         low: float = Field(-0.3, ge=-1.0, le=1.0, description="SC below this pays -1 (paper: -0.3).")
         high: float = Field(0.3, ge=-1.0, le=1.0, description="SC at or above this pays +1 (paper: +0.3).")
         consecutive_penalty: float = Field(

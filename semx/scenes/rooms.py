@@ -12,8 +12,9 @@ from dataclasses import replace
 from typing import Literal, Mapping, Sequence
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
+from semx.config.base import PluginParams
 from semx.protocols import PluginContext
 from semx.scenes import assets
 from semx.scenes.base import BulletScene
@@ -23,9 +24,7 @@ from semx.scenes.layout import Placed, RoomLayout
 from semx.scenes.vocabulary import CLASSES, ROOM_PRIORS, object_classes
 
 
-class RoomsParams(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
+class RoomsParams(PluginParams):
     renderer: Literal["auto", "tiny", "egl"] | None = Field(
         None, description="Renderer; null takes `env.renderer` from the host (else auto)."
     )

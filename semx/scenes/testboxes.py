@@ -10,8 +10,9 @@ import zlib
 from typing import Literal, Mapping, Sequence
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
+from semx.config.base import PluginParams
 from semx.protocols import PluginContext
 from semx.scenes.base import BulletScene
 from semx.scenes.layout import Placed, RoomLayout, rect_outline
@@ -23,9 +24,7 @@ BOX_CLASSES = {
 SCENE_IDS = [f"boxes-{i:02d}" for i in range(1, 5)]
 
 
-class TestBoxesParams(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
+class TestBoxesParams(PluginParams):
     size_m: float = Field(4.0, ge=2.0, le=10.0, description="Side of the square room, metres.")
     boxes: int = Field(7, ge=0, le=20, description="Boxes per room.")
     agent_radius_m: float = Field(0.2, gt=0.0, le=0.5, description="Agent body radius, metres.")

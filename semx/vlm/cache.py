@@ -37,8 +37,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Mapping
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
+from semx.config.base import PluginParams
 from semx.errors import SemxError
 from semx.protocols import PluginContext, VlmBackend, VlmRequest, VlmResult
 from semx.vlm.scrub import internal_failure, scrub_result, scrub_secrets
@@ -83,9 +84,7 @@ def cache_key(backend: str, model: str, prompt_sha: str, image_sha: str) -> str:
 class CachedBackend:
     """A :class:`~semx.protocols.VlmBackend` that serves answers from a SQLite file."""
 
-    class Params(BaseModel):
-        model_config = ConfigDict(extra="forbid")
-
+    class Params(PluginParams):
         path: str = Field("vlm_cache.sqlite", min_length=1, description="SQLite file of the cache.")
         mode: Literal["off", "record", "replay"] = Field("record", description="Cache mode.")
 

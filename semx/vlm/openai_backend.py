@@ -33,8 +33,9 @@ import time
 from typing import Any, Literal, Mapping
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
+from semx.config.base import PluginParams
 from semx.errors import PluginError
 from semx.protocols import PluginContext, VlmRequest, VlmResult
 from semx.vlm.prompt import DEFAULT_PROMPT
@@ -135,10 +136,7 @@ def retry_after_s(headers: Any) -> float | None:
 class OpenAIBackend:
     """Chat Completions VLM backend with its own retries, accounting and budget."""
 
-    class Params(BaseModel):
-        # strict numbers as in the run spec: no booleans or strings for numbers, no NaN or infinity
-        model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
-
+    class Params(PluginParams):
         model: str = Field("gpt-4o", min_length=1, description="Model name sent to the server.")
         base_url: str | None = Field(
             None,

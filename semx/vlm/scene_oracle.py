@@ -36,8 +36,9 @@ import math
 from typing import Any, Mapping
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
+from semx.config.base import PluginParams
 from semx.protocols import CameraIntrinsics, Frame, PluginContext, VlmRequest, VlmResult
 
 #: raw values scored -1, 0 and +1: the 10th, 50th and 90th percentiles measured by
@@ -48,9 +49,7 @@ CALIBRATION = (0.03, 0.14, 0.78)
 class SceneOracleBackend:
     """Privileged common-sense proxy for the VLM score (see the module docstring)."""
 
-    class Params(BaseModel):
-        model_config = ConfigDict(extra="forbid")
-
+    class Params(PluginParams):
         w_new: float = Field(0.4, ge=0.0, le=10.0, description="Weight of new object classes in view.")
         w_open: float = Field(0.3, ge=0.0, le=10.0, description="Weight of open space ahead.")
         w_unexplored: float = Field(0.3, ge=0.0, le=10.0, description="Weight of not-yet-covered floor in view.")

@@ -28,10 +28,10 @@ import math
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from semx.errors import PluginError, SemxError
-from semx.protocols import Action, CameraIntrinsics, Frame, PluginContext, Pose, TopDownMap, VisibleObject
+from semx.protocols import Action, CameraIntrinsics, Frame, PluginContext, PluginParams, Pose, TopDownMap, VisibleObject
 from semx.scenes.base import resolve_selector
 
 TYPES = {"kitchen": 0, "living_room": 200, "bedroom": 300, "bathroom": 400}
@@ -63,9 +63,7 @@ ToiletPaperHanger Towel TowelHolder Vase Watch WateringCan Window WineBottle
 """.split())
 
 
-class Ai2ThorParams(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
+class Ai2ThorParams(PluginParams):
     controller_factory: str | None = Field(
         None, description="`module:callable` building the controller; null uses ai2thor.controller.Controller."
     )

@@ -11,14 +11,12 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from semx.protocols import Action, PluginContext
+from semx.protocols import Action, PluginContext, PluginParams
 
 
-class WallFollowerParams(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
+class WallFollowerParams(PluginParams):
     clear_m: float = Field(0.6, gt=0.0, le=10.0, description="Ahead nearer than this is blocked, metres.")
     open_m: float = Field(1.5, gt=0.0, le=20.0, description="The right side farther than this is open, metres.")
 

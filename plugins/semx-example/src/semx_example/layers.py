@@ -9,14 +9,12 @@ from __future__ import annotations
 import math
 from typing import ClassVar
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from semx.protocols import LayerOutput, PluginContext, StepContext
+from semx.protocols import LayerOutput, PluginContext, PluginParams, StepContext
 
 
-class VisitedCellsParams(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
+class VisitedCellsParams(PluginParams):
     cell_m: float = Field(0.5, gt=0.0, le=10.0, description="Side of a grid cell, metres.")
 
 

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from semx.protocols import PluginContext, VlmRequest, VlmResult
+from semx.protocols import PluginContext, PluginParams, VlmRequest, VlmResult
 
 
-class ConstantParams(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
+class ConstantParams(PluginParams):
     score: float = Field(0.0, ge=-1.0, le=1.0, description="The score every query returns.")
 
 

@@ -15,10 +15,10 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
 from semx.errors import PluginError
-from semx.protocols import Detection, Frame, PluginContext
+from semx.protocols import Detection, Frame, PluginContext, PluginParams
 from semx.spec import CrossFieldError, FieldProblem
 
 
@@ -36,9 +36,7 @@ def _array(x: Any) -> np.ndarray:
 class YoloWorldDetector:
     """Open-vocabulary detections from YOLO-World on the RGB frame."""
 
-    class Params(BaseModel):
-        model_config = ConfigDict(extra="forbid")
-
+    class Params(PluginParams):
         weights: str = Field(
             ..., description="Local path of the YOLO-World weights (e.g. yolov8s-worldv2.pt); required, "
             "nothing is downloaded."
