@@ -179,6 +179,9 @@ def test_grid_overrides_follow_the_spec_rules(tmp_path):
     with pytest.raises(SpecError) as err:
         expand(load_grid(path, ["curriculum.5.steps=1"]))
     assert err.value.lines() == ["--set: curriculum.5.steps: curriculum is a list of 2; '5' is not an index into it"]
+    with pytest.raises(SpecError) as err:
+        expand(grid_from_mapping({"base": BASE, "set": {"env.action_space": "discrete"}}, "g.yaml"))
+    assert [p.path for p in err.value.problems] == ["env.action_space"]  # a cell semx cannot train
 
 
 def test_cli_bad_grid_is_one_line_per_problem_and_exit_2(tmp_path):

@@ -439,3 +439,42 @@ def test_problem_lines_are_bounded():
     assert len(lines) == MAX_PROBLEM_LINES + 1 and lines[-1] == f"f.yaml: ... and {200_000 - MAX_PROBLEM_LINES} more problems"
     huge = str(Problem("f" * 10**6, "k" * 10**6, "m" * 10**6))
     assert len(huge) < 1600 and "more characters" in huge
+
+
+def test_a_spec_semx_cannot_train_is_refused_at_its_field(tmp_path):
+    """A discrete action space is an env for other libraries (DQN, PPO); semx's DDPG cannot train it."""
+    data = {"env": {"action_space": "discrete"}}
+    assert spec_from_mapping(data).env.action_space == "discrete"  # the env itself runs it
+    with pytest.raises(SpecError) as info:
+        load_spec(write(tmp_path, data))
+    assert paths_of(info.value) == ["env.action_space"]
+    assert "agent.algo 'ddpg'" in info.value.problems[0].message
+    with pytest.raises(SpecError) as info:
+        spec_from_mapping(data, run=True)
+    assert paths_of(info.value) == ["env.action_space"]
+
+
+def test_validate_and_resume_refuse_what_the_rules_refuse_with_one_line(tmp_path):
+    """A run folder whose saved spec the rules refuse gets the validate message on --resume."""
+    from typer.testing import CliRunner
+
+    from semx.cli import app
+
+    runner = CliRunner()
+    base = {"scene": {"plugin": "test-boxes", "params": {"renderer": "tiny"}},
+            "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 20},
+            "curriculum": [{"name": "p1", "steps": 10, "weights": {"geometric": 1.0}}]}
+    cases = {
+        "env.action_space": {**base, "env": {**base["env"], "action_space": "discrete"}},
+        "scene.params.size_m": {**base, "scene": {"plugin": "test-boxes", "params": {"size_m": True}}},
+    }
+    for field, data in cases.items():
+        run = tmp_path / field
+        run.mkdir()
+        spec_path = write(run, data)
+        for args in (["validate", str(spec_path)], ["train", "--resume", str(run), "--quiet"]):
+            result = runner.invoke(app, args)
+            assert result.exit_code == 2, (args, result.output)
+            lines = result.stderr.strip().splitlines()
+            assert len(lines) == 1 and lines[0].startswith(f"{spec_path}: {field}: "), (args, lines)
+            assert "Traceback" not in result.output

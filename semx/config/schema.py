@@ -81,7 +81,8 @@ class EnvSettings(StrictModel):
     action_space: Literal["continuous", "discrete"] = Field(
         "continuous",
         description="`continuous`: Box(-1,1,(4,)) whose argmax is the action (DDPG); "
-        "`discrete`: Discrete(4).",
+        "`discrete`: Discrete(4), for other libraries' agents (DQN, PPO) on the env; semx's DDPG "
+        "cannot train it, so a spec file (validate, train) refuses it.",
     )
     renderer: Literal["auto", "tiny", "egl"] = Field(
         "auto", description="`auto`: EGL on a GPU; software EGL (Mesa llvmpipe) from 320x240; else "
