@@ -205,10 +205,13 @@ class OccupancyMap:
         ok = (rows >= 0) & (rows < self.n) & (cols >= 0) & (cols < self.n)
         return rows[ok], cols[ok]
 
-    def integrate(self, frame: Frame, camera: CameraIntrinsics) -> None:
+    def integrate(self, frame: Frame, camera: CameraIntrinsics, seen_range_m: float | None = None) -> None:
+        """Add a depth frame: free and occupied cells out to ``max_range_m``, seen floor out to
+        ``seen_range_m`` (``max_range_m`` when None)."""
         rays = column_rays(frame.depth, frame.pose, camera)
         free, hits = free_and_hit_points(rays, self.p.max_range_m, step=self.p.cell_m * 0.5)
-        r, c = self._cells(seen_floor_points(rays, self.p.max_range_m, step=self.p.cell_m * 0.5))
+        seen_range = self.p.max_range_m if seen_range_m is None else seen_range_m
+        r, c = self._cells(seen_floor_points(rays, seen_range, step=self.p.cell_m * 0.5))
         self.seen[r, c] = True
         r, c = self._cells(free)
         # free space never erases an obstacle seen before: occupied cells are sticky
