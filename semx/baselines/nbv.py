@@ -2,17 +2,17 @@
 
 It reads the env's ``last_frame`` (depth, pose, camera) and never the scene's ground truth.
 
-1. Its map is the frontier explorer's (:class:`semx.baselines.planning.SeenMap`): passable and
+1. Its map is the frontier explorer's (:class:`semx.baselines.ownmap.SeenMap`): passable and
    occupied cells from depth out to ``max_range_m``, seen floor within the coverage radius
    (``visibility_m`` of the context). Cells that were inside the predicted view of a frame
    (field of view, blind zone, radius, occlusion by its own occupied cells) but did not show
    floor are *viewed*: looking at them again would show nothing either.
 2. Every ``replan_every`` actions (and after a blocked move) it searches its action lattice
-   (:func:`~semx.baselines.planning.lattice_search`): the fewest actions, moves and turns
+   (:func:`~semx.baselines.lattice.lattice_search`): the fewest actions, moves and turns
    alike, to every (cell, heading) up to ``horizon`` actions away over passable cells clear of
    occupied ones by ``robot_radius_m``.
 3. For candidate cells (on a grid of ``stride`` cells) and each of the 12 headings it ray-casts
-   over its own map the floor that pose would bring into view (:func:`~semx.baselines.planning.view_gain`):
+   over its own map the floor that pose would bring into view (:func:`~semx.baselines.views.view_gain`):
    passable floor not yet seen counts 1, unknown cells ``unknown_weight`` (potential new
    floor), seen or viewed cells 0; occupied cells stop a ray.
 4. It picks the pose with the highest ``gain / (actions + step_bias)`` and plays the first
@@ -47,44 +47,27 @@ import math
 from typing import Any, ClassVar, cast
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
-from semx.baselines.planning import (
-    Prober,
-    move_clearance,
-    SeenMap,
-    ViewModel,
-    lattice_search,
-    safe_cells,
-    subsample,
-    unique_cells,
-    view_gain,
-    view_mask,
-)
+from semx.baselines.lattice import far_state, lattice_search, subsample, unique_cells
+from semx.baselines.object_sites import ObjectSites
+from semx.baselines.ownmap import SeenMap, move_is_safe, safe_cells
+from semx.baselines.params import OwnMapParams, ViewpointParams
+from semx.baselines.probing import Prober, move_clearance
+from semx.baselines.views import ViewModel, view_gain, view_mask
 from semx.errors import SemxError
 from semx.perception.mapping import FREE, OCCUPIED, UNKNOWN
 from semx.protocols import Action, CameraIntrinsics, Frame, PluginContext
 
 
-class NbvParams(BaseModel):
-    """Tuning of the next-best-view planner (``docs/evaluation.md``, baselines)."""
+class NbvParams(OwnMapParams, ViewpointParams):
+    """Tuning of the next-best-view planner (``docs/evaluation.md``, baselines); its map's and
+    its viewpoint choice's fields are :class:`~semx.baselines.params.OwnMapParams`' and
+    :class:`~semx.baselines.params.ViewpointParams`'."""
 
-    model_config = ConfigDict(extra="forbid")
-
-    cell_m: float = Field(0.1, gt=0.0, le=1.0, description="Cell size of its own map, metres.")
-    extent_m: float = Field(32.0, gt=0.0, le=500.0, description="Side of its square map, centred on the start pose, metres.")
-    max_range_m: float = Field(4.0, gt=0.0, le=100.0, description="Depth used for passable and occupied cells, metres (seen floor stops at the coverage radius).")
-    seen_range_m: float | None = Field(None, gt=0.0, le=100.0, description="Radius of its seen-floor map and of a view's gain, metres; null: the coverage metric's visibility_m.")
-    robot_radius_m: float = Field(0.2, ge=0.0, le=2.0, description="It plans through cells whose centre is farther than this (plus half a cell) from any occupied cell, metres.")
     horizon: int = Field(30, ge=1, le=1000, description="Candidate poses at most this many actions away.")
-    replan_every: int = Field(2, ge=1, le=1000, description="Actions played towards the chosen pose before it plans again.")
-    stride: int = Field(2, ge=1, le=20, description="Candidate cells lie on a grid of this many map cells.")
     unknown_weight: float = Field(0.7, ge=0.0, le=1.0, description="Value of an unknown cell in view relative to unseen passable floor.")
-    step_bias: float = Field(2.0, ge=0.0, le=1000.0, description="Score of a pose: gain / (actions + step_bias).")
     min_gain_m2: float = Field(0.05, ge=0.0, le=100.0, description="A pose showing less new floor than this is not worth the trip, m².")
-    stuck_steps: int = Field(6, ge=1, le=10_000, description="Steps without moving and without new seen floor after which it drops its plan and the cells it aimed at.")
-    wander_steps: int = Field(12, ge=1, le=1000, description="With nothing left to see it walks to a reachable cell about this many actions away.")
-    probe_steps: int = Field(12, ge=1, le=10_000, description="After this many steps without moving (the last 3 without new seen floor), or when its map shows no free move, it tries a move in every heading in turn.")
     objects: float = Field(0.0, ge=0.0, le=100.0, description="Value per m² of space its detector has not yet scanned (0: plain nbv; nbv-objects defaults to 1).")
     object_range_m: float = Field(2.5, gt=0.0, le=20.0, description="A cell within this distance in view of a detector-run frame counts as scanned, metres.")
     object_height_m: float = Field(0.7, ge=0.0, le=3.0, description="Height at which objects are looked for (sets the blind zone of the object view), metres.")
@@ -94,8 +77,9 @@ class NbvParams(BaseModel):
     site_radius_m: float = Field(0.3, gt=0.0, le=5.0, description="A detection is placed on its map as a disc of this radius; two of one label closer than twice this are one object, metres.")
 
 
-class NbvPolicy:
-    """Next-best-view exploration on the agent's own occupancy grid."""
+class NbvPolicy(ObjectSites):
+    """Next-best-view exploration on the agent's own occupancy grid (the detector's sites, for
+    ``nbv-objects``, in :class:`~semx.baselines.object_sites.ObjectSites`)."""
 
     Params: ClassVar[type[BaseModel]] = NbvParams
     privileged: ClassVar[bool] = False
@@ -142,111 +126,6 @@ class NbvPolicy:
         self.plan_s = 0.0
         if self.detector is not None:
             self.detector.reset(self._detector_seed())
-
-    def _detector_seed(self) -> int:
-        from semx.seeding import derive
-
-        return int(derive(self.seed, "nbv-objects-detector"))
-
-    # -- the detector (nbv-objects) -------------------------------------------------------------
-
-    def _ensure_detector(self, env: Any) -> Any:
-        """The spec's detector, built once per env from its registry (None without one)."""
-        if self.p.objects <= 0:
-            return None
-        if self._detector_for is env:
-            return self.detector
-        self._detector_for = env
-        self.detector = None
-        spec = getattr(env, "run_spec", None)
-        registry = getattr(env, "registry", None)
-        scene = getattr(env, "scene", None)
-        if spec is None or registry is None or getattr(spec, "detector", None) is None:
-            return None
-        ctx = PluginContext(seed=self._detector_seed(), camera=self.camera)
-        det = registry.create("detector", spec.detector.plugin, spec.detector.params, ctx, path="detector.params")
-        if scene is not None and hasattr(scene, "object_classes"):
-            det.set_vocabulary(scene.object_classes())  # the class catalogue, not the room's objects
-        det.reset(self._detector_seed())
-        self.detector = det
-        return det
-
-    def _place_detections(self, frame: Frame, camera: CameraIntrinsics, dets: list[Any]) -> None:
-        """Each detection's box centre column and median depth in the box → a point on its map;
-        detections of one label within ``2 · site_radius_m`` are one object (a *site*) keeping
-        its best confidence and the nearest distance it was seen from. Instance ids are never
-        read."""
-        m = self.map
-        assert m is not None
-        depth = np.asarray(frame.depth, dtype=np.float64)
-        h, w = depth.shape
-        k = camera.resized(w, h)
-        pose = frame.pose
-        for d in dets:
-            x0, y0, x1, y1 = (int(v) for v in d.bbox)
-            x0, x1 = max(0, min(w - 1, x0)), max(1, min(w, x1))
-            y0, y1 = max(0, min(h - 1, y0)), max(1, min(h, y1))
-            patch = depth[y0:y1, x0:x1]
-            patch = patch[np.isfinite(patch) & (patch < camera.far * 0.999)]
-            if not patch.size:
-                continue
-            z = float(np.median(patch))
-            u = 0.5 * (x0 + x1 - 1)
-            left = (k.cx - u) * z / k.fx
-            wx = pose.x + math.cos(pose.yaw) * z - math.sin(pose.yaw) * left
-            wy = pose.y + math.sin(pose.yaw) * z + math.cos(pose.yaw) * left
-            conf, dist = float(d.confidence), math.hypot(z, left)
-            for site in self.sites:
-                if site[0] == d.label and math.hypot(site[1] - wx, site[2] - wy) <= 2 * self.p.site_radius_m:
-                    site[3], site[4] = max(site[3], conf), min(site[4], dist)
-                    break
-            else:
-                self.sites.append([d.label, wx, wy, conf, dist])
-
-    def _looked(self, x: float, y: float, yaw: float) -> None:
-        """Every site in this frame's object view was looked at from here, detected or not:
-        its nearest distance shrinks, so a pose that failed to show it better is not aimed at
-        again."""
-        assert self.obj_view is not None
-        for site in self.sites:
-            dx, dy = site[1] - x, site[2] - y
-            dist = math.hypot(dx, dy)
-            rel = (math.atan2(dy, dx) - yaw + math.pi) % (2 * math.pi) - math.pi
-            if (abs(rel) <= self.obj_view.half_fov - 0.1 and dist <= self.obj_view.radius_m
-                    and dist * math.cos(rel) >= self.obj_view.blind_m):
-                site[4] = min(site[4], dist)
-
-    def _object_weight(self) -> np.ndarray:
-        """``objects`` per m² on occupied and unknown cells not yet scanned."""
-        m = self.map
-        assert m is not None and self.scanned is not None
-        surface = (m.state == OCCUPIED) | (m.state == UNKNOWN)
-        out: np.ndarray = np.where(surface & ~self.scanned, self.p.objects, 0.0)
-        return out
-
-    def _site_gain(self, pos: np.ndarray, yaw0: float) -> np.ndarray:
-        """``(P, K)``: for each candidate pose, ``confidence_value`` times the confidence
-        shortfall of every site it would see from nearer than ``closer`` times the nearest
-        distance that site was looked at from (a nearer look is what raises confidence)."""
-        assert self.obj_view is not None and self.view is not None
-        K = self.view.headings
-        out = np.zeros((len(pos), K))
-        live = [s for s in self.sites if s[3] < self.p.confidence_target]
-        if not live or self.p.confidence_value <= 0:
-            return out
-        sx = np.array([s[1] for s in live])
-        sy = np.array([s[2] for s in live])
-        value = self.p.confidence_value * (self.p.confidence_target - np.array([s[3] for s in live]))
-        nearest = np.array([s[4] for s in live])
-        dx, dy = sx[None, :] - pos[:, 0:1], sy[None, :] - pos[:, 1:2]
-        dist = np.hypot(dx, dy)
-        ok = (dist <= self.p.closer * nearest[None, :]) & (dist <= self.obj_view.radius_m)
-        bearing = np.arctan2(dy, dx)
-        for k in range(K):
-            rel = (bearing - (yaw0 + k * self.view.rotation) + math.pi) % (2 * math.pi) - math.pi
-            inside = ok & (np.abs(rel) <= self.view.half_fov - 0.1) & (dist * np.cos(rel) >= self.obj_view.blind_m)
-            out[:, k] = (inside * value[None, :]).sum(axis=1)
-        return out
 
     # -- acting -------------------------------------------------------------------------------
 
@@ -304,15 +183,6 @@ class NbvPolicy:
         return safe_cells(m, self.p.robot_radius_m + 0.5 * self.p.cell_m, near=(x, y), near_m=0.35,
                           near_clearance_m=self.p.cell_m)
 
-    def _move_safe(self, safe: np.ndarray, x: float, y: float, yaw: float) -> bool:
-        m = self.map
-        assert m is not None
-        for f in (0.5, 1.0):
-            r, c = m.cell(x + f * self.step_size_m * math.cos(yaw), y + f * self.step_size_m * math.sin(yaw))
-            if not (0 <= r < m.n and 0 <= c < m.n and safe[r, c]):
-                return False
-        return True
-
     def _decide(self, x: float, y: float, yaw: float, blocked: bool) -> Action:
         m = self.map
         assert m is not None and self.tabu is not None
@@ -330,7 +200,7 @@ class NbvPolicy:
         safe = self._safe(x, y)
         if self.plan and self.played < self.p.replan_every:
             nxt = self.plan[0]
-            if nxt != int(Action.MOVE_FORWARD) or self._move_safe(safe, x, y, yaw):
+            if nxt != int(Action.MOVE_FORWARD) or move_is_safe(m, safe, x, y, yaw, self.step_size_m):
                 self.played += 1
                 return Action(self.plan.pop(0))
         self.plan, self.played = [], 0
@@ -413,13 +283,9 @@ class NbvPolicy:
         assert m is not None and self.view is not None
         lat = lattice_search(safe, m.origin, m.p.cell_m, (x, y, yaw), self.view, max_steps=2 * self.p.wander_steps,
                              blocked=m.blocked_mask(yaw, self.view.rotation))
-        far = np.nonzero(lat.steps >= max(1, self.p.wander_steps // 2))[0]
-        far = far[np.hypot(lat.x[far] - x, lat.y[far] - y) > 1e-6]
-        if not len(far):
+        i = far_state(lat, x, y, self.p.wander_steps, m.p.cell_m, self.rng)
+        if i is None:
             return None
-        d = np.hypot(lat.x[far] - x, lat.y[far] - y)
-        best = far[d >= d.max() - m.p.cell_m]
-        i = int(best[int(self.rng.integers(len(best)))])
         self.target = None
         return lat.actions_to(i)
 

@@ -14,7 +14,7 @@ exist, and nothing here proves how much better.
    (:class:`semx.evaluation.metrics.CoverageGrid`) from the frames it saw. A cell that was in
    the predicted view of a frame but was not counted is not aimed at again.
 3. *Tour*: every ``replan_every`` actions it searches its action lattice
-   (:func:`semx.baselines.planning.lattice_search`: moves and turns, each one action) over the
+   (:func:`semx.baselines.lattice.lattice_search`: moves and turns, each one action) over the
    steps left in the episode, ray-casts for candidate poses (cells on a grid of ``stride``
    cells × 12 headings) the reachable floor not yet counted that each would bring into view,
    and heads for the pose with the most new floor per action, ``gain / (actions + step_bias)``;
@@ -30,32 +30,22 @@ import math
 from typing import Any, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
-from semx.baselines.planning import (
-    ViewModel,
-    clearance,
-    lattice_search,
-    subsample,
-    unique_cells,
-    view_gain,
-    view_mask,
-)
+from semx.baselines.lattice import lattice_search, subsample, unique_cells
+from semx.baselines.ownmap import clearance
+from semx.baselines.params import ViewpointParams
+from semx.baselines.views import ViewModel, view_gain, view_mask
 from semx.errors import SemxError
 from semx.protocols import Action, CameraIntrinsics, Frame, PluginContext, TopDownMap
 
 
-class PrivilegedTourParams(BaseModel):
-    """Tuning of the privileged tour (``docs/evaluation.md``, baselines)."""
+class PrivilegedTourParams(ViewpointParams):
+    """Tuning of the privileged tour (``docs/evaluation.md``, baselines); its map cell and its
+    viewpoint choice's fields are :class:`~semx.baselines.params.ViewpointParams`'."""
 
-    model_config = ConfigDict(extra="forbid")
-
-    cell_m: float = Field(0.1, gt=0.0, le=1.0, description="Cell of the ground-truth map it scores views on, metres.")
     move_cell_m: float = Field(0.05, gt=0.0, le=1.0, description="Cell of the ground-truth map it checks moves on, metres.")
     agent_radius_m: float = Field(0.2, ge=0.0, le=2.0, description="The agent's radius: occupancy shrunk by this is what blocks the view, metres.")
-    replan_every: int = Field(2, ge=1, le=1000, description="Actions played towards the chosen viewpoint before it plans again.")
-    stride: int = Field(2, ge=1, le=20, description="Candidate cells lie on a grid of this many cells (of cell_m).")
-    step_bias: float = Field(2.0, ge=0.0, le=1000.0, description="Score of a viewpoint: new floor / (actions + step_bias).")
     horizon: int = Field(60, ge=1, le=10_000, description="Viewpoints at most this many actions away (and never beyond the episode's end).")
 
 
