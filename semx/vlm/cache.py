@@ -95,7 +95,7 @@ class CachedBackend:
         self.inner = backend
         self.mode = mode
         self.path = Path(path)
-        self.params = self.Params(path=str(path), mode=mode)
+        self.params = self.Params.model_validate({"path": str(path), "mode": mode})
         self.backend_name = backend.backend_name
         self.model = backend.model
         if mode == "replay" and not self.path.exists():
