@@ -42,6 +42,7 @@ from semx.config.base import (
     MAX_WEIGHT,
     CrossFieldError,
     FieldProblem,
+    FieldSource,
     HiddenSizes,
     Name,
     PluginName,
@@ -50,6 +51,9 @@ from semx.config.base import (
     Selector,
     StrictModel,
     Weight,
+    assumed,
+    field_source,
+    paper,
 )
 from semx.config.loading import dump_spec, json_schema, load_spec, quickstart_path, spec_from_mapping
 from semx.config.paths import apply_overrides, merge, parse_overrides, set_path, split_path
@@ -63,6 +67,7 @@ from semx.config.schema import (
     DetectorSpec,
     DomainRandomizationSpec,
     EnvSettings,
+    EnvSpec,
     EvalSpec,
     LayerSpec,
     NoiseSpec,
@@ -90,11 +95,11 @@ __all__ = [
     "MAX_BUFFER", "MAX_HIDDEN", "MAX_HIDDEN_LAYERS", "MAX_LIST", "MAX_NAME", "MAX_NUMBER_CHARS", "MAX_PARAM_STRING",
     "MAX_PATH", "MAX_PLUGIN_NAME", "MAX_SEED", "MAX_SPEC_BYTES", "MAX_SPEC_DEPTH", "MAX_SPEC_VALUES", "MAX_STEPS",
     "MAX_WEIGHT", "PROTOCOL", "SECRET_PARAM_NAMES", "AgentSpec", "BaselineSpec", "CacheSpec", "CrossFieldError",
-    "DetectorSpec", "DomainRandomizationSpec", "EnvSettings", "EvalSpec", "FieldProblem", "HiddenSizes",
+    "DetectorSpec", "DomainRandomizationSpec", "EnvSettings", "EnvSpec", "EvalSpec", "FieldProblem", "FieldSource", "HiddenSizes",
     "LayerSpec", "Name", "NoiseSpec", "PhaseSpec", "PluginName", "PluginParams", "Problem", "Protocol",
     "RewardSpec", "RunSpec", "SceneSelector", "SceneSpec", "Selector", "SpecError", "StrictModel", "TrainSpec",
-    "VlmSpec", "Weight", "YamlRefused", "apply_overrides", "cross_field_problems", "did_you_mean", "dump_spec",
-    "json_schema", "load_spec", "merge", "parse_overrides", "parse_text", "parse_yaml", "problems_from_validation",
+    "VlmSpec", "Weight", "YamlRefused", "apply_overrides", "assumed", "cross_field_problems", "did_you_mean", "dump_spec",
+    "field_source", "json_schema", "load_spec", "merge", "paper", "parse_overrides", "parse_text", "parse_yaml", "problems_from_validation",
     "quickstart_path", "read_yaml", "run_problems", "secret_param_problems", "set_path", "spec_from_mapping",
     "split_path", "worker_count",
 ]

@@ -1,4 +1,6 @@
-"""Generate the Markdown reference of the run-spec format from the pydantic models."""
+"""Generate the Markdown reference of the run-spec format from the pydantic models: per field
+its type, default, unit, constraints, description and source (where the paper states the
+default, or the reason for semx's assumption)."""
 
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 from pydantic_core import PydanticUndefined
 
-from semx.spec import RunSpec
+from semx.spec import RunSpec, field_source
 
 
 def _type_name(annotation: Any) -> str:
@@ -99,6 +101,34 @@ def _models(model: type[BaseModel], prefix: str, seen: list[tuple[str, type[Base
                 _models(arg, path, seen)
 
 
+def _is_section(field: FieldInfo) -> bool:
+    """A field that holds one nested model: its own fields carry the sources."""
+    return isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel)
+
+
+def _source_cell(field: FieldInfo) -> str:
+    src = field_source(field)
+    if src is None:
+        return ""
+    if src.source == "paper":
+        return f"**paper** ({src.where})" + (f". {src.why}" if src.why else "")
+    return f"assumption: {src.why}"
+
+
+def fields_without_source() -> list[str]:
+    """Every spec field (nested models included) without :func:`~semx.spec.paper` or
+    :func:`~semx.spec.assumed` metadata, by path; a field that holds a nested model needs none."""
+    seen: list[tuple[str, type[BaseModel]]] = []
+    _models(RunSpec, "", seen)
+    return [f"{prefix}.{name}" if prefix else name
+            for prefix, model in seen for name, field in model.model_fields.items()
+            if not _is_section(field) and field_source(field) is None]
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
 def spec_markdown() -> str:
     """The reference page for every field of :class:`~semx.spec.RunSpec`."""
     seen: list[tuple[str, type[BaseModel]]] = []
@@ -110,16 +140,22 @@ def spec_markdown() -> str:
         "page matches them. Every model forbids unknown keys. Plugin `params` are validated by the",
         "plugin itself when it is loaded (see `docs/plugins.md` and each plugin's docs).",
         "",
+        "Each field's *Source* says where its default comes from: **paper** and the place that",
+        "states it, or assumption and the reason semx chose it. What the paper leaves open beyond",
+        "the spec's fields (scene generation, plugin params, evaluation details, validation bounds)",
+        "is in `docs/defaults.md`.",
+        "",
     ]
     for path, model in seen:
         title = f"`{path}`" if path else "Top level"
         lines += [f"## {title}", "", (model.__doc__ or "").strip().splitlines()[0], ""]
-        lines += ["| Field | Type | Default | Constraints | Description |", "|---|---|---|---|---|"]
+        lines += ["| Field | Type | Default | Unit | Constraints | Description | Source |",
+                  "|---|---|---|---|---|---|---|"]
         for name, field in model.model_fields.items():
-            desc = (field.description or "").replace("|", "\\|")
+            src = field_source(field)
             lines.append(
-                f"| `{name}` | {_type_name(field.annotation)} | {_default(field)} | "
-                f"{_constraints(field)} | {desc} |"
+                f"| `{name}` | {_type_name(field.annotation)} | {_default(field)} | {src.unit if src else ''} | "
+                f"{_constraints(field)} | {_cell(field.description or '')} | {_cell(_source_cell(field))} |"
             )
         lines.append("")
     return "\n".join(lines)

@@ -170,6 +170,43 @@ def test_every_field_has_a_description():
     assert missing == []
 
 
+def test_every_field_says_where_its_default_comes_from():
+    """Every leaf field of the spec, nested models included, carries its source: the place in
+    the paper that states it, or the reason for the assumption (docs/spec.md shows both)."""
+    from semx.specdoc import fields_without_source
+
+    assert fields_without_source() == []
+
+
+def test_field_source_metadata_is_in_the_schema_not_in_the_spec():
+    from semx.spec import EnvSpec, field_source
+
+    width = field_source(EnvSpec.model_fields["width"])
+    assert width is not None and width.source == "paper" and width.where and width.unit == "px"
+    fov = field_source(EnvSpec.model_fields["fov_deg"])
+    assert fov is not None and fov.source == "assumption" and fov.why and fov.unit == "°"
+    env_schema = json_schema()["$defs"]["EnvSpec"]["properties"]
+    assert env_schema["fov_deg"]["source"] == "assumption" and env_schema["fov_deg"]["unit"] == "°"
+    assert "source" not in str(RunSpec().model_dump(mode="json"))
+
+
+def test_a_source_needs_its_place_or_its_reason():
+    from semx.spec import assumed, paper
+
+    with pytest.raises(ValueError):
+        paper("")
+    with pytest.raises(ValueError):
+        assumed("")
+
+
+def test_env_settings_is_the_env_spec():
+    from semx.config.schema import EnvSettings as FromSchema
+    from semx.spec import EnvSettings, EnvSpec
+
+    assert EnvSettings is EnvSpec is FromSchema
+    assert RunSpec.model_fields["env"].annotation is EnvSpec
+
+
 def test_schema_forbids_extra_keys():
     schema = json_schema()
     assert schema["additionalProperties"] is False

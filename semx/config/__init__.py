@@ -4,9 +4,11 @@
 module                          what it holds
 ==============================  ==============================================================
 :mod:`semx.config.base`         limits, :class:`StrictModel`, :class:`PluginParams` (the base
-                                of every plugin's ``Params``), :class:`CrossFieldError`
-:mod:`semx.config.schema`       the part models: scene, env, reward, detector, vlm, agent,
-                                phase, train, eval; the evaluation :data:`PROTOCOL`
+                                of every plugin's ``Params``), :class:`CrossFieldError`, and
+                                :func:`paper` / :func:`assumed`, each field's source metadata
+:mod:`semx.config.schema`       the part models: scene, env, reward, detector, vlm; with
+                                those of :mod:`semx.config.agentspec` (agent, phase, train)
+                                and :mod:`semx.config.evalspec` (eval, :data:`PROTOCOL`)
 :mod:`semx.config.runspec`      :class:`RunSpec` and the rules that span its parts
 :mod:`semx.config.problems`     pydantic errors as ``file: field.path: message`` problems
 :mod:`semx.config.yamlsafe`     the hardened YAML reader (and the dumper that matches it)

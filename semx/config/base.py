@@ -1,12 +1,14 @@
-"""What every configuration model shares: the limits, the strict base models, and the error a
-model validator raises to put each cross-field problem on its own field path."""
+"""What every configuration model shares: the limits, the strict base models, the source
+metadata every spec field carries, and the error a model validator raises to put each
+cross-field problem on its own field path."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Annotated, Sequence, Union
+from typing import Annotated, Any, Sequence, Union
 
 from pydantic import BaseModel, ConfigDict, Field
+from pydantic.fields import FieldInfo
 
 #: upper bounds of fields that have no natural one: far above any real run, low enough that a
 #: value that passes cannot crash training by size alone
@@ -32,6 +34,53 @@ HiddenSizes = Annotated[list[Annotated[int, Field(ge=1, le=MAX_HIDDEN)]],
                         Field(min_length=1, max_length=MAX_HIDDEN_LAYERS)]
 
 
+def paper(where: str, note: str = "", *, unit: str | None = None) -> dict[str, Any]:
+    """Field keywords for a default the paper states, and where: ``Field(..., **paper("§3.2"))``.
+
+    ``note`` says what semx adds around it (the other choices a field offers, say). The
+    metadata lands in the field's ``json_schema_extra`` (so in ``semx spec schema`` and
+    docs/spec.md), never in a dumped spec or its hash.
+    """
+    return _source("paper", where=where, why=note, unit=unit)
+
+
+def assumed(why: str, *, unit: str | None = None) -> dict[str, Any]:
+    """Field keywords for a default the paper does not state: semx's assumption and its reason."""
+    return _source("assumption", why=why, unit=unit)
+
+
+def _source(source: str, *, where: str = "", why: str = "", unit: str | None = None) -> dict[str, Any]:
+    if not (where if source == "paper" else why):
+        raise ValueError(f"a {source} source needs {'where the paper states it' if source == 'paper' else 'a reason'}")
+    extra: dict[str, Any] = {"source": source}
+    if where:
+        extra["where"] = where
+    if why:
+        extra["why"] = why
+    if unit:
+        extra["unit"] = unit
+    return {"json_schema_extra": extra}
+
+
+@dataclass(frozen=True)
+class FieldSource:
+    """What a field's metadata says of its default: ``paper`` (and ``where``) or ``assumption``
+    (and ``why``), and the field's unit ("" when it has none)."""
+
+    source: str
+    where: str = ""
+    why: str = ""
+    unit: str = ""
+
+
+def field_source(field: FieldInfo) -> FieldSource | None:
+    """The source metadata :func:`paper` or :func:`assumed` put on a field; None when it has none."""
+    extra = field.json_schema_extra
+    if not isinstance(extra, dict) or extra.get("source") not in ("paper", "assumption"):
+        return None
+    return FieldSource(**{k: str(extra[k]) for k in ("source", "where", "why", "unit") if k in extra})
+
+
 class StrictModel(BaseModel):
     """Base of every spec model: unknown keys are errors, defaults are validated too.
 
@@ -55,6 +104,13 @@ class PluginParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid", validate_default=True, strict=True, allow_inf_nan=False,
                               str_max_length=MAX_PARAM_STRING)
+
+
+def worker_count(value: Any) -> Any:
+    """A worker-count field's value: a whole number from 0 to 64, or ``"auto"``."""
+    if value == "auto" or (isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 64):
+        return value
+    raise ValueError(f"must be a whole number from 0 to 64 or 'auto', not {value!r}")
 
 
 @dataclass(frozen=True)

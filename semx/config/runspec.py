@@ -21,11 +21,13 @@ from semx.config.base import (
     FieldProblem,
     SceneSelector,
     StrictModel,
+    assumed,
+    paper,
 )
 from semx.config.schema import (
     AgentSpec,
     DetectorSpec,
-    EnvSettings,
+    EnvSpec,
     EvalSpec,
     PhaseSpec,
     RewardSpec,
@@ -149,18 +151,23 @@ class RunSpec(StrictModel):
         pattern=r"^[A-Za-z0-9_.\-]+$",
         description="Run name; the run folder is `<output_dir>/<name>`. Null derives one from the "
         "spec file and time.",
+        **assumed("A name from the spec file and the time, so two runs never share a folder."),
     )
-    seed: int = Field(0, ge=0, le=MAX_SEED, description="Root seed; every other seed derives from it.")
-    output_dir: str = Field("runs", min_length=1, max_length=MAX_PATH, description="Folder that holds run folders.")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="Root seed; every other seed derives from it.",
+                      **assumed("Any fixed value; every other seed derives from it."))
+    output_dir: str = Field("runs", min_length=1, max_length=MAX_PATH, description="Folder that holds run folders.",
+                            **assumed("`runs/`, which git ignores, holds every training output."))
     scene: SceneSpec = Field(default_factory=SceneSpec, description="Scene plugin and scenes.")
-    env: EnvSettings = Field(default_factory=EnvSettings, description="Environment.")
+    env: EnvSpec = Field(default_factory=EnvSpec, description="Environment.")
     reward: RewardSpec = Field(default_factory=RewardSpec, description="Layered reward.")
     detector: DetectorSpec = Field(default_factory=DetectorSpec, description="Object detector.")
     vlm: VlmSpec = Field(default_factory=VlmSpec, description="VLM backend.")
     agent: AgentSpec = Field(default_factory=AgentSpec, description="DDPG agent.")
     curriculum: list[PhaseSpec] = Field(
         default_factory=_paper_curriculum, min_length=1, max_length=MAX_LIST,
-        description="Curriculum phases, in order."
+        description="Curriculum phases, in order.",
+        **paper("§3.3 and Table 2: three phases and their weights",
+                "Their 50 000 steps each are an assumption (`curriculum[].steps`)."),
     )
     train: TrainSpec = Field(default_factory=TrainSpec, description="Run control.")
     eval: EvalSpec = Field(default_factory=EvalSpec, description="Evaluation protocol.")
