@@ -67,7 +67,7 @@ class SceneSpec(StrictModel):
         "`completed`; 1 never flags a run.",
         **assumed("A repaired frame is still usable, so the odd glitch must not fail a run; a scene that breaks "
                   "most of its frames trains on repairs. The same 0.5 as `vlm.max_failure_share` "
-                  "(docs/reliability.md).", unit="share of frames"),
+                  "(docs/defaults.md, Broken inputs).", unit="share of frames"),
     )
 
 
@@ -287,6 +287,6 @@ class VlmSpec(StrictModel):
         "were not asked and are not counted) is above this ends `degraded` (exit code 3), not "
         "`completed`; 1 never flags a run.",
         **assumed("The paper has no failure rule. Above half, the semantic phase mostly learned from zeros; a "
-                  "down server fails every query, a healthy one far fewer (docs/reliability.md).",
+                  "down server fails every query, a healthy one far fewer (docs/defaults.md, Broken inputs).",
                   unit="share of queries"),
     )
