@@ -21,7 +21,8 @@ import torch
 from semx.agent import DDPG, GaussianNoise, LinearSchedule, ReplayBuffer
 from semx.seeding import generator, seed_everything
 from semx.spec import AgentSpec
-from semx.training.trainer import Collector, Learner
+from semx.training.collectors import Collector
+from semx.training.learner import Learner
 
 HIDDEN = [400, 300]
 LR, BATCH, GAMMA, TAU, STARTS, SIGMA = 1e-3, 256, 0.99, 0.005, 100, 0.1

@@ -69,7 +69,8 @@ def rss_tree() -> int:
 
 def soak(episodes: int, workers: int) -> tuple[float, float, float, int]:
     from semx.spec import spec_from_mapping
-    from semx.training.trainer import Callback, Trainer
+    from semx.training.events import Callback
+    from semx.training.trainer import Trainer
 
     marks: dict[int, int] = {}
 

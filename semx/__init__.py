@@ -17,9 +17,9 @@ __all__ = ["Run", "__version__", "evaluate_run", "train"]
 def __getattr__(name: str) -> object:  # lazy, so that ``import semx`` does not import torch
     """``semx.train``, ``semx.Run`` and ``semx.evaluate_run``, imported when first used."""
     if name in ("train", "Run"):
-        from semx.training import lifecycle
+        from semx.training import session
 
-        return getattr(lifecycle, name)
+        return getattr(session, name)
     if name == "evaluate_run":
         from semx.evaluation.session import evaluate_run
 

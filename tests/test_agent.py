@@ -70,7 +70,8 @@ def test_update_returns_losses_and_moves_targets_by_tau():
 
 
 def test_learns_the_reach_task():
-    from semx.training.trainer import Collector, Learner
+    from semx.training.collectors import Collector
+    from semx.training.learner import Learner
 
     env = Reach()
     agent = tiny_agent(env.observation_space, env.action_space)
@@ -152,7 +153,8 @@ class EdgeSeeker(gym.Env):
 
 
 def _preactivation_after_training(action_l2):
-    from semx.training.trainer import Collector, Learner
+    from semx.training.collectors import Collector
+    from semx.training.learner import Learner
 
     env = EdgeSeeker()
     agent = tiny_agent(env.observation_space, env.action_space, action_l2=action_l2)
@@ -176,7 +178,7 @@ def test_action_l2_keeps_the_tanh_out_of_saturation():
 
 def test_epsilon_exploration_flips_a_saturated_argmax():
     """Gaussian noise of σ 0.3 never changes the argmax of [-1, -1, 1, -1]; ε-random actions do."""
-    from semx.training.trainer import Collector
+    from semx.training.collectors import Collector
 
     env = EdgeSeeker()
     agent = tiny_agent(env.observation_space, env.action_space)

@@ -14,7 +14,9 @@ import yaml
 
 from semx.training import checkpoints as ckpt
 from semx.errors import CheckpointError
-from semx.training.runs import RunFolder, prepare_resume, run_callbacks
+from semx.training.callbacks import run_callbacks
+from semx.training.run_folder import RunFolder
+from semx.training.state import prepare_resume
 from semx.spec import spec_from_mapping
 from semx.training.trainer import Trainer
 

@@ -322,7 +322,7 @@ def test_a_spec_file_name_with_a_space_gets_a_valid_run_name(tmp_path, monkeypat
 
 
 def test_default_run_name():
-    from semx.training.places import default_run_name
+    from semx.training.run_folder import default_run_name
 
     assert default_run_name("given", "a b.yaml") == "given"
     assert default_run_name(None, "/x/a b.yaml").startswith("a-b-")

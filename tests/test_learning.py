@@ -32,7 +32,8 @@ def _spec(steps: int, scenes: str):
 def _train_and_compare(tmp_path: Path, steps: int, train_scenes: str, eval_scenes: str, episodes: int):
     from semx.evaluation.evaluator import evaluate
     from semx.evaluation.metrics import estimate, group
-    from semx.training.runs import RunFolder, run_callbacks
+    from semx.training.callbacks import run_callbacks
+    from semx.training.run_folder import RunFolder
     from semx.training.trainer import Trainer
 
     spec = _spec(steps, train_scenes)

@@ -149,7 +149,7 @@ def test_oracle_calibration_maps_low_center_high_to_minus_one_zero_plus_one():
 
 def OnStep(fn):
     """A training callback that calls ``fn(event)`` after every step."""
-    from semx.training.callbacks import Callback
+    from semx.training.events import Callback
 
     class _OnStep(Callback):
         def on_step(self, trainer, event):

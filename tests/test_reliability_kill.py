@@ -23,7 +23,8 @@ import yaml
 
 from semx.training import checkpoints as ckpt
 from semx.errors import CheckpointError
-from semx.training.runs import RunFolder, run_callbacks
+from semx.training.callbacks import run_callbacks
+from semx.training.run_folder import RunFolder
 from semx.spec import spec_from_mapping
 from semx.training.trainer import Trainer
 

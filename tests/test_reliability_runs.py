@@ -19,7 +19,8 @@ from typer.testing import CliRunner
 from semx.training import checkpoints as ckpt
 from semx.cli import app
 from semx.errors import PluginError, SemxError
-from semx.training.runs import RunFolder, run_callbacks
+from semx.training.callbacks import run_callbacks
+from semx.training.run_folder import RunFolder
 from semx.spec import spec_from_mapping
 from semx.training.trainer import Trainer
 
@@ -316,7 +317,7 @@ def test_a_nan_loss_stops_the_run_with_a_checkpoint_of_the_last_good_state(tmp_p
     trainer.callbacks = run_callbacks(run, spec)
     snapshots = {}
 
-    from semx.training.callbacks import Callback
+    from semx.training.events import Callback
 
     class Keep(Callback):  # the networks after each step (the last good ones before the NaN)
         def on_step(self, t, event):

@@ -23,7 +23,7 @@ from typer.testing import CliRunner
 
 from semx.training import checkpoints as ckpt
 from semx.cli import app
-from semx.training.callbacks import Callback
+from semx.training.events import Callback
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _chat_server import ChatServer  # noqa: E402
@@ -81,16 +81,16 @@ class SendSignals(Callback):
 
 def run_in_process(monkeypatch, args, inject=None):
     """``semx train ARGS`` in this process, with ``inject`` as the first callback."""
-    import semx.training.runs
+    import semx.training.session  # it calls run_callbacks by its own name
 
-    original = semx.training.runs.run_callbacks
+    original = semx.training.session.run_callbacks
     if inject is not None:
-        semx.training.runs.run_callbacks = lambda *a, **k: [inject, *original(*a, **k)]
+        semx.training.session.run_callbacks = lambda *a, **k: [inject, *original(*a, **k)]
     before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         result = CliRunner().invoke(app, ["train", *args, "--quiet"])
     finally:
-        semx.training.runs.run_callbacks = original
+        semx.training.session.run_callbacks = original
     assert {s: signal.getsignal(s) for s in before} == before  # handlers put back
     return result
 

@@ -21,8 +21,8 @@ from semx.ablation import expand, grid_from_mapping, load_grid
 from semx.ablation.table import table3
 from semx.cli import app
 from semx.spec import spec_from_mapping
-from semx.training.callbacks import Callback, TrainResult
-from semx.training.runs import degraded_reason
+from semx.training.events import Callback, TrainResult
+from semx.training.health import degraded_reason
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _chat_server import ChatServer  # noqa: E402

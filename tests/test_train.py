@@ -9,7 +9,7 @@ import torch
 
 from semx.rewards.stack import combine
 from semx.spec import spec_from_mapping
-from semx.training.callbacks import Callback
+from semx.training.events import Callback
 from semx.training.trainer import Trainer
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -163,7 +163,7 @@ def test_packaged_quickstart_is_the_example_with_the_papers_three_phases():
 def test_packaged_quickstart_trains_its_three_phases_at_a_tiny_budget(tmp_path):
     import json
 
-    from semx.training.lifecycle import train
+    from semx.training.session import train
 
     tiny = ["env.width=32", "env.height=24", "env.state_size=16", "env.max_steps=5", "env.renderer=tiny",
             "curriculum.0.steps=4", "curriculum.1.steps=4", "curriculum.2.steps=4",
@@ -204,7 +204,8 @@ def test_trainer_puts_process_wide_settings_back_on_close():
 def test_vlm_stats_are_logged_each_interval(tmp_path):
     import json
 
-    from semx.training.runs import RunFolder, run_callbacks, vlm_stats
+    from semx.training.callbacks import run_callbacks
+    from semx.training.run_folder import RunFolder, vlm_stats
 
     spec = spec_from_mapping({
         "seed": 5,

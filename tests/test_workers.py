@@ -16,7 +16,7 @@ import semx.env  # noqa: F401  (registers semx/Explore-v0)
 from semx.training import checkpoints as ckpt
 from semx.envpool import resolve_workers, to_sb3
 from semx.spec import spec_from_mapping
-from semx.training.trainer import Callback
+from semx.training.events import Callback
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _trainer import run_trainer  # noqa: E402

@@ -71,10 +71,9 @@ def train_and_evaluate(spec_data: Mapping[str, Any], run_dir: str | Path, thread
     buffer) are deleted at the end; the phase checkpoints stay for ``semx eval``.
     """
     from semx.evaluation.evaluator import evaluate
-    from semx.training.runs import RunFolder, health_metadata, run_callbacks, vlm_stats
+    from semx.training import RunFolder, Trainer, health_metadata, run_callbacks, vlm_stats
     from semx.spec import spec_from_mapping
     from semx.evaluation.tables import write_records
-    from semx.training.trainer import Trainer
 
     set_threads(threads)
     spec = spec_from_mapping(dict(spec_data), source="<grid cell>")

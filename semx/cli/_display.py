@@ -9,7 +9,7 @@ from typing import Any
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from semx.cli._common import console
-from semx.training.callbacks import Callback, StepEvent
+from semx.training.events import Callback, StepEvent
 
 
 class ProgressDisplay(Callback):

@@ -42,7 +42,7 @@ def validate(
     """Check a spec: every field, every cross-field rule, the output folder, each plugin's own
     params and instance, and every scene selector."""
     run_spec = load_spec(spec, set_ or ())
-    from semx.training.places import check_output_dir
+    from semx.training.run_folder import check_output_dir
 
     check_output_dir(run_spec.output_dir, str(spec), "output_dir")
     if plugins:

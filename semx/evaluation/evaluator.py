@@ -303,7 +303,7 @@ def evaluate(
     """
     from semx.evaluation.parallel import parse_workers
     from semx.scenes import rendering
-    from semx.training.lifecycle import renderer_pin
+    from semx.training.session import renderer_pin
 
     from semx.baselines import check_baselines
     from semx.spec import BaselineSpec

@@ -73,7 +73,7 @@ def evaluate_run(
 def _spec_for(run: Any, spec_path: Any, overrides: Sequence[str], wants_agent: bool) -> tuple[Path | None, Any]:
     """The run folder (or None) and the spec to evaluate under."""
     from semx.spec import load_spec, quickstart_path
-    from semx.training.runs import RunFolder
+    from semx.training.run_folder import RunFolder
 
     if run is not None:
         if spec_path is not None:

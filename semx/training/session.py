@@ -1,4 +1,4 @@
-"""The run lifecycle: ``train(spec) -> Run``, what ``semx train`` does, callable from a script.
+"""A training session: ``train(spec) -> Run``, what ``semx train`` does, callable from a script.
 
 A new run gets its folder (refused before anything is written when the name is taken or the
 output folder cannot be one); a resumed run continues from its last good checkpoint. While the
@@ -17,11 +17,16 @@ from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
 
 from semx.errors import SemxError, SpecError
 from semx.scenes import rendering
-from semx.training.callbacks import Callback, StopNow, StopOnSignal, TrainResult
+from semx.training import checkpoints as ckpt
+from semx.training.callbacks import CheckpointCallback, HealthWarning, StopOnSignal, run_callbacks
+from semx.training.events import Callback, StopNow, TrainResult
+from semx.training.health import health_metadata
+from semx.training.run_folder import (RunFolder, check_disk_space, check_output_dir, default_run_name,
+                                      estimate_checkpoint_bytes, vlm_stats)
+from semx.training.state import prepare_resume, save_vlm_state
 
 if TYPE_CHECKING:
     from semx.spec import RunSpec
-    from semx.training.runs import RunFolder
     from semx.training.trainer import Trainer
 
 #: a checkpoint up to this size is still written when a second signal stops the run at once
@@ -61,8 +66,6 @@ class Run:
         return self.result is None and self.stopped_at_once is None
 
     def step_checkpoints(self) -> list[Path]:
-        from semx.training import checkpoints as ckpt
-
         return ckpt.step_checkpoints(self.folder.checkpoints)
 
 
@@ -89,8 +92,6 @@ def train(
     """
     from semx.registry import Registry, spec_plugin_problems
     from semx.training import trainer as trainer_module
-    from semx.training.places import check_output_dir, default_run_name
-    from semx.training.runs import RunFolder, check_disk_space
 
     if resume is not None and (spec is not None or overrides or name):
         raise SemxError("resume continues a run with its saved spec; give no spec, overrides or name")
@@ -151,7 +152,6 @@ def _resolve(spec: Any, resume: Any, output_dir: Any, overrides: Sequence[str]
              ) -> tuple[RunFolder | None, RunSpec, str]:
     """The run folder to resume (or None), the spec to train, and where it came from."""
     from semx.spec import RunSpec, apply_overrides, load_spec, quickstart_path, spec_from_mapping
-    from semx.training.runs import RunFolder
 
     if resume is not None:
         folder = RunFolder.find(resume, output_dir or "runs")
@@ -167,8 +167,6 @@ def _resolve(spec: Any, resume: Any, output_dir: Any, overrides: Sequence[str]
 def _session(run: Run, trainer: Trainer, resuming: bool, extra: list[Callback], warn: Warn,
              handle_signals: bool) -> Run:
     """Resume if asked, run the curriculum, and keep ``metadata.json`` true whatever happens."""
-    from semx.training.runs import VlmHealthWarning, prepare_resume, run_callbacks
-
     running = False  # metadata.json says "running": a crash must not leave it so
     try:
         if resuming:
@@ -181,7 +179,7 @@ def _session(run: Run, trainer: Trainer, resuming: bool, extra: list[Callback], 
                 return run
         stopper = StopOnSignal()
         callbacks: list[Any] = run_callbacks(run.folder, run.spec, purge_step=trainer.global_step if resuming else None)
-        trainer.callbacks = [*callbacks, *extra, VlmHealthWarning(warn), stopper]
+        trainer.callbacks = [*callbacks, *extra, HealthWarning(warn), stopper]
         run.folder.write_metadata(run.spec, trainer, status="running")
         running = True
         run.start_step = trainer.global_step
@@ -211,8 +209,6 @@ def _session(run: Run, trainer: Trainer, resuming: bool, extra: list[Callback], 
 
 
 def _record_end(run: Run, trainer: Trainer, result: TrainResult) -> None:
-    from semx.training.runs import health_metadata, save_vlm_state, vlm_stats
-
     save_vlm_state(run.folder, trainer)
     status = "completed" if result.completed else "interrupted"
     extra: dict[str, Any] = {}
@@ -224,8 +220,6 @@ def _record_end(run: Run, trainer: Trainer, result: TrainResult) -> None:
 
 
 def _mark_failed(run: Run, trainer: Trainer, err: BaseException) -> None:
-    from semx.training.runs import health_metadata, save_vlm_state, vlm_stats
-
     try:
         save_vlm_state(run.folder, trainer)
         run.folder.write_metadata(run.spec, trainer, status="failed", error=type(err).__name__,
@@ -238,10 +232,6 @@ def _mark_failed(run: Run, trainer: Trainer, err: BaseException) -> None:
 def _stop_at_once(run: Run, trainer: Trainer, stopper: StopOnSignal, stop: StopNow) -> StoppedAtOnce:
     """A second signal: write a checkpoint if one is consistent and quick, mark the run
     interrupted and keep the VLM counters."""
-    from semx.training import checkpoints as ckpt
-    from semx.training.runs import (CheckpointCallback, estimate_checkpoint_bytes, health_metadata, save_vlm_state,
-                                    vlm_stats)
-
     saver = next(cb for cb in trainer.callbacks if isinstance(cb, CheckpointCallback))
     written, why_not = None, ""
     if saver.writing:
