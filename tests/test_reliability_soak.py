@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from semx.spec import spec_from_mapping
-from semx.training.callbacks import Callback
+from semx.training.events import Callback
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _trainer import run_trainer  # noqa: E402
@@ -51,8 +51,8 @@ class Sampler(Callback):
 @pytest.mark.slow
 @pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="reads RSS from /proc")
 def test_a_thousand_episodes_across_scenes_keep_memory_bounded(request):
-    # minutes long: only when the slow tier is asked for by itself (CI's plain `pytest` runs the
-    # slow-marked tests too), or with SEMX_SOAK=1
+    # minutes long: only when the slow tier is asked for by itself (`-m slow`; a plain `pytest`
+    # deselects slow tests, and a wider -m such as `slow or not slow` skips this one), or with SEMX_SOAK=1
     if request.config.getoption("markexpr", "").strip() != "slow" and not os.environ.get("SEMX_SOAK"):
         pytest.skip("the soak runs with `python -m pytest -m slow` or SEMX_SOAK=1")
     torch.set_num_threads(1)
