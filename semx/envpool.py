@@ -74,12 +74,14 @@ def resolve_workers(value: int | str, cpus: int | None = None) -> int:
     return int(value)
 
 
-def default_env(spec: Any, run_dir: str | None, index: int, count: int = 1) -> Any:
-    """The factory a trainer's workers use: ``ExploreEnv(spec, run_dir=..., env_index=index,
-    env_count=count)`` (the count gives each worker's VLM backend its share of a budget)."""
-    from semx.env import ExploreEnv
+def default_env(spec: Any, run_dir: str | None, index: int, count: int = 1, *, detect_always: bool | None = None,
+                wrappers: Any = None) -> Any:
+    """The factory a trainer's workers use: :func:`semx.env.make_env` of the run, as env ``index``
+    of ``count`` (the count gives each worker's VLM backend its share of a budget), under the
+    same observation wrappers as the env of a run without workers."""
+    from semx.env import make_env
 
-    return ExploreEnv(spec, run_dir=run_dir, env_index=index, env_count=count)
+    return make_env(spec, run_dir, env_index=index, env_count=count, detect_always=detect_always, wrappers=wrappers)
 
 
 def _slim(info: Any) -> dict[str, Any]:
@@ -101,8 +103,10 @@ def _worker_main(conn: Any, factory: Callable[..., Any], args: tuple[Any, ...]) 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     try:
+        from semx.env import unwrap_env
+
         env = factory(*args)
-        base = getattr(env, "unwrapped", env)
+        base = unwrap_env(env)
         conn.send(("ok", {
             "observation_space": env.observation_space, "action_space": env.action_space,
             "reward_names": getattr(base, "reward_names", None), "renderer": getattr(base, "renderer", None),

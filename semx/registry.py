@@ -380,18 +380,15 @@ def _qualname(obj: Any) -> str:
 
 
 def check_context(spec: Any = None, kind: str = "scene") -> PluginContext:
-    """A :class:`PluginContext` like the env's, for building a plugin only to check it."""
+    """A :class:`PluginContext` like the env's, for building a plugin only to check it (the
+    spec's camera and, for a scene, its motion: :func:`semx.composition.plugin_context`)."""
     from semx.protocols import CameraIntrinsics
 
     if spec is None:
         return PluginContext(camera=CameraIntrinsics(width=64, height=48, fov_deg=90.0))
-    e = spec.env
-    camera = CameraIntrinsics(width=e.width, height=e.height, fov_deg=e.fov_deg, height_m=e.camera_height_m)
-    extras: dict[str, Any] = {}
-    if kind == "scene":
-        extras = {"step_size_m": e.step_size_m, "rotation_deg": e.rotation_deg, "renderer": e.renderer,
-                  "domain_randomization": e.domain_randomization.model_dump()}
-    return PluginContext(seed=int(spec.seed), camera=camera, extras=extras)
+    from semx.composition import plugin_context
+
+    return plugin_context(spec, kind, purpose="check")
 
 
 def close_quietly(obj: Any) -> None:
@@ -404,150 +401,8 @@ def close_quietly(obj: Any) -> None:
             pass
 
 
-def _selectors(spec: Any) -> list[tuple[str, Any]]:
-    out = [("scene.scenes", spec.scene.scenes)]
-    out += [(f"curriculum[{i}].scenes", p.scenes) for i, p in enumerate(spec.curriculum) if p.scenes is not None]
-    out.append(("eval.scenes", spec.eval.scenes))
-    return out
-
-
-def _scene_problems(spec: Any, registry: Registry, source: str) -> list[Problem]:
-    """Build the scene plugin and resolve every scene selector of the spec with it.
-
-    Results are kept on the registry, so checking many specs with one scene (an ablation grid)
-    builds it once."""
-    import json
-
-    from semx.errors import Problem, SemxError
-
-    memo = registry._selector_memo
-    scene_key = json.dumps([spec.scene.plugin, spec.scene.params, spec.env.model_dump(mode="json")],
-                           sort_keys=True, default=str)
-    pending = [(path, sel) for path, sel in _selectors(spec)
-               if json.dumps([scene_key, sel]) not in memo]
-    if pending:
-        try:
-            scene = registry.create("scene", spec.scene.plugin, spec.scene.params, check_context(spec),
-                                    source=source, path="scene.params")
-        except SpecError as err:
-            return list(err.problems)
-        except PluginError as err:
-            return [Problem(source, "scene.plugin", str(err))]
-        try:
-            for _path, sel in pending:
-                try:
-                    scene.resolve(sel)
-                    memo[json.dumps([scene_key, sel])] = None
-                except SemxError as err:
-                    memo[json.dumps([scene_key, sel])] = str(err)
-                except Exception as err:  # noqa: BLE001 - a scene plugin bug
-                    memo[json.dumps([scene_key, sel])] = (
-                        f"scene plugin {spec.scene.plugin!r} raised in resolve(): {type(err).__name__}: {err}")
-        finally:
-            close_quietly(scene)
-    problems = []
-    for path, sel in _selectors(spec):
-        message = memo.get(json.dumps([scene_key, sel]))
-        if message:
-            problems.append(Problem(source, path, message))
-    return problems
-
-
-def _needs(spec: Any, layers: Mapping[str, Any]) -> set[str]:
-    """What the layers weighted non-zero in some phase require (as the env decides it)."""
-    need: set[str] = set()
-    for phase in spec.curriculum:
-        for name, layer in layers.items():
-            if float(phase.weights.get(name, 0.0)) != 0.0:
-                need |= set(getattr(layer, "requires", frozenset()))
-    return need
-
-
-def _declares_identity(registry: Registry, vlm: Any) -> bool:
-    """Whether the VLM backend declares ``backend_name`` and ``model`` without being built, so
-    that a replay cache never builds it (the rule of :func:`semx.vlm.build_backend`)."""
-    try:
-        factory = registry.load("vlm_backend", vlm.plugin)
-        params = registry.validate_params("vlm_backend", vlm.plugin, vlm.params, path="vlm.params")
-    except (SpecError, PluginError):
-        return False
-    model = getattr(params, "model", None)
-    if model is None:
-        model = getattr(factory, "model", None)
-    return isinstance(getattr(factory, "backend_name", None), str) and isinstance(model, str)
-
-
-def _instance_problems(spec: Any, registry: Registry, source: str) -> list[Problem]:
-    """Build the reward layers, and the detector and VLM backend where a phase needs them, with
-    the spec's params, as ``semx train`` would; each failure names its field."""
-    from semx.errors import Problem
-
-    problems: list[Problem] = []
-    built: list[Any] = []
-    layers: dict[str, Any] = {}
-
-    def build(kind: str, name: str, params: Any, path: str, field: str) -> Any:
-        try:
-            obj = registry.create(kind, name, params, check_context(spec, kind), source=source, path=f"{path}.params")
-        except SpecError as err:
-            problems.extend(err.problems)
-            return None
-        except PluginError as err:
-            problems.append(Problem(source, f"{path}.{field}", str(err)))
-            return None
-        built.append(obj)
-        return obj
-
-    try:
-        for i, layer in enumerate(spec.reward.layers):
-            obj = build("reward_layer", layer.plugin_name, layer.params, f"reward.layers[{i}]",
-                        "plugin" if layer.plugin else "name")
-            if obj is not None:
-                layers[layer.name] = obj
-        need = _needs(spec, layers)
-        if spec.env.query_target == "detector" or "detections" in need:
-            build("detector", spec.detector.plugin, spec.detector.params, "detector", "plugin")
-        if spec.env.query_target == "vlm" and "vlm" in need:
-            if not (spec.vlm.cache.mode == "replay" and _declares_identity(registry, spec.vlm)):
-                build("vlm_backend", spec.vlm.plugin, spec.vlm.params, "vlm", "plugin")
-    finally:
-        for obj in built:
-            close_quietly(obj)
-    return problems
-
-
 def spec_plugin_problems(spec: Any, registry: Registry, source: str = "<spec>", *, build: bool = False) -> list[Problem]:
-    """Load every plugin a :class:`~semx.spec.RunSpec` names and validate its params; build its
-    scene plugin and resolve every scene selector (``scene.scenes``, each phase's ``scenes``,
-    ``eval.scenes``) with it.
+    """:func:`semx.validation.spec_plugin_problems`: every plugin a spec names, loaded and checked."""
+    from semx.validation import spec_plugin_problems as problems
 
-    With ``build`` (``semx validate``), also build the reward layers, and the detector and VLM
-    backend when a phase needs them, with the spec's params, and check each instance against
-    its protocol. Returns a list of :class:`~semx.errors.Problem`; empty when all is well.
-    """
-    from semx.errors import Problem
-
-    wanted: list[tuple[str, str, Mapping[str, Any], str, str]] = [
-        ("scene", spec.scene.plugin, spec.scene.params, "scene", "plugin"),
-        ("detector", spec.detector.plugin, spec.detector.params, "detector", "plugin"),
-        ("vlm_backend", spec.vlm.plugin, spec.vlm.params, "vlm", "plugin"),
-    ]
-    for i, layer in enumerate(spec.reward.layers):
-        field = "plugin" if layer.plugin else "name"
-        wanted.append(("reward_layer", layer.plugin_name, layer.params, f"reward.layers[{i}]", field))
-    for i, base in enumerate(spec.eval.baselines):
-        wanted.append(("baseline", base.name, base.params, f"eval.baselines[{i}]", "name"))
-    problems: list[Problem] = []
-    for kind, name, params, path, field in wanted:
-        try:
-            registry.validate_params(kind, name, params, source=source, path=f"{path}.params")
-        except SpecError as err:
-            problems.extend(err.problems)
-        except PluginError as err:
-            problems.append(Problem(source, f"{path}.{field}", str(err)))
-    if problems:
-        return problems
-    problems = _scene_problems(spec, registry, source)
-    if build and not problems:
-        problems = _instance_problems(spec, registry, source)
-    return problems
+    return problems(spec, registry, source, build=build)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import semx.env  # noqa: F401  (registers semx/Explore-v0)
-from semx.env import ENV_ID, ExploreEnv, depth_state
+from semx.env import ENV_ID, ExploreEnv, depth_state, make_env
 from semx.errors import SceneNotFoundError, SemxError
 from semx.protocols import Action, Pose
 
@@ -228,7 +228,8 @@ def test_observe_last_action_appends_the_action_and_the_collision(tiny_spec_dict
     from gymnasium.utils.env_checker import check_env
 
     tiny_spec_dict["env"]["observe_last_action"] = True
-    env = ExploreEnv(tiny_spec_dict)
+    assert ExploreEnv(tiny_spec_dict).observation_space.shape == (16,)  # the bare env: the paper's state
+    env = make_env(tiny_spec_dict)  # under the wrapper the spec turns on
     n = env.state_size
     assert env.observation_space.shape == (n + 5,)
     check_env(env, skip_render_check=True)
@@ -255,7 +256,7 @@ def _objects_curriculum(tiny_spec_dict, relabel):
         {"name": "object-aware", "weights": {"geometric": 0.25, "objects": 0.75}, "steps": 10},
     ]
     tiny_spec_dict["agent"] = {"relabel": relabel}
-    return ExploreEnv(tiny_spec_dict)
+    return make_env(tiny_spec_dict)  # a run's env: detect_always as its agent relabels
 
 
 def test_relabelled_runs_score_detection_layers_in_every_phase(tiny_spec_dict):

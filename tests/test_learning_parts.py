@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from semx.env import ExploreEnv
+from semx.env import ExploreEnv, make_env
 from semx.perception.egomap import EGOMAP_SIZE, SECTORS, EgoMap
 from semx.protocols import Action, CameraIntrinsics, Detection, Pose, VlmResult
 from semx.rewards.objects import ObjectsLayer
@@ -27,7 +27,7 @@ def one_hot(a: int) -> np.ndarray:
 
 def test_observe_map_appends_egomap_features_in_unit_range(tiny_spec_dict):
     tiny_spec_dict["env"]["observe_map"] = True
-    env = ExploreEnv(tiny_spec_dict)
+    env = make_env(tiny_spec_dict)  # the bare ExploreEnv under the wrapper the spec turns on
     obs, _ = env.reset(seed=1)
     assert obs.shape == (16 + EGOMAP_SIZE,) and env.observation_space.contains(obs)
     for a in (Action.ROTATE_LEFT, Action.MOVE_FORWARD, Action.QUERY, Action.ROTATE_RIGHT):

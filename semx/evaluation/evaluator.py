@@ -13,86 +13,42 @@ and a baseline are compared on identical episodes.
   every frame the env did not already detect on, so TDO/TCS measure what came into view for
   every row, phase 1 and baselines included.
 
-:func:`evaluate` returns an :class:`EvalResult`; :func:`write_outputs` writes the tables, the
-per-episode records and the trajectory figure into ``<run>/eval/``.
+:func:`evaluate` plans the rows and runs their episodes (here, or on worker processes:
+:mod:`semx.evaluation.parallel`), each with :func:`~semx.evaluation.episodes.run_episode`; it
+returns an :class:`EvalResult`; :func:`~semx.evaluation.outputs.write_outputs` writes the
+tables, the per-episode records and the trajectory figure into ``<run>/eval/``.
 """
 
 from __future__ import annotations
 
-import json
-import os
 import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
-import numpy as np
-
-from semx.env import make_env
-from semx.errors import CheckpointError, RunError, SemxError, did_you_mean
-from semx.evaluation.metrics import EpisodeMeter, EpisodeRecord
-from semx.protocols import Action, PluginContext, TopDownMap
-from semx.seeding import derive
+from semx.env import make_env, unwrap_env
+from semx.errors import CheckpointError, RunError, SemxError
+from semx.evaluation.episodes import (MAP_CELL_M, AgentPolicy, EvalPlan, EvalProgress, MeasureDetector, PolicyFn,
+                                      ProgressFn, load_phase_agent, record_context, run_episode, scene_map,
+                                      to_env_action)
+from semx.evaluation.metrics import EpisodeRecord
+from semx.evaluation.outputs import (COVERAGE_FIGURE_FILE, EVAL_DIR, FIGURE_FILE, PROTOCOL_FILE, RECORDS_FILE,
+                                     EvalResult, check_figure_scenes, merge_previous, run_phases_present,
+                                     write_outputs)
+from semx.evaluation.tables import Table
+from semx.protocols import TopDownMap
 from semx.spec import RunSpec
-from semx.evaluation.tables import Table, evaluation_tables, labels_in_order, read_records, write_records, write_tables
 
 if TYPE_CHECKING:
     from semx.evaluation.parallel import PolicyJob
 
-EVAL_DIR = "eval"
-RECORDS_FILE = "episodes.jsonl"
-PROTOCOL_FILE = "protocol.json"
-COVERAGE_FIGURE_FILE = "coverage.png"
-FIGURE_FILE = "trajectories.png"
+#: the name the parallel runner imports (the measuring detector)
+_MeasureDetector = MeasureDetector
 
-
-@dataclass(frozen=True)
-class EvalPlan:
-    """The protocol every row shares."""
-
-    scenes: list[str]
-    episodes: int
-    max_steps: int
-    seed: int
-    visibility_m: float
-    detections: str = "every_step"
-
-    def episode_seed(self, scene_id: str, episode: int) -> int:
-        return derive(self.seed, "eval", scene_id, episode)
-
-    def to_json(self) -> dict[str, Any]:
-        return asdict(self)
-
-
-@dataclass(frozen=True)
-class EvalProgress:
-    """What the progress callback is told, once per step and at each episode's start."""
-
-    label: str
-    scene_id: str
-    scene_index: int
-    scenes: int
-    episode: int
-    episodes: int
-    step: int
-    max_steps: int
-    done: int  # episodes finished so far, over every label
-    total: int  # episodes to run, over every label
-
-
-ProgressFn = Callable[[EvalProgress], None]
-PolicyFn = Callable[[Any, Any], Any]
-
-
-@dataclass
-class EvalResult:
-    plan: EvalPlan
-    records: list[EpisodeRecord]
-    maps: dict[str, TopDownMap] = field(default_factory=dict)
-
-    def tables(self) -> list[Table]:
-        """Table 1, Table 2 and, when there is a phase and a baseline, the paired comparison."""
-        return evaluation_tables(self.records)
+__all__ = ["COVERAGE_FIGURE_FILE", "EVAL_DIR", "FIGURE_FILE", "MAP_CELL_M", "PROTOCOL_FILE", "RECORDS_FILE",
+           "AgentPolicy", "EvalPlan", "EvalProgress", "EvalResult", "PolicyFn", "ProgressFn", "check_figure_scenes",
+           "evaluate", "load_phase_agent", "merge_previous", "parse_phases", "plan_from", "policy_jobs",
+           "quick_summary", "record_context", "run_episode", "run_phases_present", "scene_map", "summary_tables",
+           "to_env_action", "write_outputs"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -114,157 +70,11 @@ def parse_phases(text: str, n_phases: int) -> list[int]:
     return sorted(set(out))
 
 
-def load_phase_agent(run_dir: str | Path, phase: int, env: Any, spec: RunSpec) -> Any:
-    """The DDPG agent of ``<run>/checkpoints/phase-<phase>.pt``, checked against the env."""
-    from semx.training import checkpoints as ckpt
-    from semx.agent.ddpg import DDPG
-
-    found = ckpt.phase_checkpoints(Path(run_dir) / "checkpoints")
-    if phase not in found:
-        have = ", ".join(str(k) for k in sorted(found)) or "none"
-        raise CheckpointError(
-            f"{run_dir}: no checkpoint for phase {phase} (phase checkpoints present: {have}); "
-            "train the run to that phase's end first"
-        )
-    path = found[phase]
-    data = ckpt.load(path)
-    ckpt.check_fits(data, env.observation_space.shape, env.action_space.shape, source=str(path))
-    agent = DDPG.from_spaces(env.observation_space, env.action_space, spec.agent, device="cpu")
-    try:
-        agent.load_state_dict(data["agent"], networks_only=True)
-    except (KeyError, RuntimeError) as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise CheckpointError(
-            f"{path}: network shapes do not fit the spec's agent (agent.actor_hidden / "
-            f"critic_hidden changed?): {first}"
-        ) from None
-    agent.actor.eval()
-    return agent
-
-
-class AgentPolicy:
-    """The actor without noise. The env takes the continuous vector's argmax."""
-
-    def __init__(self, agent: Any, name: str):
-        self.agent = agent
-        self.name = name
-
-    def reset(self, seed: int) -> None:
-        pass
-
-    def __call__(self, obs: Any, env: Any) -> Any:
-        return self.agent.act(obs, noise=None)
-
-
-def to_env_action(env: Any, action: Any) -> Any:
-    """An :class:`Action` (or int) in the env's own action format; vectors pass unchanged."""
-    if isinstance(action, (Action, int, np.integer)):
-        a = int(action)
-        if type(env.action_space).__name__ == "Box":
-            vec = np.full(env.action_space.shape, -1.0, dtype=np.float32)
-            vec[a] = 1.0
-            return vec
-        return a
-    return action
-
-
-# ---------------------------------------------------------------------------------------------
-# The loop
-# ---------------------------------------------------------------------------------------------
-
-
-class _MeasureDetector:
-    """The spec's detector, run on frames where the env ran none (``eval.detections``)."""
-
-    def __init__(self, env: Any, spec: RunSpec):
-        ctx = PluginContext(seed=derive(spec.seed, "eval-detector"), camera=getattr(env, "camera", None))
-        self.detector = env.registry.create("detector", spec.detector.plugin, spec.detector.params, ctx,
-                                            path="detector.params")
-        self.detector.set_vocabulary(env.scene.object_classes())
-
-    def reset(self, seed: int) -> None:
-        self.detector.reset(seed)
-
-    def detect(self, frame: Any) -> list[Any]:
-        return list(self.detector.detect(frame))
-
-
-#: cell size of the top-down map used for coverage and the figure, when the scene offers a choice
-MAP_CELL_M = 0.1
-
-
-def scene_map(scene: Any) -> TopDownMap:
-    """The loaded scene's top-down map at :data:`MAP_CELL_M` where the plugin takes a cell size
-    (the built-in scenes do), else at the plugin's own resolution."""
-    top: TopDownMap
-    try:
-        top = scene.top_down(cell_size=MAP_CELL_M)
-    except TypeError:
-        top = scene.top_down()
-    return top
-
-
-def run_episode(
-    env: Any,
-    policy: PolicyFn,
-    plan: EvalPlan,
-    scene_id: str,
-    episode: int,
-    label: str,
-    *,
-    phase: int | None = None,
-    measure: _MeasureDetector | None = None,
-    progress: Callable[[int], None] | None = None,
-    training_seed: int | None = None,
-    levels: tuple[float, float] = (-0.3, 0.3),
-) -> tuple[EpisodeRecord, TopDownMap]:
-    """One episode of ``policy`` from the plan's start pose for (scene, episode). An agent row
-    carries its run's ``training_seed``; ``levels`` are the thresholds that discretise a query's
-    VLM score (the semantic layer's)."""
-    seed = plan.episode_seed(scene_id, episode)
-    obs, _ = env.reset(seed=seed, options={"scene_id": scene_id})
-    top = scene_map(env.scene)
-    reset = getattr(policy, "reset", None)
-    if callable(reset):
-        reset(seed)
-    if measure is not None:
-        measure.reset(derive(seed, "eval-detector"))
-    meter = EpisodeMeter(label, scene_id, episode, seed, top, plan.visibility_m, phase=phase,
-                         training_seed=training_seed if phase is not None else None, levels=levels)
-    first = env.last_frame
-    meter.start(first)
-    for t in range(plan.max_steps):
-        action = policy(obs, env)
-        obs, _, terminated, truncated, info = env.step(to_env_action(env, action))
-        if measure is not None and "detections" not in info:
-            info = dict(info)
-            # a query or a blocked move shows the very frame of the step before: measuring it
-            # again would credit a policy for standing still and asking
-            unchanged = info.get("collided") or info.get("action") == int(Action.QUERY)
-            info["detections"] = [] if unchanged else measure.detect(env.last_frame)
-        meter.step(env.last_frame, info)
-        if progress is not None:
-            progress(t + 1)
-        if terminated or truncated:
-            break
-    return meter.finish(), top
-
-
-def record_context(spec: RunSpec) -> dict[str, Any]:
-    """What each record takes from the spec: the training seed and the semantic layer's
-    thresholds (``run_episode``'s ``training_seed`` and ``levels``)."""
-    low, high = -0.3, 0.3
-    for layer in spec.reward.layers:
-        if layer.plugin_name == "semantic":
-            low, high = float(layer.params.get("low", low)), float(layer.params.get("high", high))
-    return {"training_seed": int(spec.seed), "levels": (low, high)}
-
-
 def plan_from(spec: RunSpec, env: Any, scenes: str | Sequence[str] | None = None, episodes: int | None = None,
               steps: int | None = None, seed: int | None = None) -> EvalPlan:
     """The protocol from the spec's ``eval`` section and any command-line overrides."""
     e = spec.eval
-    ids = env.scene.resolve(scenes if scenes is not None else e.scenes)
+    ids = unwrap_env(env).scene.resolve(scenes if scenes is not None else e.scenes)
     if not ids:
         raise SemxError(f"--scenes {scenes!r}: names no scene")
     n = episodes if episodes is not None else e.episodes
@@ -349,15 +159,16 @@ def _workers_for(wanted: int | str, labels: int, plan: EvalPlan) -> int:
 def _run_here(spec: RunSpec, env: Any, plan: EvalPlan, jobs: list[tuple[str, int | None, Any, Mapping[str, float]]],
               progress: ProgressFn | None) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
     """The episodes in this process, on ``env``, with the measuring detector if the plan asks for it."""
-    measure = _MeasureDetector(env, spec) if plan.detections == "every_step" else None
-    forced = getattr(env, "force_segmentation", None)
+    measure = MeasureDetector(env, spec) if plan.detections == "every_step" else None
+    base = unwrap_env(env)
+    forced = getattr(base, "force_segmentation", None)
     if measure is not None and forced is not None:
-        env.force_segmentation = True  # the measuring detector reads every frame
+        base.force_segmentation = True  # the measuring detector reads every frame
     try:
         return _run_jobs(env, jobs, plan, measure, progress, record_context(spec))
     finally:
         if measure is not None and forced is not None:
-            env.force_segmentation = forced
+            base.force_segmentation = forced
 
 
 def policy_jobs(spec: RunSpec, phases: Sequence[int], baselines: Sequence[Any]) -> list[PolicyJob]:
@@ -401,7 +212,7 @@ def _run_jobs(env: Any, jobs: list[tuple[str, int | None, Any, Mapping[str, floa
     maps: dict[str, TopDownMap] = {}
     done = 0
     for label, phase, policy, weights in jobs:
-        env.set_phase(dict(weights), scenes=plan.scenes, max_steps=plan.max_steps)
+        unwrap_env(env).set_phase(dict(weights), scenes=plan.scenes, max_steps=plan.max_steps)
         for si, scene_id in enumerate(plan.scenes):
             for ep in range(plan.episodes):
                 tick = None
@@ -432,79 +243,6 @@ def _torch_threads(n: int) -> int:
     torch.set_num_threads(int(n))
     return previous
 
-
-# ---------------------------------------------------------------------------------------------
-# Outputs
-# ---------------------------------------------------------------------------------------------
-
-
-def check_figure_scenes(figure_scenes: Sequence[str] | None, plan: EvalPlan) -> None:
-    for s in figure_scenes or ():
-        if s not in plan.scenes:
-            shown = ", ".join(plan.scenes[:6]) + (", …" if len(plan.scenes) > 6 else "")
-            raise SemxError(f"--figure-scenes: {s!r} is not among the evaluated scenes "
-                            f"({shown}){did_you_mean(s, plan.scenes)}")
-
-
-def merge_previous(folder: str | Path, result: EvalResult) -> list[EpisodeRecord]:
-    """This result's records plus earlier ones in ``folder`` made under the same protocol.
-
-    Rows of labels evaluated now replace their earlier rows; a different protocol (scenes,
-    episodes, steps, seed, visibility, detections) discards the earlier records entirely, since
-    they would not be comparable.
-    """
-    folder = Path(folder)
-    proto = folder / PROTOCOL_FILE
-    if not proto.is_file():
-        return list(result.records)
-    try:
-        previous_plan = json.loads(proto.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError):
-        return list(result.records)
-    if previous_plan != result.plan.to_json():
-        return list(result.records)
-    now = {r.label for r in result.records}
-    kept = [r for r in read_records(folder / RECORDS_FILE) if r.label not in now]
-    return kept + list(result.records)
-
-
-def write_outputs(
-    folder: str | Path,
-    result: EvalResult,
-    *,
-    figure_scenes: Sequence[str] | None = None,
-    merge: bool = True,
-) -> dict[str, Any]:
-    """Write tables (CSV, JSON, Markdown), ``episodes.jsonl``, ``protocol.json`` and the figure.
-
-    Returns ``{"records": [...], "tables": [...], "files": [...]}`` with the merged records.
-    """
-    from semx.evaluation.plots import coverage_figure, trajectory_figure
-
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    records = merge_previous(folder, result) if merge else list(result.records)
-    tables = evaluation_tables(records)
-    files = write_tables(folder, tables)
-    partial = folder / (RECORDS_FILE + ".partial")  # an interrupted write leaves the earlier records whole
-    write_records(partial, records)
-    os.replace(partial, folder / RECORDS_FILE)
-    (folder / PROTOCOL_FILE).write_text(json.dumps(result.plan.to_json(), indent=2) + "\n", encoding="utf-8")
-    files += [folder / RECORDS_FILE, folder / PROTOCOL_FILE]
-    chosen = list(figure_scenes) if figure_scenes else result.plan.scenes[:4]
-    check_figure_scenes(chosen, result.plan)
-    if records:
-        files.append(trajectory_figure(folder / FIGURE_FILE, result.maps, records, chosen, labels_in_order(records)))
-        curve = coverage_figure(folder / COVERAGE_FIGURE_FILE, records, labels_in_order(records))
-        if curve is not None:
-            files.append(curve)
-    return {"records": records, "tables": tables, "files": files}
-
-
-def run_phases_present(run_dir: str | Path) -> list[int]:
-    from semx.training import checkpoints as ckpt
-
-    return sorted(ckpt.phase_checkpoints(Path(run_dir) / "checkpoints"))
 
 
 def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, episodes: int | None = 1,

@@ -36,6 +36,7 @@ from multiprocessing.connection import wait
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from semx.env import unwrap_env
 from semx.envpool import _portable, usable_cpus
 from semx.errors import SemxError
 from semx.envpool import start_ignoring_sigint
@@ -165,15 +166,17 @@ class _Runner:
     """One worker's env, measuring detector and policies, built once and kept for every job."""
 
     def __init__(self, spec: RunSpec, run_dir: str | None, plan: EvalPlan, index: int, count: int):
-        from semx.env import ExploreEnv
+        from semx.env import make_env
 
         _cv_threads(1)
         self.spec, self.run_dir, self.plan = spec, run_dir, plan
-        # env_index/env_count as the trainer's workers: each backend keeps to its share of a VLM budget
-        self.env = ExploreEnv(spec, run_dir=run_dir, env_index=index, env_count=count)
+        # env_index/env_count as the trainer's workers: each backend keeps to its share of a VLM budget;
+        # the same env and observation wrappers as the evaluator's own (make_env)
+        self.env = make_env(spec, run_dir, env_index=index, env_count=count)
         self.measure = _MeasureDetector(self.env, spec) if plan.detections == "every_step" else None
-        if self.measure is not None and getattr(self.env, "force_segmentation", None) is not None:
-            self.env.force_segmentation = True  # the measuring detector reads every frame
+        base = unwrap_env(self.env)
+        if self.measure is not None and getattr(base, "force_segmentation", None) is not None:
+            base.force_segmentation = True  # the measuring detector reads every frame
         self.policies: dict[str, Any] = {}
         self.label: str | None = None
 
@@ -194,7 +197,8 @@ class _Runner:
     def run(self, job: EpisodeJob) -> tuple[EpisodeRecord, TopDownMap]:
         policy = self.policy(job.policy)
         if job.policy.label != self.label:  # as the in-process loop does before each label's episodes
-            self.env.set_phase(dict(job.policy.weights), scenes=self.plan.scenes, max_steps=self.plan.max_steps)
+            unwrap_env(self.env).set_phase(dict(job.policy.weights), scenes=self.plan.scenes,
+                                           max_steps=self.plan.max_steps)
             self.label = job.policy.label
         return run_episode(self.env, policy, self.plan, job.scene_id, job.episode, job.policy.label,
                            phase=job.policy.phase, measure=self.measure, **record_context(self.spec))

@@ -1,0 +1,132 @@
+"""The observation extras beyond the paper's depth state, as gymnasium wrappers.
+
+Each appends its values after those of the env it wraps, so composing them fixes the order::
+
+    env = EgoMapObservation(LastActionObservation(ExploreEnv(spec)))   # depth, last action, map
+
+* :class:`LastActionObservation` (``env.observe_last_action``, ``"last_action"``): the last
+  action one-hot (4 values), then whether it collided (1 value); zeros after a reset.
+* :class:`EgoMapObservation` (``env.observe_map``, ``"map"``): 17 values of the agent's own
+  map of the episode (:class:`~semx.perception.egomap.EgoMap`).
+
+:func:`observe` applies them by name (``observe(env, ["last_action", "map"])``), and
+:func:`spec_wrappers` names those a spec's ``env.observe_*`` turn on: :func:`semx.env.make`
+(``gymnasium.make("semx/Explore-v0", ...)``, ``wrappers=[...]`` to choose), :func:`semx.env.make_env`
+and the env workers all apply them through :func:`observe`.
+
+The wrappers pass attribute reads they do not answer to the env below (``env.last_frame``,
+``env.scene``), as the built-in baselines and the evaluator read them; set attributes on
+``unwrap_env(env)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from semx.errors import SemxError, did_you_mean
+from semx.perception.egomap import EGOMAP_SIZE, EgoMap
+from semx.protocols import Action
+
+#: values appended by ``env.observe_last_action``: the last action one-hot, then its collided flag
+LAST_ACTION_SIZE = 5
+
+
+class ObservationExtra(gym.Wrapper):
+    """A wrapper that appends ``size`` values in ``[0, 1]`` to a ``Box`` observation."""
+
+    size = 0
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        inner = env.observation_space
+        if not isinstance(inner, spaces.Box) or len(inner.shape) != 1:
+            raise SemxError(f"{type(self).__name__}: wraps an env with a flat Box observation, not {inner}")
+        self.observation_space = spaces.Box(0.0, 1.0, (inner.shape[0] + self.size,), dtype=np.float32)
+
+    def __getattr__(self, name: str) -> Any:
+        # only reached when normal lookup fails: the env below answers (gymnasium's wrappers no
+        # longer forward reads; semx's baselines and the run metadata read the env's attributes)
+        if name.startswith("__") or name == "_np_random" or "env" not in self.__dict__:
+            raise AttributeError(name)
+        return getattr(self.__dict__["env"], name)
+
+    def _extra_reset(self, info: Mapping[str, Any]) -> np.ndarray:
+        raise NotImplementedError
+
+    def _extra_step(self, info: Mapping[str, Any]) -> np.ndarray:
+        raise NotImplementedError
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        return np.concatenate([obs, self._extra_reset(info)]), info
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return np.concatenate([obs, self._extra_step(info)]), reward, terminated, truncated, info
+
+
+class LastActionObservation(ObservationExtra):
+    """The last action one-hot and whether it collided (``env.observe_last_action``).
+
+    A query or a blocked move leaves the depth unchanged: without this a memoryless
+    deterministic policy that once chose such an action would repeat it forever."""
+
+    size = LAST_ACTION_SIZE
+
+    def _extra_reset(self, info: Mapping[str, Any]) -> np.ndarray:
+        return np.zeros(LAST_ACTION_SIZE, dtype=np.float32)
+
+    def _extra_step(self, info: Mapping[str, Any]) -> np.ndarray:
+        extra = np.zeros(LAST_ACTION_SIZE, dtype=np.float32)
+        extra[int(info["action"])] = 1.0
+        extra[4] = float(info["collided"])
+        return extra
+
+
+class EgoMapObservation(ObservationExtra):
+    """The agent's own map of the episode around its heading (``env.observe_map``): built from
+    the frames the env rendered and its odometry, never the scene's ground truth."""
+
+    size = EGOMAP_SIZE
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        base = env.unwrapped
+        self.egomap = EgoMap(base.camera, base.run_spec.env.step_size_m)  # type: ignore[attr-defined]
+
+    def _extra_reset(self, info: Mapping[str, Any]) -> np.ndarray:
+        features: np.ndarray = self.egomap.reset(self.env.unwrapped.last_frame)  # type: ignore[attr-defined]
+        return features
+
+    def _extra_step(self, info: Mapping[str, Any]) -> np.ndarray:
+        frame = self.env.unwrapped.last_frame  # type: ignore[attr-defined]
+        features: np.ndarray = self.egomap.update(frame, moved=int(info["action"]) != int(Action.QUERY),
+                                                  collided=bool(info["collided"]))
+        return features
+
+
+#: the observation wrappers by name, in the order a spec's ``env.observe_*`` stack them
+WRAPPERS: dict[str, type[ObservationExtra]] = {"last_action": LastActionObservation, "map": EgoMapObservation}
+
+
+def spec_wrappers(settings: Any) -> list[str]:
+    """The wrappers a spec's env section turns on (``observe_last_action``, ``observe_map``), in order.
+    ``settings`` is a :class:`~semx.spec.RunSpec` or its :class:`~semx.spec.EnvSettings`."""
+    e = getattr(settings, "env", settings)
+    return [name for name, on in (("last_action", e.observe_last_action), ("map", e.observe_map)) if on]
+
+
+def observe(env: gym.Env, names: Sequence[str]) -> gym.Env:
+    """``env`` under the observation wrappers ``names`` (each appends after the one before)."""
+    if isinstance(names, str):
+        names = [names]
+    for name in names:
+        if name not in WRAPPERS:
+            raise SemxError(f"wrappers: no observation wrapper {name!r}{did_you_mean(name, WRAPPERS)}; "
+                            f"known: {', '.join(WRAPPERS)}")
+        env = WRAPPERS[name](env)
+    return env

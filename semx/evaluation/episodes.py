@@ -1,0 +1,204 @@
+"""The evaluator's episode runner: one episode of a policy from a protocol's start pose.
+
+:class:`EvalPlan` is the protocol every row shares: the same scene ids, the same number of
+episodes per scene, the same episode length and the same start pose for a given (scene,
+episode), drawn from ``derive(eval.seed, "eval", scene_id, episode)``. :func:`run_episode` runs
+one of its episodes and measures it (:class:`~semx.evaluation.metrics.EpisodeMeter`), with the
+spec's detector run on every frame the env did not already detect on where the protocol asks
+(:class:`MeasureDetector`). The agent acts deterministically (:class:`AgentPolicy`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from semx.composition import plugin_context
+from semx.env import unwrap_env
+from semx.errors import CheckpointError
+from semx.evaluation.metrics import EpisodeMeter, EpisodeRecord
+from semx.protocols import Action, TopDownMap
+from semx.seeding import derive
+from semx.spec import RunSpec
+
+@dataclass(frozen=True)
+class EvalPlan:
+    """The protocol every row shares."""
+
+    scenes: list[str]
+    episodes: int
+    max_steps: int
+    seed: int
+    visibility_m: float
+    detections: str = "every_step"
+
+    def episode_seed(self, scene_id: str, episode: int) -> int:
+        return derive(self.seed, "eval", scene_id, episode)
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class EvalProgress:
+    """What the progress callback is told, once per step and at each episode's start."""
+
+    label: str
+    scene_id: str
+    scene_index: int
+    scenes: int
+    episode: int
+    episodes: int
+    step: int
+    max_steps: int
+    done: int  # episodes finished so far, over every label
+    total: int  # episodes to run, over every label
+
+
+ProgressFn = Callable[[EvalProgress], None]
+PolicyFn = Callable[[Any, Any], Any]
+
+
+def load_phase_agent(run_dir: str | Path, phase: int, env: Any, spec: RunSpec) -> Any:
+    """The DDPG agent of ``<run>/checkpoints/phase-<phase>.pt``, checked against the env."""
+    from semx.training import checkpoints as ckpt
+    from semx.agent.ddpg import DDPG
+
+    found = ckpt.phase_checkpoints(Path(run_dir) / "checkpoints")
+    if phase not in found:
+        have = ", ".join(str(k) for k in sorted(found)) or "none"
+        raise CheckpointError(
+            f"{run_dir}: no checkpoint for phase {phase} (phase checkpoints present: {have}); "
+            "train the run to that phase's end first"
+        )
+    path = found[phase]
+    data = ckpt.load(path)
+    ckpt.check_fits(data, env.observation_space.shape, env.action_space.shape, source=str(path))
+    agent = DDPG.from_spaces(env.observation_space, env.action_space, spec.agent, device="cpu")
+    try:
+        agent.load_state_dict(data["agent"], networks_only=True)
+    except (KeyError, RuntimeError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise CheckpointError(
+            f"{path}: network shapes do not fit the spec's agent (agent.actor_hidden / "
+            f"critic_hidden changed?): {first}"
+        ) from None
+    agent.actor.eval()
+    return agent
+
+
+class AgentPolicy:
+    """The actor without noise. The env takes the continuous vector's argmax."""
+
+    def __init__(self, agent: Any, name: str):
+        self.agent = agent
+        self.name = name
+
+    def reset(self, seed: int) -> None:
+        pass
+
+    def __call__(self, obs: Any, env: Any) -> Any:
+        return self.agent.act(obs, noise=None)
+
+
+def to_env_action(env: Any, action: Any) -> Any:
+    """An :class:`Action` (or int) in the env's own action format; vectors pass unchanged."""
+    if isinstance(action, (Action, int, np.integer)):
+        a = int(action)
+        if type(env.action_space).__name__ == "Box":
+            vec = np.full(env.action_space.shape, -1.0, dtype=np.float32)
+            vec[a] = 1.0
+            return vec
+        return a
+    return action
+
+
+class MeasureDetector:
+    """The spec's detector, run on frames where the env ran none (``eval.detections``)."""
+
+    def __init__(self, env: Any, spec: RunSpec):
+        base = unwrap_env(env)
+        ctx = plugin_context(spec, "detector", purpose="eval")
+        self.detector = base.registry.create("detector", spec.detector.plugin, spec.detector.params, ctx,
+                                             path="detector.params")
+        self.detector.set_vocabulary(base.scene.object_classes())
+
+    def reset(self, seed: int) -> None:
+        self.detector.reset(seed)
+
+    def detect(self, frame: Any) -> list[Any]:
+        return list(self.detector.detect(frame))
+
+
+#: cell size of the top-down map used for coverage and the figure, when the scene offers a choice
+MAP_CELL_M = 0.1
+
+
+def scene_map(scene: Any) -> TopDownMap:
+    """The loaded scene's top-down map at :data:`MAP_CELL_M` where the plugin takes a cell size
+    (the built-in scenes do), else at the plugin's own resolution."""
+    top: TopDownMap
+    try:
+        top = scene.top_down(cell_size=MAP_CELL_M)
+    except TypeError:
+        top = scene.top_down()
+    return top
+
+
+def run_episode(
+    env: Any,
+    policy: PolicyFn,
+    plan: EvalPlan,
+    scene_id: str,
+    episode: int,
+    label: str,
+    *,
+    phase: int | None = None,
+    measure: MeasureDetector | None = None,
+    progress: Callable[[int], None] | None = None,
+    training_seed: int | None = None,
+    levels: tuple[float, float] = (-0.3, 0.3),
+) -> tuple[EpisodeRecord, TopDownMap]:
+    """One episode of ``policy`` from the plan's start pose for (scene, episode). An agent row
+    carries its run's ``training_seed``; ``levels`` are the thresholds that discretise a query's
+    VLM score (the semantic layer's)."""
+    seed = plan.episode_seed(scene_id, episode)
+    obs, _ = env.reset(seed=seed, options={"scene_id": scene_id})
+    base = unwrap_env(env)
+    top = scene_map(base.scene)
+    reset = getattr(policy, "reset", None)
+    if callable(reset):
+        reset(seed)
+    if measure is not None:
+        measure.reset(derive(seed, "eval-detector"))
+    meter = EpisodeMeter(label, scene_id, episode, seed, top, plan.visibility_m, phase=phase,
+                         training_seed=training_seed if phase is not None else None, levels=levels)
+    meter.start(base.last_frame)
+    for t in range(plan.max_steps):
+        action = policy(obs, env)
+        obs, _, terminated, truncated, info = env.step(to_env_action(env, action))
+        if measure is not None and "detections" not in info:
+            info = dict(info)
+            # a query or a blocked move shows the very frame of the step before: measuring it
+            # again would credit a policy for standing still and asking
+            unchanged = info.get("collided") or info.get("action") == int(Action.QUERY)
+            info["detections"] = [] if unchanged else measure.detect(base.last_frame)
+        meter.step(base.last_frame, info)
+        if progress is not None:
+            progress(t + 1)
+        if terminated or truncated:
+            break
+    return meter.finish(), top
+
+
+def record_context(spec: RunSpec) -> dict[str, Any]:
+    """What each record takes from the spec: the training seed and the semantic layer's
+    thresholds (``run_episode``'s ``training_seed`` and ``levels``)."""
+    low, high = -0.3, 0.3
+    for layer in spec.reward.layers:
+        if layer.plugin_name == "semantic":
+            low, high = float(layer.params.get("low", low)), float(layer.params.get("high", high))
+    return {"training_seed": int(spec.seed), "levels": (low, high)}
