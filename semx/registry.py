@@ -18,8 +18,23 @@ from typing import Any, Iterable, Mapping
 
 from pydantic import BaseModel, ValidationError
 
-from semx.errors import PluginError, PluginNotFoundError, Problem, SemxError, SpecError, did_you_mean, shorten
+from semx.errors import PluginError, PluginNotFoundError, SemxError, SpecError, did_you_mean, shorten
 from semx.protocols import ENTRY_POINT_GROUPS, PROTOCOLS, PluginContext
+from semx.validation import check_context, close_quietly, spec_plugin_problems
+
+__all__ = [
+    "KINDS",
+    "LAYER_REQUIREMENTS",
+    "REPO_PLUGINS",
+    "PluginInfo",
+    "PluginStatus",
+    "Registry",
+    "check_context",
+    "close_quietly",
+    "install_hint",
+    "protocol_problems",
+    "spec_plugin_problems",
+]
 
 KINDS = tuple(ENTRY_POINT_GROUPS)
 
@@ -377,32 +392,3 @@ class Registry:
 
 def _qualname(obj: Any) -> str:
     return f"{getattr(obj, '__module__', '?')}:{getattr(obj, '__qualname__', repr(obj))}"
-
-
-def check_context(spec: Any = None, kind: str = "scene") -> PluginContext:
-    """A :class:`PluginContext` like the env's, for building a plugin only to check it (the
-    spec's camera and, for a scene, its motion: :func:`semx.composition.plugin_context`)."""
-    from semx.protocols import CameraIntrinsics
-
-    if spec is None:
-        return PluginContext(camera=CameraIntrinsics(width=64, height=48, fov_deg=90.0))
-    from semx.composition import plugin_context
-
-    return plugin_context(spec, kind, purpose="check")
-
-
-def close_quietly(obj: Any) -> None:
-    """``obj.close()`` when it has one; a failure to close a checked instance is not its problem."""
-    close = getattr(obj, "close", None)
-    if callable(close):
-        try:
-            close()
-        except Exception:  # noqa: BLE001
-            pass
-
-
-def spec_plugin_problems(spec: Any, registry: Registry, source: str = "<spec>", *, build: bool = False) -> list[Problem]:
-    """:func:`semx.validation.spec_plugin_problems`: every plugin a spec names, loaded and checked."""
-    from semx.validation import spec_plugin_problems as problems
-
-    return problems(spec, registry, source, build=build)

@@ -11,11 +11,32 @@ a phase needs them, the detector and the VLM backend, as the env would. Each fai
 from __future__ import annotations
 
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from semx.composition import plan_composition, plugin_fields
+from semx.composition import plan_composition, plugin_context, plugin_fields
 from semx.errors import PluginError, Problem, SemxError, SpecError
-from semx.registry import Registry, check_context, close_quietly
+from semx.protocols import CameraIntrinsics, PluginContext
+
+if TYPE_CHECKING:
+    from semx.registry import Registry
+
+
+def check_context(spec: Any = None, kind: str = "scene") -> PluginContext:
+    """A :class:`PluginContext` like the env's, for building a plugin only to check it (the
+    spec's camera and, for a scene, its motion: :func:`semx.composition.plugin_context`)."""
+    if spec is None:
+        return PluginContext(camera=CameraIntrinsics(width=64, height=48, fov_deg=90.0))
+    return plugin_context(spec, kind, purpose="check")
+
+
+def close_quietly(obj: Any) -> None:
+    """``obj.close()`` when it has one; a failure to close a checked instance is not its problem."""
+    close = getattr(obj, "close", None)
+    if callable(close):
+        try:
+            close()
+        except Exception:  # noqa: BLE001
+            pass
 
 
 def _selectors(spec: Any) -> list[tuple[str, Any]]:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -23,6 +23,9 @@ from semx.evaluation.metrics import EpisodeMeter, EpisodeRecord
 from semx.protocols import Action, TopDownMap
 from semx.seeding import derive
 from semx.spec import RunSpec
+
+if TYPE_CHECKING:
+    from semx.evaluation.parallel import PolicyJob
 
 @dataclass(frozen=True)
 class EvalPlan:
@@ -202,3 +205,13 @@ def record_context(spec: RunSpec) -> dict[str, Any]:
         if layer.plugin_name == "semantic":
             low, high = float(layer.params.get("low", low)), float(layer.params.get("high", high))
     return {"training_seed": int(spec.seed), "levels": (low, high)}
+
+
+def build_baseline(spec: RunSpec, env: Any, job: PolicyJob) -> Any:
+    """The baseline of ``job``, built with the env's camera and motion and the coverage radius."""
+    from semx.baselines import baseline_context, make_baseline
+
+    ctx = baseline_context(getattr(env, "camera", None), step_size_m=spec.env.step_size_m,
+                           rotation_deg=spec.env.rotation_deg, visibility_m=spec.eval.visibility_m,
+                           max_steps=spec.eval.max_steps or spec.env.max_steps)
+    return make_baseline(str(job.baseline), job.params, ctx, label=job.label, source="--policy", path=job.label)

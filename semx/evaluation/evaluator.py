@@ -28,8 +28,8 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 from semx.env import make_env, unwrap_env
 from semx.errors import CheckpointError, RunError, SemxError
 from semx.evaluation.episodes import (MAP_CELL_M, AgentPolicy, EvalPlan, EvalProgress, MeasureDetector, PolicyFn,
-                                      ProgressFn, load_phase_agent, record_context, run_episode, scene_map,
-                                      to_env_action)
+                                      ProgressFn, build_baseline, load_phase_agent, record_context, run_episode,
+                                      scene_map, to_env_action)
 from semx.evaluation.metrics import EpisodeRecord
 from semx.evaluation.outputs import (COVERAGE_FIGURE_FILE, EVAL_DIR, FIGURE_FILE, PROTOCOL_FILE, RECORDS_FILE,
                                      EvalResult, check_figure_scenes, merge_previous, run_phases_present,
@@ -41,11 +41,9 @@ from semx.spec import RunSpec
 if TYPE_CHECKING:
     from semx.evaluation.parallel import PolicyJob
 
-#: the name the parallel runner imports (the measuring detector)
-_MeasureDetector = MeasureDetector
-
 __all__ = ["COVERAGE_FIGURE_FILE", "EVAL_DIR", "FIGURE_FILE", "MAP_CELL_M", "PROTOCOL_FILE", "RECORDS_FILE",
-           "AgentPolicy", "EvalPlan", "EvalProgress", "EvalResult", "PolicyFn", "ProgressFn", "check_figure_scenes",
+           "AgentPolicy", "EvalPlan", "EvalProgress", "EvalResult", "PolicyFn", "ProgressFn", "build_baseline",
+           "check_figure_scenes",
            "evaluate", "load_phase_agent", "merge_previous", "parse_phases", "plan_from", "policy_jobs",
            "quick_summary", "record_context", "run_episode", "run_phases_present", "scene_map", "summary_tables",
            "to_env_action", "write_outputs"]
@@ -179,16 +177,6 @@ def policy_jobs(spec: RunSpec, phases: Sequence[int], baselines: Sequence[Any]) 
     out = [PolicyJob(f"Phase {k} ({spec.curriculum[k - 1].name})", k, None, dict(spec.curriculum[k - 1].weights))
            for k in phases]
     return out + [PolicyJob(b.row, None, b.name, dict(spec.curriculum[-1].weights), dict(b.params)) for b in baselines]
-
-
-def build_baseline(spec: RunSpec, env: Any, job: PolicyJob) -> Any:
-    """The baseline of ``job``, built with the env's camera and motion and the coverage radius."""
-    from semx.baselines import baseline_context, make_baseline
-
-    ctx = baseline_context(getattr(env, "camera", None), step_size_m=spec.env.step_size_m,
-                           rotation_deg=spec.env.rotation_deg, visibility_m=spec.eval.visibility_m,
-                           max_steps=spec.eval.max_steps or spec.env.max_steps)
-    return make_baseline(str(job.baseline), job.params, ctx, label=job.label, source="--policy", path=job.label)
 
 
 def _policies(spec: RunSpec, env: Any, labels: Sequence[PolicyJob], agents: Mapping[int, Any]

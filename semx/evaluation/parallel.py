@@ -4,7 +4,7 @@ Each job is one episode: a policy label × scene × episode, from the plan's sta
 ``plan.episode_seed(scene, episode)``. :func:`run_parallel` starts ``n`` worker processes
 (``spawn``), each of which builds its own env from the run's spec, its own measuring detector,
 and loads the phase agents it is sent jobs for from ``<run>/checkpoints`` (CPU torch, one
-thread). A worker runs whole episodes with :func:`~semx.evaluation.evaluator.run_episode` and
+thread). A worker runs whole episodes with :func:`~semx.evaluation.episodes.run_episode` and
 sends back the :class:`~semx.evaluation.metrics.EpisodeRecord` (and a scene's top-down map the
 first time the parent asks for it). The parent puts the records back in the in-process order
 (policy, then scene, then episode), so tables and files do not depend on which worker ran what.
@@ -40,12 +40,12 @@ from semx.env import unwrap_env
 from semx.envpool import _portable, usable_cpus
 from semx.errors import SemxError
 from semx.envpool import start_ignoring_sigint
-from semx.evaluation.evaluator import (
+from semx.evaluation.episodes import (
     AgentPolicy,
     EvalPlan,
     EvalProgress,
+    MeasureDetector,
     ProgressFn,
-    _MeasureDetector,
     build_baseline,
     load_phase_agent,
     record_context,
@@ -173,7 +173,7 @@ class _Runner:
         # env_index/env_count as the trainer's workers: each backend keeps to its share of a VLM budget;
         # the same env and observation wrappers as the evaluator's own (make_env)
         self.env = make_env(spec, run_dir, env_index=index, env_count=count)
-        self.measure = _MeasureDetector(self.env, spec) if plan.detections == "every_step" else None
+        self.measure = MeasureDetector(self.env, spec) if plan.detections == "every_step" else None
         base = unwrap_env(self.env)
         if self.measure is not None and getattr(base, "force_segmentation", None) is not None:
             base.force_segmentation = True  # the measuring detector reads every frame
