@@ -7,7 +7,7 @@ PKG = Path(__file__).resolve().parents[1] / "semx"
 
 # lower layers must not import these (the architecture's one-way flow)
 LAYERS = {
-    "base": {"config", "spec", "protocols", "registry", "errors", "seeding", "testing", "specdoc"},
+    "base": {"config", "spec", "protocols", "registry", "errors", "seeding", "testing", "specdoc", "composition", "validation"},
     "top": {"cli", "training", "evaluation", "ablation"},
 }
 
