@@ -25,6 +25,7 @@ from rich.progress import Progress
 
 
 def _run(run_dir: Path, args: argparse.Namespace, progress: Progress) -> list[dict]:
+    from semx.composition import run_detects_always
     from semx.env import make_env
     from semx.evaluation.evaluator import AgentPolicy, load_phase_agent, plan_from, run_phases_present
     from semx.evaluation.queries import when_to_ask
@@ -35,7 +36,7 @@ def _run(run_dir: Path, args: argparse.Namespace, progress: Progress) -> list[di
     if not phases:
         raise SystemExit(f"{run_dir}: no phase checkpoints")
     phase = phases[-1]
-    env = make_env(spec, run_dir)
+    env = make_env(spec, run_dir, detect_always=run_detects_always(spec))
     try:
         env.set_phase(dict(spec.curriculum[phase - 1].weights))
         plan = plan_from(spec, env, args.scenes, args.episodes, args.steps)

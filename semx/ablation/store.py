@@ -11,7 +11,7 @@
 
 ``result.json`` is written last and only by the driver: ``status: completed`` with the summary,
 ``status: degraded`` with the summary and the ``degraded_reason`` of a run whose inputs were
-broken (a VLM that failed, broken frames: :func:`semx.training.runs.degraded_reason`), or
+broken (a VLM that failed, broken frames: :func:`semx.training.health.degraded_reason`), or
 ``status: failed`` with the error. A trial whose folder has no ``result.json`` (its worker
 was killed, or the driver was) is not finished; it is cleared and trained again, as is a failed
 one and, unless the grid runs with ``include_degraded``, a degraded one. Since the key is the

@@ -2,7 +2,7 @@
 
 :func:`train_and_evaluate` is the same function under both executors (a local worker process
 or a Ray task), so the same spec gives the same numbers under either. It trains with
-:class:`semx.training.trainer.Trainer` into an ordinary run folder (:mod:`semx.training.runs`), evaluates the last
+:class:`semx.training.trainer.Trainer` into an ordinary run folder (:mod:`semx.training.run_folder`), evaluates the last
 phase's checkpoint with :func:`semx.evaluation.evaluator.evaluate` on the spec's ``eval`` protocol, writes
 the episode records into ``<run>/eval/`` and returns the trial's summary.
 """

@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
+from semx.composition import run_detects_always
 from semx.env import make_env, unwrap_env
 from semx.errors import CheckpointError, RunError, SemxError
 from semx.evaluation.episodes import (MAP_CELL_M, AgentPolicy, EvalPlan, EvalProgress, MeasureDetector, PolicyFn,
@@ -124,7 +125,7 @@ def evaluate(
     # the run's renderer (its metadata.json), for this process and every eval worker
     with rendering.pinned(*(renderer_pin(spec, run_dir) if env is None else (None, ""))):
         own_env = env is None
-        env = env if env is not None else make_env(spec, run_dir)
+        env = env if env is not None else make_env(spec, run_dir, detect_always=run_detects_always(spec))
         threads = _torch_threads(spec.agent.torch_threads or 1) if phases else None
         try:
             plan = plan_from(spec, env, scenes, episodes, steps, seed)

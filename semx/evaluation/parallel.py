@@ -166,13 +166,14 @@ class _Runner:
     """One worker's env, measuring detector and policies, built once and kept for every job."""
 
     def __init__(self, spec: RunSpec, run_dir: str | None, plan: EvalPlan, index: int, count: int):
+        from semx.composition import run_detects_always
         from semx.env import make_env
 
         _cv_threads(1)
         self.spec, self.run_dir, self.plan = spec, run_dir, plan
         # env_index/env_count as the trainer's workers: each backend keeps to its share of a VLM budget;
         # the same env and observation wrappers as the evaluator's own (make_env)
-        self.env = make_env(spec, run_dir, env_index=index, env_count=count)
+        self.env = make_env(spec, run_dir, env_index=index, env_count=count, detect_always=run_detects_always(spec))
         self.measure = MeasureDetector(self.env, spec) if plan.detections == "every_step" else None
         base = unwrap_env(self.env)
         if self.measure is not None and getattr(base, "force_segmentation", None) is not None:

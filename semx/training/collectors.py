@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any, Sequence
 
 import numpy as np
@@ -52,6 +53,7 @@ import numpy as np
 from semx.agent.buffer import ReplayBuffer
 from semx.agent.ddpg import DDPG
 from semx.agent.noise import GaussianNoise, LinearSchedule, OUNoise
+from semx.composition import run_detects_always
 from semx.envpool import EnvPool, RemoteEnv, default_env
 from semx.seeding import derive, generator
 from semx.training import health as run_health
@@ -344,5 +346,6 @@ def start_pool(spec: Any, workers: int, env_factory: Any, run_dir: str | None) -
     if env_factory is not None:
         pool = EnvPool(env_factory, workers, lambda i: (spec,))
     else:
-        pool = EnvPool(default_env, workers, lambda i: (spec, run_dir, i, workers))
+        pool = EnvPool(partial(default_env, detect_always=run_detects_always(spec)), workers,
+                      lambda i: (spec, run_dir, i, workers))
     return pool, RemoteEnv(pool)

@@ -75,7 +75,7 @@ def _version(dist: str) -> str | None:
 
 def git_revision() -> str | None:
     """The git commit of the semx source tree, when it is a checkout."""
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]  # the folder above the semx package
     if not (root / ".git").exists():
         return None
     try:

@@ -157,9 +157,11 @@ def _resolve(spec: Any, resume: Any, output_dir: Any, overrides: Sequence[str]
         folder = RunFolder.find(resume, output_dir or "runs")
         return folder, folder.load_spec(), str(folder.spec_path)
     if isinstance(spec, RunSpec):
+        data = spec.model_dump(mode="json")
         if overrides:
-            spec = spec_from_mapping(apply_overrides(spec.model_dump(mode="json"), overrides, "<overrides>"))
-        return None, spec, "<spec>"
+            data = apply_overrides(data, overrides, "<overrides>")
+        # validated as a spec to run, as a spec file is: combinations the trainer cannot run are refused
+        return None, spec_from_mapping(data, run=True), "<spec>"
     path = Path(spec) if spec is not None else quickstart_path()
     return None, load_spec(path, overrides), str(path)
 

@@ -45,9 +45,10 @@ def _env_workers(spec: RunSpec) -> int:
 
 
 def _run_env(spec: RunSpec, run_dir: str | None, registry: Any) -> Any:
+    from semx.composition import run_detects_always
     from semx.env import make_env  # here: the env imports the scene stack, the loop does not need it
 
-    return make_env(spec, run_dir, registry)
+    return make_env(spec, run_dir, registry, detect_always=run_detects_always(spec))
 
 
 class Trainer:
