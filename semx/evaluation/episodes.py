@@ -194,7 +194,9 @@ def run_episode(
             progress(t + 1)
         if terminated or truncated:
             break
-    return meter.finish(), top
+    record = meter.finish()
+    record.privileged = bool(getattr(type(policy), "privileged", False))
+    return record, top
 
 
 def record_context(spec: RunSpec) -> dict[str, Any]:

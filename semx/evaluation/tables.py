@@ -123,6 +123,16 @@ def measure_cell(m: Measure, records: Sequence[EpisodeRecord]) -> Any:
     return m.scaled(m.summarize(records))
 
 
+PRIVILEGED = " (privileged)"
+PRIVILEGED_NOTE = (" '(privileged)': the baseline reads the scene's ground truth, so it is a reference for how "
+                   "much there is to find in the steps, not a policy that could run from what the agent sees.")
+
+
+def shown_label(label: str, records: Iterable[EpisodeRecord]) -> str:
+    """A row's label as tables show it: a privileged baseline's says so."""
+    return label + PRIVILEGED if any(r.privileged for r in records if r.label == label) else label
+
+
 def table1(records: Sequence[EpisodeRecord]) -> Table:
     """Overall results, one row per phase or baseline (the paper's Table 1, extended).
 
@@ -135,7 +145,7 @@ def table1(records: Sequence[EpisodeRecord]) -> Table:
     by_label = group(records, "label")
     for label in labels_in_order(records):
         recs = by_label[(label,)]
-        row: dict[str, Any] = {"label": label, "scenes": len({r.scene_id for r in recs}), "episodes": len(recs),
+        row: dict[str, Any] = {"label": shown_label(label, recs), "scenes": len({r.scene_id for r in recs}), "episodes": len(recs),
                                "interval": interval_text(recs)}
         for key in TABLE1_MEASURES:
             row[key] = measure_cell(MEASURES[key], recs)
@@ -149,7 +159,8 @@ def table1(records: Sequence[EpisodeRecord]) -> Table:
         "each scene's per-episode mean (as the paper adds up). MC = TCS / TDO. '/ep' columns: "
         "mean over episodes. ± is the 95 % Student-t interval over what the row's '± over' says: "
         "training seeds (of the per-seed values) where a row has several, else its episodes "
-        "(Max PL: its rooms); a total of one evaluation has none.",
+        "(Max PL: its rooms); a total of one evaluation has none."
+        + (PRIVILEGED_NOTE if any(r.privileged for r in records) else ""),
     )
 
 
@@ -158,10 +169,11 @@ def table2(records: Sequence[EpisodeRecord]) -> Table:
     labels = labels_in_order(records)
     cols = [Column("scene", "Scene")]
     for label in labels:
+        shown = shown_label(label, records)
         for key, mkey in TABLE2_MEASURES:
             m = MEASURES[mkey]
-            cols.append(Column(f"{label}|{key}", f"{label} {m.symbol}", m.unit, m.digits))
-        cols.append(Column(f"{label}|over", f"{label} ± over"))
+            cols.append(Column(f"{label}|{key}", f"{shown} {m.symbol}", m.unit, m.digits))
+        cols.append(Column(f"{label}|over", f"{shown} ± over"))
     cells = group(records, "scene_id", "label")
     scenes = list(dict.fromkeys(r.scene_id for r in records))
     rows = []
@@ -182,7 +194,7 @@ def table2(records: Sequence[EpisodeRecord]) -> Table:
         rows,
         note="PL, TDO, TCS: mean over the scene's episodes, ± the 95 % interval over its episodes with "
         "several, or over training seeds (of the per-seed means) where a policy has several. "
-        "MC = TCS / TDO.",
+        "MC = TCS / TDO." + (PRIVILEGED_NOTE if any(r.privileged for r in records) else ""),
     )
 
 
@@ -192,7 +204,8 @@ def comparisons(records: Sequence[EpisodeRecord]) -> list[Comparison]:
     labels = labels_in_order(records)
     phases = [lb for lb in labels if by_label[(lb,)][0].phase is not None]
     baselines = [lb for lb in labels if by_label[(lb,)][0].phase is None]
-    return [compare(p, by_label[(p,)], b, by_label[(b,)]) for p in phases for b in baselines]
+    return [compare(p, by_label[(p,)], shown_label(b, by_label[(b,)]), by_label[(b,)])
+            for p in phases for b in baselines]
 
 
 PAIRED_COLUMNS = [
