@@ -20,7 +20,7 @@ from semx.ablation.table import fig5, table3
 from semx.cli import app
 from semx.errors import SpecError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 runner = CliRunner()
 
 # a tiny trial: test-boxes at 32×24, two phases of 100 steps, one 20-step evaluation episode

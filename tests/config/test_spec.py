@@ -8,7 +8,7 @@ import yaml
 from semx.errors import SpecError
 from semx.spec import RunSpec, dump_spec, json_schema, load_spec, spec_from_mapping
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def write(tmp_path, data, name="spec.yaml"):

@@ -8,14 +8,12 @@ the ``openai`` backend pointed at the loopback server; every server behaviour mu
 from __future__ import annotations
 
 import sqlite3
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _chat_server import ChatServer  # noqa: E402
+from tests.helpers.chat_server import ChatServer
 
 from pydantic import BaseModel, ConfigDict
 

@@ -4,31 +4,21 @@ and counted, an unusable frame refused naming the scene plugin, a start pose wit
 from __future__ import annotations
 
 import dataclasses
-import errno
-import json
-import os
 
 import numpy as np
 import pytest
 import torch
-import yaml
-from typer.testing import CliRunner
 
-from semx.training import checkpoints as ckpt
-from semx.cli import app
 from semx.errors import PluginError, SemxError
-from semx.training.callbacks import run_callbacks
-from semx.training.run_folder import RunFolder
 from semx.spec import spec_from_mapping
-from semx.training.trainer import Trainer
 
-from tests.helpers.chat_server import ChatServer
 from tests.helpers.runs import cli_train, meta, records, spec_dict
 
 torch.set_num_threads(1)
 
 
-# -- 6. bad observations and a NaN loss -------------------------------------------------------
+
+# -- 6. bad observations -------------------------------------------------------------------
 
 
 def _faulty_frames(monkeypatch, every=3):
@@ -138,8 +128,3 @@ def test_a_start_pose_without_free_floor_is_searched_then_refused():
             scene._sample_pose(rng)
     finally:
         scene.close()
-
-
-def _nan_after(monkeypatch, updates: int):
-    """Batches turn NaN (rewards) from the ``updates``-th sample on."""
-    from semx.agent.buffer import ReplayBuffer

@@ -4,7 +4,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -18,8 +17,7 @@ from semx.envpool import resolve_workers, to_sb3
 from semx.spec import spec_from_mapping
 from semx.training.events import Callback
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _trainer import run_trainer  # noqa: E402
+from tests.helpers.trainer import run_trainer
 
 torch.set_num_threads(1)
 

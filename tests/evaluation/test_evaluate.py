@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from semx.cli import app
 from semx.evaluation.metrics import path_length
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 runner = CliRunner()
 
 SCENES = "boxes-01,boxes-02"

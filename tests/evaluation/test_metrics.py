@@ -198,7 +198,7 @@ def test_every_measure_reads_record_fields_and_is_documented():
 
     from semx.evaluation.measures import MEASURES, PER_EPISODE, ROOM_MAX, ROOM_SUM, RATIO, PER_EVENT
 
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "metrics.md").read_text(encoding="utf-8")
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "metrics.md").read_text(encoding="utf-8")
     fields = set(EpisodeRecord.__dataclass_fields__)
     for key, m in MEASURES.items():
         assert m.fields and set(m.fields) <= fields, key

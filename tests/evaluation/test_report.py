@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 from semx.cli import app
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 runner = CliRunner()
 
 

@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _pb_scene import PbScene  # noqa: E402
+from tests.helpers.pb_scene import PbScene
 
 from semx.errors import SemxError, SpecError
 from semx.perception.keypoints import KeypointExtractor

@@ -3,7 +3,7 @@
 import ast
 from pathlib import Path
 
-PKG = Path(__file__).resolve().parents[1] / "semx"
+PKG = Path(__file__).resolve().parents[2] / "semx"
 
 # lower layers must not import these (the architecture's one-way flow)
 LAYERS = {

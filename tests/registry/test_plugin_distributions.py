@@ -14,7 +14,7 @@ import pytest
 from semx.errors import PluginError
 from semx.registry import Registry
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "plugins" / "semx-example"
 BROKEN = ROOT / "tests" / "plugins" / "semx-broken"
 

@@ -105,7 +105,7 @@ def test_a_missing_plugin_that_ships_in_the_repo_gets_the_install_hint(kind, nam
         reg.load(kind, name)
     msg = str(info.value)
     assert f"pip install ./plugins/{folder}" in msg and "\n" not in msg
-    pyproject = Path(__file__).resolve().parents[1] / "plugins" / folder / "pyproject.toml"
+    pyproject = Path(__file__).resolve().parents[2] / "plugins" / folder / "pyproject.toml"
     assert f"\n{name} = " in pyproject.read_text()  # the hint names the distribution that provides it
 
 

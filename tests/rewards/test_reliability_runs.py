@@ -3,29 +3,15 @@ reaching metrics.jsonl and TensorBoard."""
 
 from __future__ import annotations
 
-import dataclasses
-import errno
-import json
-import os
 
-import numpy as np
 import pytest
 import torch
-import yaml
-from typer.testing import CliRunner
 
-from semx.training import checkpoints as ckpt
-from semx.cli import app
-from semx.errors import PluginError, SemxError
-from semx.training.callbacks import run_callbacks
-from semx.training.run_folder import RunFolder
-from semx.spec import spec_from_mapping
-from semx.training.trainer import Trainer
 
-from tests.helpers.chat_server import ChatServer
 from tests.helpers.runs import cli_train, meta, records, spec_dict
 
 torch.set_num_threads(1)
+
 
 
 # -- 3. a reward layer that raises ------------------------------------------------------------

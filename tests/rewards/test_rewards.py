@@ -3,15 +3,12 @@
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _pb_scene import PbScene  # noqa: E402
+from tests.helpers.pb_scene import PbScene
 
 from semx.errors import SemxError, SpecError
 from semx.protocols import (

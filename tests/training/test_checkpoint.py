@@ -20,8 +20,8 @@ from semx.training.state import prepare_resume
 from semx.spec import spec_from_mapping
 from semx.training.trainer import Trainer
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _trainer import run_trainer  # noqa: E402
+from tests.helpers.chat_server import ChatServer
+from tests.helpers.trainer import run_trainer
 
 torch.set_num_threads(1)
 
@@ -270,9 +270,6 @@ def test_a_run_that_dies_is_marked_failed(tmp_path):
     assert meta["status"] == "failed" and meta["error"] == err.split(":")[1].strip()
     assert 50 <= meta["global_step"] < 600
 
-
-sys.path.insert(0, str(Path(__file__).parent))
-from _chat_server import ChatServer  # noqa: E402
 
 KEY = "sk-run-SECRET-0a1b2c3d4e5f6789"
 KEY_ENV = "SEMX_RUN_TEST_KEY"

@@ -14,7 +14,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 import torch
@@ -25,8 +24,7 @@ from semx.training import checkpoints as ckpt
 from semx.cli import app
 from semx.training.events import Callback
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _chat_server import ChatServer  # noqa: E402
+from tests.helpers.chat_server import ChatServer
 
 torch.set_num_threads(1)
 

@@ -1,15 +1,13 @@
 """A soak: 1 000 training episodes across the rooms scenes, the process's RSS sampled as it goes.
 
-Slow tier, and only when asked for: ``python -m pytest -m slow tests/test_reliability_soak.py -s``
+Slow tier, and only when asked for: ``python -m pytest -m slow tests/training/test_reliability_soak.py -s``
 (prints the samples), or ``SEMX_SOAK=1`` with any selection.
 """
 
 from __future__ import annotations
 
 import os
-import sys
 import time
-from pathlib import Path
 
 import pytest
 import torch
@@ -17,8 +15,7 @@ import torch
 from semx.spec import spec_from_mapping
 from semx.training.events import Callback
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _trainer import run_trainer  # noqa: E402
+from tests.helpers.trainer import run_trainer
 
 EPISODES = 1000
 EPISODE_STEPS = 10

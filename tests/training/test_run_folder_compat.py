@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 from semx.cli import app
 
-DATA = Path(__file__).resolve().parent / "data" / "run-0.1.0"
+DATA = Path(__file__).resolve().parents[1] / "data" / "run-0.1.0"
 
 
 def test_a_run_folder_of_0_1_0_resumes_and_evaluates(tmp_path):

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -24,8 +23,7 @@ from semx.spec import spec_from_mapping
 from semx.training.events import Callback, TrainResult
 from semx.training.health import degraded_reason
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _chat_server import ChatServer  # noqa: E402
+from tests.helpers.chat_server import ChatServer
 
 torch.set_num_threads(1)
 runner = CliRunner()

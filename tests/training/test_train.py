@@ -1,6 +1,5 @@
 """The curriculum runner on the fast test scene: three phases, relabelling, determinism."""
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,8 +11,7 @@ from semx.spec import spec_from_mapping
 from semx.training.events import Callback
 from semx.training.trainer import Trainer
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _trainer import run_trainer  # noqa: E402
+from tests.helpers.trainer import run_trainer
 
 torch.set_num_threads(1)
 
@@ -142,11 +140,10 @@ def test_on_step_false_stops_after_that_step():
 
 
 def test_packaged_quickstart_is_the_example_with_the_papers_three_phases():
-    from pathlib import Path
 
     from semx.spec import load_spec, quickstart_path
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     shipped = quickstart_path()
     assert shipped.read_bytes() == (root / "examples" / "quickstart.yaml").read_bytes()
     spec = load_spec(shipped)

@@ -2,24 +2,10 @@
 
 from __future__ import annotations
 
-import dataclasses
-import errno
-import json
-import os
 
-import numpy as np
 import pytest
 import torch
-import yaml
-from typer.testing import CliRunner
 
-from semx.training import checkpoints as ckpt
-from semx.cli import app
-from semx.errors import PluginError, SemxError
-from semx.training.callbacks import run_callbacks
-from semx.training.run_folder import RunFolder
-from semx.spec import spec_from_mapping
-from semx.training.trainer import Trainer
 
 from tests.helpers.chat_server import ChatServer
 from tests.helpers.runs import cli_train, meta, records, spec_dict
@@ -27,6 +13,7 @@ from tests.helpers.runs import cli_train, meta, records, spec_dict
 torch.set_num_threads(1)
 
 KEY_ENV = "SEMX_RELIABILITY_KEY"
+
 
 # -- 2. a VLM whose every query fails ---------------------------------------------------------
 

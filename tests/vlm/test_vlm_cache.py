@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 import sqlite3
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _chat_server import ChatServer  # noqa: E402
+from tests.helpers.chat_server import ChatServer
 
 from semx.errors import SemxError
 from semx.protocols import PluginContext, VlmRequest

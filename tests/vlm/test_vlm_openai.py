@@ -3,16 +3,13 @@
 from __future__ import annotations
 
 import base64
-import sys
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _chat_server import ChatServer  # noqa: E402
+from tests.helpers.chat_server import ChatServer
 
 from semx.errors import PluginError
 from semx.protocols import VlmRequest
