@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from tests.helpers import specs
+
 ROOT = Path(__file__).resolve().parents[1]
 
 # A test run started in the background without job control (`bash .ci/run &`, a nohup'd job)
@@ -21,7 +23,7 @@ if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
 def _tiny_quickstart(tmp: Path, steps: int = 40, max_steps: int = 20, buffer_size: int = 500) -> Path:
     """The built-in quickstart, shrunk: test-boxes at 64×48, three short phases, tiny networks."""
     data = yaml.safe_load((ROOT / "semx" / "examples" / "quickstart.yaml").read_text())
-    data["scene"] = {"plugin": "test-boxes", "scenes": "train", "params": {"renderer": "tiny"}}
+    data["scene"] = specs.boxes_scene()
     data["env"].update(width=64, height=48, state_size=16, max_steps=max_steps)
     data["agent"].update(actor_hidden=[16], critic_hidden=[16], batch_size=8, buffer_size=buffer_size,
                          learning_starts=10)
@@ -41,13 +43,8 @@ def tiny_quickstart():
 
 @pytest.fixture
 def tiny_spec_dict() -> dict:
-    return {
-        "seed": 7,
-        "scene": {"plugin": "test-boxes", "scenes": "train"},
-        "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 20, "renderer": "tiny"},
-        "reward": {"layers": []},
-        "curriculum": [{"name": "only", "weights": {}, "steps": 100}],
-    }
+    """A whole small run spec as a mapping (``tests.helpers.specs.tiny_spec``), fresh per test."""
+    return specs.tiny_spec()
 
 
 @pytest.fixture

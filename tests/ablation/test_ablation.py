@@ -19,6 +19,7 @@ from semx.ablation.store import GridStore
 from semx.ablation.table import fig5, table3
 from semx.cli import app
 from semx.errors import SpecError
+from tests.helpers.specs import boxes_scene
 
 ROOT = Path(__file__).resolve().parents[2]
 runner = CliRunner()
@@ -26,7 +27,7 @@ runner = CliRunner()
 # a tiny trial: test-boxes at 32×24, two phases of 100 steps, one 20-step evaluation episode
 BASE = {
     "seed": 5,
-    "scene": {"plugin": "test-boxes", "scenes": "train", "params": {"renderer": "tiny"}},
+    "scene": boxes_scene(),
     "env": {"width": 32, "height": 24, "state_size": 8, "max_steps": 25, "query_target": "detector"},
     "reward": {"layers": [{"name": "geometric"}, {"name": "objects"}]},
     "agent": {"actor_hidden": [16], "critic_hidden": [16], "batch_size": 16, "buffer_size": 500,

@@ -23,10 +23,11 @@ from semx.protocols import Action
 from semx.registry import Registry
 from semx.spec import spec_from_mapping
 from semx.testing import check_baseline
+from tests.helpers.specs import boxes_scene, tiny_env
 
 SPEC = {
-    "scene": {"plugin": "test-boxes", "scenes": "all", "params": {"renderer": "tiny"}},
-    "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 60},
+    "scene": boxes_scene(scenes="all"),
+    "env": tiny_env(max_steps=60),
     "eval": {"visibility_m": 3.0},
 }
 BOXES = ["boxes-01", "boxes-02", "boxes-03", "boxes-04"]

@@ -27,6 +27,7 @@ from typer.testing import CliRunner
 from semx.cli import app
 from semx.errors import MAX_MESSAGE_CHARS, MAX_PATH_CHARS, MAX_PROBLEM_LINES, SpecError
 from semx.spec import MAX_SPEC_BYTES, MAX_SPEC_DEPTH, MAX_SPEC_VALUES, RunSpec, spec_from_mapping
+from tests.helpers.specs import boxes_scene, tiny_env
 
 runner = CliRunner()
 
@@ -57,9 +58,8 @@ def _base() -> dict:
     """A small valid spec; every model the fuzzer reaches is present in it."""
     return {
         "seed": 3,
-        "scene": {"plugin": "test-boxes", "scenes": "train", "params": {"renderer": "tiny"}},
-        "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 20,
-                "domain_randomization": {"textures": False}},
+        "scene": boxes_scene(),
+        "env": tiny_env(domain_randomization={"textures": False}),
         "reward": {"collision_penalty": -1.0, "layers": [{"name": "geometric"}]},
         "detector": {"plugin": "oracle-seg"},
         "vlm": {"plugin": "scene-oracle", "cache": {"mode": "off"}},

@@ -7,6 +7,7 @@ import yaml
 
 from semx.errors import SpecError
 from semx.spec import RunSpec, dump_spec, json_schema, load_spec, spec_from_mapping
+from tests.helpers.specs import boxes_scene, tiny_env
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -498,8 +499,8 @@ def test_validate_and_resume_refuse_what_the_rules_refuse_with_one_line(tmp_path
     from semx.cli import app
 
     runner = CliRunner()
-    base = {"scene": {"plugin": "test-boxes", "params": {"renderer": "tiny"}},
-            "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 20},
+    base = {"scene": boxes_scene(scenes=None),
+            "env": tiny_env(),
             "curriculum": [{"name": "p1", "steps": 10, "weights": {"geometric": 1.0}}]}
     cases = {
         "env.action_space": {**base, "env": {**base["env"], "action_space": "discrete"}},

@@ -12,6 +12,7 @@ import semx.env  # noqa: F401  (registers semx/Explore-v0)
 from semx.env import ENV_ID, ExploreEnv, depth_state, make_env
 from semx.errors import SceneNotFoundError, SemxError
 from semx.protocols import Action, Pose
+from tests.helpers.specs import tiny_env
 
 
 def one_hot(a: int) -> np.ndarray:
@@ -170,7 +171,7 @@ def test_render_returns_the_rgb_frame(tiny_spec):
 
 # built from the env part alone ----------------------------------------------------------------
 
-TINY_ENV = {"width": 64, "height": 48, "state_size": 16, "max_steps": 7, "renderer": "tiny"}
+TINY_ENV = tiny_env(max_steps=7, renderer="tiny")
 
 
 def test_env_settings_or_their_mapping_build_with_the_full_run_spec_defaults():

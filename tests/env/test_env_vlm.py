@@ -21,6 +21,7 @@ from semx.env import ExploreEnv
 from semx.errors import PluginError
 from semx.protocols import Action, VlmResult
 from semx.registry import Registry
+from tests.helpers.specs import boxes_scene, tiny_env
 
 KEY = "sk-env-SECRET-9f8e7d6c5b4a"
 KEY_ENV = "SEMX_ENV_TEST_KEY"
@@ -46,8 +47,8 @@ def spec(base_url, *, cache=None, penalty=0.0, **params):
         vlm["cache"] = cache
     return {
         "seed": 3,
-        "scene": {"plugin": "test-boxes", "scenes": "train"},
-        "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 50, "renderer": "tiny"},
+        "scene": boxes_scene(renderer=None),
+        "env": tiny_env(max_steps=50, renderer="tiny"),
         # every query here is scored on its own (turning on the spot between queries): repeats pay
         "reward": {"layers": [{"name": "semantic", "params": {"consecutive_penalty": penalty, "repeats": "pay"}}]},
         "vlm": vlm,

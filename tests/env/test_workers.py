@@ -18,13 +18,14 @@ from semx.spec import spec_from_mapping
 from semx.training.events import Callback
 
 from tests.helpers.trainer import run_trainer
+from tests.helpers.specs import boxes_scene, tiny_env
 
 torch.set_num_threads(1)
 
 SPEC = {
     "seed": 5,
-    "scene": {"plugin": "test-boxes"},
-    "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 25},
+    "scene": boxes_scene(scenes=None, renderer=None),
+    "env": tiny_env(max_steps=25),
     "reward": {"layers": [{"name": "geometric", "params": {"detector": "fast"}}, {"name": "objects"},
                           {"name": "semantic"}]},
     "agent": {"actor_hidden": [16], "critic_hidden": [16], "batch_size": 16, "learning_starts": 30,
@@ -134,8 +135,7 @@ def test_two_workers_stop_on_ctrl_c_and_resume_to_the_end(tmp_path):
 def test_sb3_ppo_trains_on_make_vec_async():
     from stable_baselines3 import PPO
 
-    spec = {"seed": 3, "scene": {"plugin": "test-boxes"}, "env": {"width": 64, "height": 48, "state_size": 16,
-                                                                   "max_steps": 20}}
+    spec = {"seed": 3, "scene": boxes_scene(scenes=None, renderer=None), "env": tiny_env()}
     venv = gym.make_vec("semx/Explore-v0", num_envs=2, vectorization_mode="async",
                         vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}, spec=spec)
     assert isinstance(venv, gym.vector.AsyncVectorEnv)
@@ -154,7 +154,7 @@ def test_sb3_ppo_trains_on_make_vec_async():
 def test_to_sb3_refuses_a_next_step_autoreset_vector_env():
     from semx.errors import SemxError
 
-    spec = {"scene": {"plugin": "test-boxes"}, "env": {"width": 32, "height": 24, "state_size": 8}}
+    spec = {"scene": boxes_scene(scenes=None, renderer=None), "env": {"width": 32, "height": 24, "state_size": 8}}
     venv = gym.make_vec("semx/Explore-v0", num_envs=1, vectorization_mode="sync", spec=spec)
     try:
         with pytest.raises(SemxError, match="SAME_STEP"):

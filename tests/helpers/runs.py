@@ -9,13 +9,14 @@ import yaml
 from typer.testing import CliRunner
 
 from semx.cli import app
+from tests.helpers.specs import boxes_scene, tiny_env
 
 
 def spec_dict(steps=80, layers=None, weights=None, vlm=None, **train):
     data = {
         "seed": 3,
-        "scene": {"plugin": "test-boxes", "scenes": "train", "params": {"renderer": "tiny"}},
-        "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 20},
+        "scene": boxes_scene(),
+        "env": tiny_env(),
         "reward": {"layers": layers if layers is not None else [{"name": "semantic"}]},
         "agent": {"actor_hidden": [16], "critic_hidden": [16], "batch_size": 8, "learning_starts": 100_000,
                   "buffer_size": 500, "torch_threads": 1},

@@ -21,6 +21,7 @@ from typer.testing import CliRunner
 from semx.cli import app
 from semx.registry import Registry
 from semx.spec import MAX_PARAM_STRING, PluginParams
+from tests.helpers.specs import boxes_scene, tiny_env
 
 runner = CliRunner()
 
@@ -75,8 +76,8 @@ CASES = _cases()
 def _spec(kind: str, name: str, params: dict) -> dict:
     """A small valid spec that hands ``params`` to plugin ``name`` of ``kind``."""
     spec: dict = {
-        "scene": {"plugin": "test-boxes", "params": {"renderer": "tiny"}},
-        "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 20},
+        "scene": boxes_scene(scenes=None),
+        "env": tiny_env(),
         "reward": {"layers": [{"name": "geometric"}]},
         "curriculum": [{"name": "p1", "steps": 10, "weights": {"geometric": 1.0}}],
         "eval": {"episodes": 1, "baselines": [{"name": "random"}]},

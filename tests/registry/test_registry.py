@@ -8,6 +8,7 @@ from pydantic import BaseModel
 from semx.errors import PluginError, PluginNotFoundError, SpecError
 from semx.protocols import LayerOutput
 from semx.registry import KINDS, Registry, protocol_problems
+from tests.helpers.specs import boxes_scene
 
 
 def test_builtins_are_discovered_from_semx_own_entry_points():
@@ -191,7 +192,7 @@ def test_create_refuses_an_instance_that_breaks_its_protocol():
 def _spec(**parts):
     from semx.spec import spec_from_mapping
 
-    return spec_from_mapping({"scene": {"plugin": "test-boxes", "params": {"renderer": "tiny"}},
+    return spec_from_mapping({"scene": boxes_scene(scenes=None),
                               "env": {"width": 64, "height": 48, "state_size": 16}, **parts})
 
 

@@ -22,13 +22,14 @@ from semx.training.trainer import Trainer
 
 from tests.helpers.chat_server import ChatServer
 from tests.helpers.trainer import run_trainer
+from tests.helpers.specs import boxes_scene, tiny_env
 
 torch.set_num_threads(1)
 
 SPEC = {
     "seed": 11,
-    "scene": {"plugin": "test-boxes"},
-    "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 30},
+    "scene": boxes_scene(scenes=None, renderer=None),
+    "env": tiny_env(max_steps=30),
     "agent": {"actor_hidden": [16], "critic_hidden": [16], "batch_size": 16, "learning_starts": 30,
               "buffer_size": 2000, "torch_threads": 1},
     "curriculum": [

@@ -16,6 +16,7 @@ from typer.testing import CliRunner
 
 from semx.training import checkpoints as ckpt
 from semx.cli import app
+from tests.helpers.specs import boxes_scene, tiny_env
 
 torch.set_num_threads(1)
 
@@ -48,8 +49,8 @@ def tmpfs(tmp_path):
 def spec(tmp_path, **agent):
     data = {
         "seed": 2,
-        "scene": {"plugin": "test-boxes", "scenes": "train", "params": {"renderer": "tiny"}},
-        "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 20},
+        "scene": boxes_scene(),
+        "env": tiny_env(),
         "reward": {"layers": [{"name": "geometric"}]},
         # networks of about 2.3 MB per checkpoint: four of them do not fit in 8 MB
         "agent": {"actor_hidden": [256, 256], "critic_hidden": [256, 256], "batch_size": 8,

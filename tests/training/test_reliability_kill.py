@@ -27,6 +27,7 @@ from semx.training.callbacks import run_callbacks
 from semx.training.run_folder import RunFolder
 from semx.spec import spec_from_mapping
 from semx.training.trainer import Trainer
+from tests.helpers.specs import boxes_scene, tiny_env
 
 torch.set_num_threads(1)
 
@@ -65,8 +66,8 @@ app()
 def spec_dict(phase_steps=PHASE_STEPS):
     return {
         "seed": 13,
-        "scene": {"plugin": "test-boxes", "scenes": "train", "params": {"renderer": "tiny"}},
-        "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 20},
+        "scene": boxes_scene(),
+        "env": tiny_env(),
         "agent": {"actor_hidden": [16], "critic_hidden": [16], "batch_size": 8, "learning_starts": 20,
                   "buffer_size": 4 * phase_steps, "torch_threads": 1},
         "curriculum": [

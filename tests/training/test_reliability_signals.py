@@ -25,6 +25,7 @@ from semx.cli import app
 from semx.training.events import Callback
 
 from tests.helpers.chat_server import ChatServer
+from tests.helpers.specs import boxes_scene, tiny_env
 
 torch.set_num_threads(1)
 
@@ -36,8 +37,8 @@ KEY = "sk-signal-test-0123456789abcdef"
 def spec_dict(steps=120, vlm=None, every=50):
     data = {
         "seed": 5,
-        "scene": {"plugin": "test-boxes", "scenes": "train", "params": {"renderer": "tiny"}},
-        "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 30},
+        "scene": boxes_scene(),
+        "env": tiny_env(max_steps=30),
         "reward": {"layers": [{"name": "semantic", "params": {"consecutive_penalty": 0.0}}]},
         # random actions all along: a query about every 4th step
         "agent": {"actor_hidden": [16], "critic_hidden": [16], "batch_size": 8, "learning_starts": 100_000,

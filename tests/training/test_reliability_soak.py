@@ -15,6 +15,7 @@ import torch
 from semx.spec import spec_from_mapping
 from semx.training.events import Callback
 
+from tests.helpers.specs import tiny_env
 from tests.helpers.trainer import run_trainer
 
 EPISODES = 1000
@@ -56,7 +57,7 @@ def test_a_thousand_episodes_across_scenes_keep_memory_bounded(request):
     spec = spec_from_mapping({
         "seed": 21,
         "scene": {"plugin": "rooms", "scenes": "all"},
-        "env": {"width": 64, "height": 48, "state_size": 32, "max_steps": EPISODE_STEPS, "renderer": "tiny"},
+        "env": tiny_env(state_size=32, max_steps=EPISODE_STEPS, renderer="tiny"),
         "agent": {"actor_hidden": [32], "critic_hidden": [32], "batch_size": 16, "learning_starts": 200,
                   "buffer_size": 2000, "torch_threads": 1, "updates_per_step": 0.25},
         "curriculum": [

@@ -24,6 +24,7 @@ from semx.training.events import Callback, TrainResult
 from semx.training.health import degraded_reason
 
 from tests.helpers.chat_server import ChatServer
+from tests.helpers.specs import boxes_scene, tiny_env
 
 torch.set_num_threads(1)
 runner = CliRunner()
@@ -37,8 +38,8 @@ def spec_dict(url=None, phases=None, share=None, layers=None):
     weighting the semantic layer, so the VLM is asked on every VLM-Query action."""
     data = {
         "seed": 3,
-        "scene": {"plugin": "test-boxes", "scenes": "train", "params": {"renderer": "tiny"}},
-        "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 20},
+        "scene": boxes_scene(),
+        "env": tiny_env(),
         "reward": {"layers": layers or [{"name": "semantic"}]},
         "agent": {"actor_hidden": [16], "critic_hidden": [16], "batch_size": 8, "learning_starts": 100_000,
                   "buffer_size": 500, "torch_threads": 1},

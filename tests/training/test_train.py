@@ -12,6 +12,7 @@ from semx.training.events import Callback
 from semx.training.trainer import Trainer
 
 from tests.helpers.trainer import run_trainer
+from tests.helpers.specs import boxes_scene, tiny_env
 
 torch.set_num_threads(1)
 
@@ -25,8 +26,8 @@ PHASES = [
 def tiny_spec(**agent):
     return spec_from_mapping({
         "seed": 7,
-        "scene": {"plugin": "test-boxes"},
-        "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 25},
+        "scene": boxes_scene(scenes=None, renderer=None),
+        "env": tiny_env(max_steps=25),
         # FAST finds keypoints at 64×48 (ORB's border leaves almost none), so geometry earns
         "reward": {"collision_penalty": -2.0, "layers": [
             {"name": "geometric", "params": {"detector": "fast"}}, {"name": "objects"}, {"name": "semantic"}]},
@@ -206,8 +207,8 @@ def test_vlm_stats_are_logged_each_interval(tmp_path):
 
     spec = spec_from_mapping({
         "seed": 5,
-        "scene": {"plugin": "test-boxes"},
-        "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 25},
+        "scene": boxes_scene(scenes=None, renderer=None),
+        "env": tiny_env(max_steps=25),
         "reward": {"layers": [{"name": "semantic"}]},
         "vlm": {"plugin": "scene-oracle"},
         "agent": {"actor_hidden": [16], "critic_hidden": [16], "batch_size": 16, "learning_starts": 1000,

@@ -12,10 +12,11 @@ from semx.errors import SemxError
 from semx.evaluation.evaluator import EvalPlan, record_context, run_episode
 from semx.evaluation.queries import new_cell_steps, when_to_ask
 from semx.spec import spec_from_mapping
+from tests.helpers.specs import boxes_scene, tiny_env
 
 SPEC = {
-    "scene": {"plugin": "test-boxes", "scenes": "all", "params": {"renderer": "tiny"}},
-    "env": {"width": 64, "height": 48, "state_size": 16, "max_steps": 40},
+    "scene": boxes_scene(scenes="all"),
+    "env": tiny_env(max_steps=40),
     "reward": {"layers": [{"name": "geometric"}, {"name": "objects"}, {"name": "semantic"}]},
     "curriculum": [{"name": "all", "weights": {"geometric": 1.0, "objects": 1.0, "semantic": 1.0}, "steps": 100}],
 }
