@@ -1,7 +1,7 @@
 """Collect, tabulate and plot the published results (docs/results.md).
 
 The raw records live in ``results/<config>/``; every table and figure in docs/results.md is
-derived from them by this script, and ``tests/test_results.py`` re-derives the tables so the
+derived from them by this script, and ``tests/project/test_results.py`` re-derives the tables so the
 document cannot drift from its data::
 
     # 1. train 3 seeds and evaluate them, with random and frontier, on the 32 test scenes

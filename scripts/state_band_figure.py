@@ -23,7 +23,7 @@ built-in rooms with the real renderer: the agent is put in front of a piece of f
 from 0.25 m outwards; each frame's 128-value state is read in the two central bins (the
 object's columns), and the distances where the reading leaves the true distance and where the
 object's own pixels leave the band are found by bisection. Prints a table of what it measured,
-and checks in the rooms of ``tests/test_render_parity.py`` (10 start frames each, at 640×480 and
+and checks in the rooms of ``tests/scenes/test_render_parity.py`` (10 start frames each, at 640×480 and
 128×96) that the largest state value is the distance at which the top row meets the ceiling.
 """
 
@@ -241,7 +241,7 @@ def measure(renderer: str, step: float) -> tuple[list, dict]:
     return out, meta
 
 
-#: the rooms of tests/test_render_parity.py, for the ceiling check
+#: the rooms of tests/scenes/test_render_parity.py, for the ceiling check
 CEILING_ROOMS = ("kitchen-01", "kitchen-06", "living_room-02", "living_room-05", "bedroom-03", "bedroom-07",
                  "bathroom-04", "bathroom-08", "kitchen-11", "living_room-12")
 

@@ -81,7 +81,7 @@ class CameraView:
         EGL images shifted by half a pixel (a depth difference of 5 mm at the median, and
         silhouettes one pixel off on one side). Shifting EGL's projection by half a pixel in
         each axis aligns the two: the median depth difference falls to 0.1 mm and the
-        segmentations agree on 99.9+ % of pixels (``tests/test_render_parity.py``)."""
+        segmentations agree on 99.9+ % of pixels (``tests/scenes/test_render_parity.py``)."""
         if self.renderer != "egl":
             return proj
         shifted = list(proj)
