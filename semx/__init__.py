@@ -17,11 +17,11 @@ __all__ = ["Run", "__version__", "evaluate_run", "train"]
 def __getattr__(name: str) -> object:  # lazy, so that ``import semx`` does not import torch
     """``semx.train``, ``semx.Run`` and ``semx.evaluate_run``, imported when first used."""
     if name in ("train", "Run"):
-        from semx.training import session
+        from semx.training import run_training
 
-        return getattr(session, name)
+        return getattr(run_training, name)
     if name == "evaluate_run":
-        from semx.evaluation.session import evaluate_run
+        from semx.evaluation.run_evaluation import evaluate_run
 
         return evaluate_run
     raise AttributeError(f"module 'semx' has no attribute {name!r}")

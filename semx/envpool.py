@@ -74,7 +74,7 @@ def resolve_workers(value: int | str, cpus: int | None = None) -> int:
     return int(value)
 
 
-def default_env(spec: Any, run_dir: str | None, index: int, count: int = 1, *, detect_always: bool | None = None,
+def default_env(spec: Any, run_dir: str | None, index: int, count: int = 1, *, detect_always: bool = False,
                 wrappers: Any = None) -> Any:
     """The factory a trainer's workers use: :func:`semx.env.make_env` of the run, as env ``index``
     of ``count`` (the count gives each worker's VLM backend its share of a budget), under the

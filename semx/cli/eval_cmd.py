@@ -47,7 +47,7 @@ def evaluate(
     """
     from semx.cli._display import eval_progress, print_tables
     from semx.evaluation.parallel import parse_workers
-    from semx.evaluation.session import evaluate_run
+    from semx.evaluation.run_evaluation import evaluate_run
 
     overrides = list(set_ or ())
     if workers is not None:  # the spec's eval.workers for this evaluation

@@ -49,7 +49,7 @@ def train(
 ) -> None:
     """Train an agent through the spec's curriculum phases, writing a run folder."""
     from semx.cli._display import ProgressDisplay, print_summary
-    from semx.training.session import train as run_training
+    from semx.training.run_training import train as run_training
 
     if resume is not None:
         clashes = [o for o, v in (("SPEC", spec), ("--set", set_), ("--name", name)) if v]

@@ -30,23 +30,22 @@ __all__ = ["ENV_ID", "LAST_ACTION_SIZE", "WRAPPERS", "EgoMapObservation", "Explo
 
 
 def make_env(spec: RunSpec | Mapping[str, Any], run_dir: str | Path | None = None, registry: Any = None, *,
-             env_index: int = 0, env_count: int = 1, detect_always: bool | None = None,
+             env_index: int = 0, env_count: int = 1, detect_always: bool = False,
              wrappers: Sequence[str] | None = None, source: str | None = None) -> gym.Env:
     """A run's env: built from its spec, with the run folder for the plugins' files (caches),
     under the observation wrappers the spec's ``env.observe_*`` turn on (or ``wrappers``).
 
-    ``detect_always`` defaults to what a training run of the spec needs
-    (:func:`semx.composition.run_detects_always`); ``source`` (default the run folder's
+    ``detect_always`` runs the detector on every step of every phase that any phase needs it
+    in (a relabelling trainer passes :func:`semx.composition.run_detects_always` of its spec;
+    the env does not read the agent's settings); ``source`` (default the run folder's
     ``spec.yaml``) names the spec in a plugin's build errors. ``env_index`` of ``env_count``
     envs of one run (env workers) share its VLM budget."""
-    from semx.composition import run_detects_always
-
     spec = run_spec_of(spec)
     if source is None:
         source = str(Path(run_dir) / "spec.yaml") if run_dir is not None else "<spec>"
     env = ExploreEnv(spec, run_dir=str(run_dir) if run_dir is not None else None, registry=registry,
                      env_index=env_index, env_count=env_count, source=source,
-                     detect_always=run_detects_always(spec) if detect_always is None else bool(detect_always))
+                     detect_always=bool(detect_always))
     return observe(env, spec_wrappers(spec) if wrappers is None else wrappers)
 
 

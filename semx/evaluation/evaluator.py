@@ -112,7 +112,7 @@ def evaluate(
     """
     from semx.evaluation.parallel import parse_workers
     from semx.scenes import rendering
-    from semx.training.session import renderer_pin
+    from semx.training.run_training import renderer_pin
 
     from semx.baselines import check_baselines
     from semx.spec import BaselineSpec

@@ -1,5 +1,5 @@
 """Training: the curriculum loop and its collectors, its state and checkpoints, the run folder,
-the run's health, the callbacks, and ``train(spec) -> Run`` (:mod:`semx.training.session`).
+the run's health, the callbacks, and ``train(spec) -> Run`` (:mod:`semx.training.run_training`).
 
 The names below are importable from ``semx.training`` itself, each imported when first used
 (``semx.training.events`` stays torch-free for a command line tool that only subclasses
@@ -8,6 +8,7 @@ The names below are importable from ``semx.training`` itself, each imported when
 
 from __future__ import annotations
 
+import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -15,13 +16,13 @@ if TYPE_CHECKING:
     from semx.training.events import Callback, StepEvent, TrainResult
     from semx.training.health import health_metadata
     from semx.training.run_folder import RunFolder, vlm_stats
-    from semx.training.session import Run, train
+    from semx.training.run_training import Run, train
     from semx.training.trainer import Trainer
 
 #: each name, and the module of semx.training that holds it
 _WHERE = {"Trainer": "trainer", "Callback": "events", "StepEvent": "events", "TrainResult": "events",
           "RunFolder": "run_folder", "vlm_stats": "run_folder", "health_metadata": "health",
-          "run_callbacks": "callbacks", "train": "session", "Run": "session"}
+          "run_callbacks": "callbacks", "train": "run_training", "Run": "run_training"}
 
 __all__ = ["Callback", "Run", "RunFolder", "StepEvent", "TrainResult", "Trainer", "health_metadata", "run_callbacks",
            "train", "vlm_stats"]
@@ -29,28 +30,6 @@ __all__ = ["Callback", "Run", "RunFolder", "StepEvent", "TrainResult", "Trainer"
 
 def __getattr__(name: str) -> Any:
     where = _WHERE.get(name)
-    if where == "trainer":
-        from semx.training import trainer
-
-        return getattr(trainer, name)
-    if where == "events":
-        from semx.training import events
-
-        return getattr(events, name)
-    if where == "run_folder":
-        from semx.training import run_folder
-
-        return getattr(run_folder, name)
-    if where == "health":
-        from semx.training import health
-
-        return getattr(health, name)
-    if where == "callbacks":
-        from semx.training import callbacks
-
-        return getattr(callbacks, name)
-    if where == "session":
-        from semx.training import session
-
-        return getattr(session, name)
-    raise AttributeError(f"module 'semx.training' has no attribute {name!r}")
+    if where is None:
+        raise AttributeError(f"module 'semx.training' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"semx.training.{where}"), name)

@@ -1,7 +1,7 @@
 """The callbacks of a run: stopping on a signal, checkpoints, metrics, and the run's health.
 
 :func:`run_callbacks` gives a run folder's own (metrics and TensorBoard, checkpoints, the verdict
-on the run's health); :func:`semx.training.session.train` adds :class:`HealthWarning` and
+on the run's health); :func:`semx.training.run_training.train` adds :class:`HealthWarning` and
 :class:`StopOnSignal`. The hook interface they implement is :class:`semx.training.events.Callback`.
 """
 
@@ -28,7 +28,7 @@ class StopOnSignal(Callback):
 
     The first signal also makes a VLM request that waits give up at once
     (:func:`semx.vlm.cancel_requests`), so the step ends within a fraction of a second. Each
-    further signal raises :class:`StopNow` wherever the run is, and :func:`semx.training.session.train`
+    further signal raises :class:`StopNow` wherever the run is, and :func:`semx.training.run_training.train`
     stops at once; while :attr:`muted` (the last small writes) a signal is only counted. A
     signal that arrives ignored (``SIG_IGN``: a job started in the background of a
     non-interactive shell inherits SIGINT so) is left ignored, as the shell meant; SIGTERM then

@@ -14,6 +14,8 @@ import pytest
 from semx.baselines import baseline_context, make_baseline
 from semx.baselines.frontier import FREE, OCCUPIED, FrontierParams, FrontierPolicy
 from semx.baselines.nbv import NbvObjectsPolicy, NbvPolicy
+from semx.composition import run_detects_always
+from semx.evaluation.tables import comparisons, table1, table2
 from semx.baselines.privileged import PrivilegedTourPolicy
 from semx.baselines.random import RandomPolicy
 from semx.errors import PluginNotFoundError, SemxError, SpecError
@@ -39,7 +41,8 @@ LEGACY_BOXES_02 = "000000000000011100000022221000222100020000000122220200122001"
 
 @pytest.fixture(scope="module")
 def env():
-    e = make_env(spec_from_mapping(SPEC))
+    spec = spec_from_mapping(SPEC)
+    e = make_env(spec, detect_always=run_detects_always(spec))  # as the evaluator builds it
     yield e
     e.close()
 
@@ -297,3 +300,13 @@ def test_privileged_tour_beats_random(env):
     tour = run(env, make_baseline("privileged-tour", ctx=ctx_of(env)), ["boxes-01", "boxes-03"], 1)
     rnd = run(env, make_baseline("random", ctx=ctx_of(env)), ["boxes-01", "boxes-03"], 1)
     assert np.mean([r.coverage for r in tour]) > np.mean([r.coverage for r in rnd]) + 0.05
+    # the tour's records say it read the ground truth, and every table labels its row so
+    assert all(r.privileged for r in tour) and not any(r.privileged for r in rnd)
+    tour = [dataclasses.replace(r, label="privileged-tour") for r in tour]
+    rnd = [dataclasses.replace(r, label="random") for r in rnd]
+    t1 = table1(rnd + tour)
+    assert [row["label"] for row in t1.rows] == ["random", "privileged-tour (privileged)"]
+    assert "'(privileged)'" in t1.note
+    assert any(c.title.startswith("privileged-tour (privileged)") for c in table2(rnd + tour).columns)
+    agent = [dataclasses.replace(r, label="Phase 1", phase=1, training_seed=0) for r in rnd]
+    assert [c.baseline for c in comparisons(agent + rnd + tour)] == ["random", "privileged-tour (privileged)"]

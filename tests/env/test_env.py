@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 
 import semx.env  # noqa: F401  (registers semx/Explore-v0)
+from semx.composition import run_detects_always
 from semx.env import ENV_ID, ExploreEnv, depth_state, make_env
 from semx.errors import SceneNotFoundError, SemxError
 from semx.protocols import Action, Pose
+from semx.spec import spec_from_mapping
 from tests.helpers.specs import tiny_env
 
 
@@ -257,7 +259,8 @@ def _objects_curriculum(tiny_spec_dict, relabel):
         {"name": "object-aware", "weights": {"geometric": 0.25, "objects": 0.75}, "steps": 10},
     ]
     tiny_spec_dict["agent"] = {"relabel": relabel}
-    return make_env(tiny_spec_dict)  # a run's env: detect_always as its agent relabels
+    spec = spec_from_mapping(tiny_spec_dict)
+    return make_env(spec, detect_always=run_detects_always(spec))  # a run's env, as its trainer builds it
 
 
 def test_relabelled_runs_score_detection_layers_in_every_phase(tiny_spec_dict):

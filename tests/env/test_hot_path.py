@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from semx.composition import run_detects_always
 from semx.env import ExploreEnv, make_env
 from semx.evaluation.evaluator import evaluate
 from semx.protocols import Action
@@ -66,7 +67,8 @@ def test_a_geometry_only_phase_renders_no_segmentation_and_the_same_rgb_and_dept
 
 
 def test_relabelled_runs_need_the_segmentation_in_every_phase(tiny_spec_dict):
-    env = make_env(_two_phases(tiny_spec_dict, "relabel"))  # a run's env: detect_always as its agent relabels
+    spec = spec_from_mapping(_two_phases(tiny_spec_dict, "relabel"))
+    env = make_env(spec, detect_always=run_detects_always(spec))  # a run's env, as its trainer builds it
     assert env.segmentation_needed and env.scene.segmentation is True
     env.reset(seed=3)
     infos = _turn(env)
