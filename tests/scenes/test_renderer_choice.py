@@ -141,7 +141,7 @@ def test_a_run_records_its_renderer_and_its_workers_render_with_it(tmp_path, tin
 
 
 def test_a_resumed_run_keeps_the_renderer_it_started_with(tmp_path, tiny_spec_dict):
-    from semx.training.session import renderer_pin
+    from semx.training.run_training import renderer_pin
 
     spec = spec_from(dict(tiny_spec_dict, env=dict(tiny_spec_dict["env"], renderer="auto", width=640, height=480)))
     (tmp_path / "metadata.json").write_text(json.dumps({"renderer": "tiny", "renderer_reason": "auto: because"}))

@@ -80,16 +80,16 @@ class SendSignals(Callback):
 
 def run_in_process(monkeypatch, args, inject=None):
     """``semx train ARGS`` in this process, with ``inject`` as the first callback."""
-    import semx.training.session  # it calls run_callbacks by its own name
+    import semx.training.run_training  # it calls run_callbacks by its own name
 
-    original = semx.training.session.run_callbacks
+    original = semx.training.run_training.run_callbacks
     if inject is not None:
-        semx.training.session.run_callbacks = lambda *a, **k: [inject, *original(*a, **k)]
+        semx.training.run_training.run_callbacks = lambda *a, **k: [inject, *original(*a, **k)]
     before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         result = CliRunner().invoke(app, ["train", *args, "--quiet"])
     finally:
-        semx.training.session.run_callbacks = original
+        semx.training.run_training.run_callbacks = original
     assert {s: signal.getsignal(s) for s in before} == before  # handlers put back
     return result
 

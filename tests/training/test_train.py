@@ -161,7 +161,7 @@ def test_packaged_quickstart_is_the_example_with_the_papers_three_phases():
 def test_packaged_quickstart_trains_its_three_phases_at_a_tiny_budget(tmp_path):
     import json
 
-    from semx.training.session import train
+    from semx.training.run_training import train
 
     tiny = ["env.width=32", "env.height=24", "env.state_size=16", "env.max_steps=5", "env.renderer=tiny",
             "curriculum.0.steps=4", "curriculum.1.steps=4", "curriculum.2.steps=4",
