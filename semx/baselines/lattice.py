@@ -262,6 +262,22 @@ def unique_cells(rc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, inv.reshape(-1)
 
 
+def state_gains(gain: np.ndarray, n_cells: int, keep: np.ndarray, inv: np.ndarray, lat: Lattice,
+                headings: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The view gain of each lattice state past the start whose cell is a candidate: ``gain``
+    holds one row per kept candidate cell (``keep`` indexes the ``n_cells`` unique cells, ``inv``
+    maps each state to its cell) and one column per view heading. ``(state indices, gains)``,
+    or None when no state qualifies."""
+    slot = np.full(n_cells, -1)
+    slot[keep] = np.arange(len(keep))
+    s = slot[inv]
+    ok = (s >= 0) & (lat.steps > 0)
+    if not ok.any():
+        return None
+    idx = np.nonzero(ok)[0]
+    return idx, gain[s[idx], lat.k[idx] % headings]
+
+
 def heading_of(yaw0: float, k: Sequence[int] | np.ndarray, rotation: float) -> np.ndarray:
     return yaw0 + np.asarray(k) * rotation
 

@@ -49,7 +49,7 @@ from typing import Any, ClassVar, cast
 import numpy as np
 from pydantic import BaseModel, Field
 
-from semx.baselines.lattice import far_state, lattice_search, subsample, unique_cells
+from semx.baselines.lattice import far_state, lattice_search, state_gains, subsample, unique_cells
 from semx.baselines.object_sites import ObjectSites
 from semx.baselines.ownmap import SeenMap, move_is_safe, safe_cells
 from semx.baselines.params import OwnMapParams, ViewpointParams
@@ -263,14 +263,10 @@ class NbvPolicy(ObjectSites):
         if self.p.objects > 0 and self.detector is not None and self.obj_view is not None:
             gain = gain + view_gain(self._object_weight(), occ, m.origin, m.p.cell_m, pos,
                                     self.obj_view, yaw, count_occluder=True) + self._site_gain(pos, yaw)
-        slot = np.full(len(cells), -1)
-        slot[keep] = np.arange(len(keep))
-        s = slot[inv]
-        ok = (s >= 0) & (lat.steps > 0)
-        if not ok.any():
+        picked = state_gains(gain, len(cells), keep, inv, lat, self.view.headings)
+        if picked is None:
             return None
-        idx = np.nonzero(ok)[0]
-        g = gain[s[idx], lat.k[idx] % self.view.headings]
+        idx, g = picked
         if float(g.max()) < self.p.min_gain_m2:
             return None
         score = g / (lat.steps[idx] + self.p.step_bias)

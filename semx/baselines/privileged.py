@@ -32,7 +32,7 @@ from typing import Any, ClassVar
 import numpy as np
 from pydantic import BaseModel, Field
 
-from semx.baselines.lattice import lattice_search, subsample, unique_cells
+from semx.baselines.lattice import lattice_search, state_gains, subsample, unique_cells
 from semx.baselines.ownmap import clearance
 from semx.baselines.params import ViewpointParams
 from semx.baselines.views import ViewModel, view_gain, view_mask
@@ -179,14 +179,10 @@ class PrivilegedTourPolicy:
         weight = (self.grid.reachable & ~self.grid.seen & ~viewed).astype(np.float64)
         occluder = self.occluder if occlusion else self.open
         gain = view_gain(weight, occluder, top.origin, top.cell_size, pos, self.view, yaw)
-        slot = np.full(len(cells), -1)
-        slot[keep] = np.arange(len(keep))
-        s = slot[inv]
-        ok = (s >= 0) & (lat.steps > 0)
-        if not ok.any():
+        picked = state_gains(gain, len(cells), keep, inv, lat, self.view.headings)
+        if picked is None:
             return None
-        idx = np.nonzero(ok)[0]
-        g = gain[s[idx], lat.k[idx] % self.view.headings]
+        idx, g = picked
         if float(g.max()) <= 0.0:
             return None
         score = g / (lat.steps[idx] + self.p.step_bias)
