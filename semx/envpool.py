@@ -8,7 +8,7 @@ sent, per worker; a control call (:meth:`EnvPool.call`) waits for the replies qu
 and keeps them for :meth:`receive`.
 
 Only env steps cross the pipe: observations, rewards, flags and the small part of ``info`` a
-collector reads (reward terms and metrics, collided, VLM result, detector flags, sanitised
+collector reads (reward terms and metrics, collided, VLM result, detector flags, repaired
 counts, scene id). Detections and frames stay in the worker. Policy weights never travel: the
 caller computes actions in its own process.
 
@@ -27,7 +27,7 @@ import multiprocessing as mp
 import os
 import pickle
 import signal
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -52,7 +52,7 @@ def start_ignoring_sigint(proc: Any) -> None:
 
 #: the keys of ``info`` a step reply carries (everything a collector reads)
 INFO_KEYS = ("reward_terms", "reward_metrics", "collided", "vlm_queried", "vlm", "detector_called",
-             "detector_ran", "sanitised", "scene_id", "action")
+             "detector_ran", "repaired", "scene_id", "action")
 
 
 def usable_cpus() -> int:
@@ -72,6 +72,25 @@ def resolve_workers(value: int | str, cpus: int | None = None) -> int:
         n = usable_cpus() if cpus is None else int(cpus)
         return max(1, min(16, n + 2))
     return int(value)
+
+
+def reap(procs: Sequence[Any], conns: Sequence[Any], *, grace_s: float, terminate: bool = False) -> None:
+    """End worker processes: wait up to ``grace_s`` for each to exit by itself, then (with
+    ``terminate``) send SIGTERM and wait 5 s more, kill whatever still runs, and close the pipes."""
+    for proc in procs:
+        proc.join(timeout=grace_s)
+    if terminate:
+        for proc in procs:
+            if proc.is_alive():
+                proc.terminate()
+        for proc in procs:
+            proc.join(timeout=5)
+    for proc in procs:
+        if proc.is_alive():
+            proc.kill()
+            proc.join(timeout=5)
+    for conn in conns:
+        conn.close()
 
 
 def default_env(spec: Any, run_dir: str | None, index: int, count: int = 1, *, detect_always: bool = False,
@@ -249,13 +268,7 @@ class EnvPool:
                     conn.send(("close",))
             except (OSError, BrokenPipeError):
                 pass
-        for proc in self._procs:
-            proc.join(timeout=10)
-            if proc.is_alive():
-                proc.kill()
-                proc.join(timeout=5)
-        for conn in self._conns:
-            conn.close()
+        reap(self._procs, self._conns, grace_s=10)
 
 
 class RemoteEnv:

@@ -243,9 +243,9 @@ class ExploreEnv(gym.Env):
         return self.perception.vlm_internal_errors
 
     @property
-    def sanitised(self) -> dict[str, int]:
-        """Frames repaired so far, by kind (also in each step's ``info["sanitised"]``)."""
-        return self.perception.sanitised
+    def repaired(self) -> dict[str, int]:
+        """Frames repaired so far, by kind (also in each step's ``info["repaired"]``)."""
+        return self.perception.repaired
 
     @property
     def _episode_seed(self) -> int:
@@ -324,7 +324,7 @@ class ExploreEnv(gym.Env):
         info = {"scene_id": scene_id, "pose": (frame.pose.x, frame.pose.y, frame.pose.yaw),
                 "episode_seed": episode_seed, "renderer": self.renderer}
         if fixed:
-            info["sanitised"] = fixed
+            info["repaired"] = fixed
         return self._obs(frame), info
 
     def _to_action(self, action: Any) -> Action:
@@ -353,7 +353,7 @@ class ExploreEnv(gym.Env):
         self.t += 1
         info: dict[str, Any] = {"action": int(a), "action_name": a.label, "collided": bool(frame.collided)}
         if fixed:
-            info["sanitised"] = fixed
+            info["repaired"] = fixed
         detections, detector_called = self.perception.detections(a, frame, self.requires)
         if detections is not None:
             info["detections"] = detections

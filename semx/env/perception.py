@@ -84,8 +84,8 @@ class Perception:
         self._vlm_state: Any = None  # a checkpoint's backend state, applied when the backend is built
         self._prompt: str | None = None
         self.vlm_internal_errors = 0
-        #: frames repaired by :meth:`checked_frame`, by kind (also in each step's ``info["sanitised"]``)
-        self.sanitised: dict[str, int] = {}
+        #: frames repaired by :meth:`checked_frame`, by kind (also in each step's ``info["repaired"]``)
+        self.repaired: dict[str, int] = {}
         #: the episode's seed: the detector and the VLM are reset with seeds derived from it
         self.episode_seed = 0
         self.last_detections: list[Detection] | None = None
@@ -202,7 +202,7 @@ class Perception:
     # frames and episodes --------------------------------------------------------------------
 
     def checked_frame(self, frame: Any, method: str) -> tuple[Frame, dict[str, int]]:
-        """:func:`check_frame` of the scene's frame, its repairs counted in :attr:`sanitised`."""
+        """:func:`check_frame` of the scene's frame, its repairs counted in :attr:`repaired`."""
         def refuse(what: str) -> PluginError:
             err: PluginError = self.registry.plugin_error("scene", self.spec.scene.plugin,
                                                           f"returned an unusable frame from {method}(): {what}")
@@ -210,7 +210,7 @@ class Perception:
 
         frame, fixed = check_frame(frame, method, self.spec.env.depth_max_m, refuse)
         for key, n in fixed.items():
-            self.sanitised[key] = self.sanitised.get(key, 0) + n
+            self.repaired[key] = self.repaired.get(key, 0) + n
         return frame, fixed
 
     def reset(self, episode_seed: int) -> None:

@@ -37,9 +37,8 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from semx.env import unwrap_env
-from semx.envpool import _portable, usable_cpus
+from semx.envpool import _portable, reap, start_ignoring_sigint, usable_cpus
 from semx.errors import SemxError
-from semx.envpool import start_ignoring_sigint
 from semx.evaluation.episodes import (
     AgentPolicy,
     EvalPlan,
@@ -308,18 +307,7 @@ class _Workers:
                     conn.send(None)
                 except (OSError, ValueError):
                     pass
-            for proc in self.procs:
-                proc.join(timeout=10)
-        for proc in self.procs:
-            if proc.is_alive():
-                proc.terminate()
-        for proc in self.procs:
-            proc.join(timeout=5)
-            if proc.is_alive():
-                proc.kill()
-                proc.join(timeout=5)
-        for conn in self.conns:
-            conn.close()
+        reap(self.procs, self.conns, grace_s=0 if abort else 10, terminate=True)
 
 
 def episode_jobs(policies: Sequence[PolicyJob], plan: EvalPlan) -> list[EpisodeJob]:

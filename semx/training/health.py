@@ -3,7 +3,7 @@
 The health of a run is its totals (checkpointed with the collector, so a resumed run counts
 all of its steps): VLM queries and their failures by kind (``internal``: the backend raised),
 the frames the scene rendered (resets and steps, not the query steps, which show the last
-frame again) and the frames the env repaired (``info["sanitised"]``: NaN or infinite depth,
+frame again) and the frames the env repaired (``info["repaired"]``: NaN or infinite depth,
 no usable segmentation). :func:`degraded_reason` judges it against the spec's limits; a run
 beyond them ends ``degraded``, not ``completed``. Nothing here imports torch.
 """
@@ -52,7 +52,7 @@ def count_frame(health: dict[str, Any], info: Any) -> dict[str, int]:
     repaired in it; the repairs, by kind."""
     if not isinstance(info, dict) or info.get("action") != Action.QUERY:
         health["frames"] = health.get("frames", 0) + 1
-    repaired = info.get("sanitised") if isinstance(info, dict) else None
+    repaired = info.get("repaired") if isinstance(info, dict) else None
     if not repaired:
         return {}
     for key, n in dict(repaired).items():

@@ -52,15 +52,15 @@ def test_nan_and_inf_depth_and_an_empty_segmentation_are_repaired_and_counted(tm
                                                   weights={"geometric": 1.0, "objects": 1.0})))
     try:
         obs, info = env.reset(seed=0)
-        seen = [info.get("sanitised")]
+        seen = [info.get("repaired")]
         for _ in range(20):
             obs, reward, *_, info = env.step(np.array([0, 1, 0, 0], dtype=np.float32))
             assert np.isfinite(obs).all() and (0 <= obs).all() and (obs <= 1).all() and np.isfinite(reward)
-            seen.append(info.get("sanitised"))
+            seen.append(info.get("repaired"))
         bad = [s for s in seen if s]
         assert len(bad) == state["n"] // 3 and all(s == {"depth_nonfinite_frames": 1, "depth_nonfinite_pixels": 6,
                                                         "seg_replaced": 1} for s in bad)
-        assert env.sanitised == {"depth_nonfinite_frames": len(bad), "depth_nonfinite_pixels": 6 * len(bad),
+        assert env.repaired == {"depth_nonfinite_frames": len(bad), "depth_nonfinite_pixels": 6 * len(bad),
                                  "seg_replaced": len(bad)}
         assert np.isfinite(env.last_frame.depth).all()
     finally:
