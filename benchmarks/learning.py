@@ -100,9 +100,9 @@ def train_all(args: argparse.Namespace, out: Path, seeds: list[int]) -> None:
 
 
 def _protocol_key(args: argparse.Namespace) -> str:
-    text = json.dumps({"scenes": args.scenes, "episodes": args.episodes, "steps": args.steps,
-                       "seed": args.eval_seed}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:10]
+    from semx.spec import Protocol
+
+    return Protocol(args.scenes, args.episodes, args.steps, args.eval_seed).key()
 
 
 def _evaluate_job(job: dict[str, Any]) -> list[dict[str, Any]]:

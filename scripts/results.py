@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import hashlib
 import json
 import math
 import re
@@ -40,6 +39,7 @@ from semx.evaluation import tables as evaluation_tables
 from semx.evaluation.measures import MEASURES, Comparison, compare, interval_text, seed_groups
 from semx.evaluation.metrics import EpisodeRecord
 from semx.evaluation.stats import Estimate
+from semx.spec import PROTOCOL
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
@@ -49,7 +49,8 @@ CONFIGS = ("paper-cpu", "explore-cpu")
 BASELINES = ("random", "frontier")
 #: the Table-2 scenes: the first test room of each type, fixed before any result was seen
 TABLE2_SCENES = ("kitchen-23", "living_room-23", "bedroom-23", "bathroom-23")
-EVAL_PROTOCOL = {"scenes": "test", "episodes": 1, "steps": 100, "seed": 1000}  # learning.py's defaults
+#: the protocol the records of ``collect`` come from: benchmarks/learning.py's defaults
+EVAL_PROTOCOL = {"scenes": PROTOCOL.scenes, "episodes": PROTOCOL.episodes, "steps": PROTOCOL.steps, "seed": PROTOCOL.seed}
 
 EPISODE_FIELDS = (
     "policy", "phase", "train_seed", "scene_id", "episode", "steps", "path_length_m", "tdo", "tcs", "tdc",
@@ -209,9 +210,11 @@ def write_csv(path: Path, fields: Sequence[str], rows: Iterable[dict[str, Any]])
     tmp.replace(path)
 
 
-def _protocol_key() -> str:
-    text = json.dumps(EVAL_PROTOCOL, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:10]
+def _baseline_records(runs: Path, key: str) -> Path:
+    """benchmarks/learning.py's baseline records of the protocol ``key``: one file per set of
+    baseline rows (``bench-baselines-<key>-<rows>.jsonl``), the newest when the spec's rows changed."""
+    found = sorted(runs.glob(f"bench-baselines-{key}*.jsonl"), key=lambda p: p.stat().st_mtime)
+    return found[-1] if found else runs / f"bench-baselines-{key}.jsonl"
 
 
 def _episode_row(rec: dict[str, Any], train_seed: int) -> dict[str, Any]:
@@ -255,11 +258,11 @@ def _run_info(run_dir: Path) -> dict[str, Any]:
 
 def collect(config: str, runs: Path, commit: str | None = None) -> Path:
     """Copy benchmarks/learning.py's per-episode records and training logs into results/<config>/."""
-    key = _protocol_key()
+    key = PROTOCOL.key()
     seeds = sorted(int(p.name.split("-")[1]) for p in runs.glob("seed-*") if p.is_dir())
     if not seeds:
         raise SystemExit(f"{runs}: no seed-<n> run folders (run benchmarks/learning.py first)")
-    base = runs / f"bench-baselines-{key}.jsonl"
+    base = _baseline_records(runs, key)
     missing = [p for p in [base, *(runs / f"seed-{s}" / f"bench-eval-{key}.jsonl" for s in seeds)] if not p.is_file()]
     if missing:
         raise SystemExit(f"{missing[0]}: missing; evaluate with benchmarks/learning.py's default protocol "

@@ -6,6 +6,8 @@ Part of :mod:`semx.config.schema`, which re-exports every name here.
 
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -35,6 +37,13 @@ class Protocol:
     steps: int = 100
     seed: int = 1000
     min_seeds: int = 10
+
+    def key(self) -> str:
+        """A short name for the evaluation (scenes, poses, steps, seed; not ``min_seeds``): the
+        records of one evaluation of a run are cached under it (``benchmarks/learning.py``)."""
+        text = json.dumps({"scenes": self.scenes, "episodes": self.episodes, "steps": self.steps,
+                           "seed": self.seed}, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:10]
 
 
 #: the protocol of docs/results.md and benchmarks/learning.py (docs/evaluation.md)

@@ -127,3 +127,18 @@ def test_a_missing_input_is_one_line_naming_the_file(tmp_path, capsys):
     assert results.main(["collect-ablation", str(tmp_path)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"{tmp_path / 'grid.json'}: missing"]
+
+
+def test_collect_reads_the_records_benchmarks_learning_writes(tmp_path):
+    import argparse
+
+    spec = importlib.util.spec_from_file_location("semx_learning_bench", ROOT / "benchmarks" / "learning.py")
+    learning = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(learning)
+    p = results.PROTOCOL
+    args = argparse.Namespace(scenes=p.scenes, episodes=p.episodes, steps=p.steps, eval_seed=p.seed)
+    key = learning._protocol_key(args)
+    assert key == p.key() and results.EVAL_PROTOCOL["episodes"] == p.episodes  # the same protocol, one name
+    assert results._baseline_records(tmp_path, key).name == f"bench-baselines-{key}.jsonl"  # none yet: named
+    (tmp_path / f"bench-baselines-{key}-0badc0de.jsonl").write_text("", encoding="utf-8")
+    assert results._baseline_records(tmp_path, key).name == f"bench-baselines-{key}-0badc0de.jsonl"
