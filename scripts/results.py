@@ -378,6 +378,29 @@ def curriculum_markdown(table: dict[str, dict[str, Any]], comps: Sequence[Compar
     return "\n".join(lines)
 
 
+#: the baselines' table: the measures, and the pairs compared on the same start poses (better − reference)
+BASELINE_MEASURES = ("coverage", "coverage_auc", "unique_instances", "instance_confidence", "stuck_share")
+BASELINE_PAIRS = (("frontier", "frontier(legacy=true)"), ("nbv", "frontier"), ("nbv-objects", "nbv"),
+                  ("privileged-tour", "nbv"))
+
+
+def baselines_block(records: Sequence[EpisodeRecord]) -> tuple[dict[str, Any], str]:
+    """The classical baselines on the protocol: a row each (± over its episodes: a baseline is
+    evaluated once), and the paired differences of :data:`BASELINE_PAIRS` over episodes."""
+    by: dict[str, list[EpisodeRecord]] = {}
+    for r in records:
+        by.setdefault(r.label, []).append(r)
+    shown = {b: evaluation_tables.shown_label(b, by[b]) for b in by}
+    table = {shown[b]: policy_row(by[b], BASELINE_MEASURES) for b in by}
+    comps = [compare(shown[a], by[a], shown[b], by[b], keys=BASELINE_MEASURES[:4], effects=())
+             for a, b in BASELINE_PAIRS if a in by and b in by]
+    head = ["baseline", *(MEASURES[k].header for k in BASELINE_MEASURES), "± over"]
+    lines = _md_table(head, ([name, *(fmt(k, row[k]) for k in BASELINE_MEASURES), f"its {row['episodes']} episodes"]
+                             for name, row in table.items()))
+    lines += ["", paired_markdown(comps, "baseline − baseline")]
+    return _jsonable({"rows": table, "paired": _comparisons_json(comps)}), "\n".join(lines)
+
+
 #: Table 3's measures, as semx ablate's Table 3 has them
 TABLE3 = ("max_pl", "tdo_total", "tdc_total", "coverage")
 
@@ -521,6 +544,10 @@ def derive() -> tuple[dict[str, Any], dict[str, str]]:
         blocks["when-to-ask"] = "\n".join(
             _md_table(["schedule", f"mean level per query (± over {over})", "agent minus it"],
                       ([name, level, diff or "—"] for name, level, diff in lines)))
+    baselines = RESULTS / "baselines" / "test-4ep" / "episodes.jsonl"
+    if baselines.is_file():
+        summary["baselines"], blocks["baselines"] = baselines_block(
+            [EpisodeRecord.from_json(r) for r in _jsonl(baselines)])
     ablation = RESULTS / "ablation" / "episodes.csv"
     if ablation.is_file():
         grid = json.loads((RESULTS / "ablation" / "grid.json").read_text(encoding="utf-8"))
