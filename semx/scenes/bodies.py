@@ -61,13 +61,17 @@ class BodyBuilder:
         p, c = self.p, self.client
         rgba = [*part.color, 1.0]
         shape: int
-        if self.mesh_files and part.texture and part.shape in ("box", "mesh"):
+        if self.mesh_files and part.shape == "box":
+            # under EGL every box is an OBJ file: flat-shaded as TinyRenderer shades GEOM_BOX (the
+            # GL renderer shades its own boxes smoothly, with corner normals), its texture, if
+            # any, in the file's material (see meshfiles)
+            shape = p.createVisualShape(p.GEOM_MESH, fileName=meshfiles.box_obj(part.dims, _path(part.texture)
+                                                                               if part.texture else None),
+                                        rgbaColor=rgba, physicsClientId=c)
+        elif self.mesh_files and part.texture and part.shape == "mesh":
             # under EGL the texture travels in the mesh file's material (see meshfiles)
-            path = (meshfiles.box_obj(part.dims, _path(part.texture)) if part.shape == "box"
-                    else meshfiles.retextured_obj(str(part.mesh), _path(part.texture)))
-            orn = [0, 0, 0, 1] if part.shape == "box" else list(part.mesh_orn)
-            scale = [1, 1, 1] if part.shape == "box" else list(part.mesh_scale)
-            shape = p.createVisualShape(p.GEOM_MESH, fileName=path, meshScale=scale, visualFrameOrientation=orn,
+            shape = p.createVisualShape(p.GEOM_MESH, fileName=meshfiles.retextured_obj(str(part.mesh), _path(part.texture)),
+                                        meshScale=list(part.mesh_scale), visualFrameOrientation=list(part.mesh_orn),
                                         rgbaColor=rgba, physicsClientId=c)
         elif part.shape == "box":
             shape = p.createVisualShape(p.GEOM_BOX, halfExtents=[d / 2 for d in part.dims], rgbaColor=rgba,

@@ -12,14 +12,8 @@ import numpy as np
 
 from semx.protocols import CameraIntrinsics, Frame, Pose, VisibleObject
 from semx.scenes.layout import RoomLayout
+from semx.scenes.shading import TINY_AMBIENT, TINY_DIFFUSE
 
-#: TinyRenderer's light: ``ambient + diffuse·max(0, n·l)`` times the texel. pybullet's EGL
-#: plugin ignores these coefficients and shades ``0.75 + 0.25·(n·l)`` (its shader, shadows
-#: off), so these are chosen to bring TinyRenderer's shading near EGL's and the keypoints the
-#: geometric reward counts with it: fitted on ten rooms outside the parity test's (ORB counts
-#: within 15 % on 92 % of frames, against 78 % with the earlier 0.55 / 0.55 / 0.02 specular)
-TINY_AMBIENT = 0.7
-TINY_DIFFUSE = 0.3
 
 
 class CameraView:

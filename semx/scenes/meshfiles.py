@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import math
 import os
 import tempfile
 from pathlib import Path
@@ -138,47 +137,53 @@ def mesh_obj(mesh: Mesh, texture: str | None) -> str:
     return with_material(obj_text(mesh), texture)
 
 
-#: the faces of a box as corner indices (bit 0: +x, bit 1: +y, bit 2: +z), each with its axis and side
-_BOX_FACES = (((0, 1, 3, 2), 2, -1), ((4, 5, 7, 6), 2, 1), ((0, 1, 5, 4), 1, -1), ((2, 3, 7, 6), 1, 1),
-              ((0, 2, 6, 4), 0, -1), ((1, 3, 7, 5), 0, 1))
+#: pybullet's textured cube, measured in TinyRenderer (a ``GEOM_BOX`` with a texture whose red
+#: and green channels encode its coordinates, each face fitted over 300 pixels, rms 0.001): each
+#: face shows one quarter-by-quarter cell of the texture. Per face, by outward axis and side:
+#: ``(u₀, (axis, slope)), (v₀, (axis, slope))``, so that at a corner ``c`` (coordinates ±½ of
+#: the unit cube) ``u = u₀ + slope·c[axis]``, likewise ``v``; ``v`` counts image rows from the top.
+_CUBE_UV: dict[tuple[int, int], tuple[tuple[float, tuple[int, float]], tuple[float, tuple[int, float]]]] = {
+    (0, 1): ((0.125, (2, -0.25)), (0.625, (1, 0.25))),
+    (0, -1): ((0.625, (1, 0.25)), (0.875, (2, -0.25))),
+    (1, 1): ((0.125, (0, 0.25)), (0.875, (2, -0.25))),
+    (1, -1): ((0.375, (0, 0.25)), (0.625, (2, 0.25))),
+    (2, 1): ((0.875, (0, 0.25)), (0.875, (1, 0.25))),
+    (2, -1): ((0.375, (0, -0.25)), (0.875, (1, 0.25))),
+}
 
 
-def _outward(quad: tuple[int, int, int, int], corners: list[tuple[float, float, float]], axis: int,
-             side: int) -> list[int]:
-    """The two triangles of ``quad``, wound counter-clockwise seen from outside the box."""
-    a, b, c = (corners[i] for i in quad[:3])
-    u = [b[k] - a[k] for k in range(3)]
-    v = [c[k] - a[k] for k in range(3)]
-    cross = (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
-    i, j, k, m = quad if cross[axis] * side > 0 else (quad[0], quad[3], quad[2], quad[1])
-    return [i, j, k, i, k, m]
-
-
-def box_obj(dims: tuple[float, float, float], texture: str) -> str:
-    """A box of full sizes ``dims`` centred on the origin, textured like pybullet's own boxes.
-
-    pybullet draws ``GEOM_BOX`` (with either renderer) as the convex hull of its corners, each
-    corner's texture coordinate taken from its direction ``n``: ``u = atan2(n_x, n_z) / 2π + ½``,
-    ``v = n_y / 2 + ½``, and its normal the same direction. The same corners, coordinates and
-    normals are written here, so a textured box looks as it does in TinyRenderer."""
+def box_obj(dims: tuple[float, float, float], texture: str | None) -> str:
+    """A box of full sizes ``dims`` centred on the origin, textured as pybullet textures its own
+    boxes: each face flat-shaded (its own normal) and showing the cell of the texture that
+    ``GEOM_BOX`` shows there (:data:`_CUBE_UV`), so a textured box looks under EGL as it does
+    in TinyRenderer."""
     return with_material(_box_body(dims), texture)
 
 
 @functools.cache
 def _box_body(dims: tuple[float, float, float]) -> str:
-    hx, hy, hz = (d / 2 for d in dims)
-    corners = [(hx if i & 1 else -hx, hy if i & 2 else -hy, hz if i & 4 else -hz) for i in range(8)]
-    normals = []
-    uvs = []
-    for x, y, z in corners:
-        r = math.sqrt(x * x + y * y + z * z) or 1.0
-        nx, ny, nz = x / r, y / r, z / r
-        normals.append((nx, ny, nz))
-        uvs.append((math.atan2(nx, nz) / (2 * math.pi) + 0.5, ny * 0.5 + 0.5))
+    verts: list[tuple[float, float, float]] = []
+    uvs: list[tuple[float, float]] = []
+    normals: list[tuple[float, float, float]] = []
     idx: list[int] = []
-    for quad, axis, side in _BOX_FACES:
-        idx += _outward(quad, corners, axis, side)
-    return obj_text((tuple(corners), tuple(idx), tuple(uvs), tuple(normals)))
+    for (axis, side), ((u0, (ua, us)), (v0, (va, vs))) in _CUBE_UV.items():
+        a, b = (k for k in range(3) if k != axis)
+        quad = []
+        for sa, sb in ((-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)):
+            unit = [0.0, 0.0, 0.0]
+            unit[axis], unit[a], unit[b] = 0.5 * side, sa, sb
+            quad.append(len(verts))
+            verts.append((unit[0] * dims[0], unit[1] * dims[1], unit[2] * dims[2]))
+            uvs.append((u0 + us * unit[ua], 1.0 - (v0 + vs * unit[va])))  # OBJ's v counts from the bottom
+            normal = [0.0, 0.0, 0.0]
+            normal[axis] = float(side)
+            normals.append((normal[0], normal[1], normal[2]))
+        # (a, b, axis) is right-handed when b follows a cyclically: the corners then run
+        # counter-clockwise seen from +axis
+        ccw_from_plus = (b - a) % 3 == 1
+        i, j, k, m = quad if ccw_from_plus == (side > 0) else (quad[0], quad[3], quad[2], quad[1])
+        idx += [i, j, k, i, k, m]
+    return obj_text((tuple(verts), tuple(idx), tuple(uvs), tuple(normals)))
 
 
 def retextured_obj(obj_path: str, texture: str) -> str:

@@ -137,9 +137,10 @@ def load_egl(client: int) -> tuple[int, str]:
     p = import_pybullet()
 
     path = _egl_plugin_file()
-    # Mesa's llvmpipe samples textures without mipmaps, as TinyRenderer does, so both renderers
-    # show the same texture detail (keypoint counts depend on it); a GPU ignores the variable
-    os.environ.setdefault("LP_PERF", "no_mipmap")
+    # Mesa's llvmpipe samples textures without mipmaps and without filtering, as TinyRenderer
+    # does, so both renderers show the same texture detail (keypoint counts depend on it); a GPU
+    # ignores the variable
+    os.environ.setdefault("LP_PERF", "no_mipmap,no_linear")
     with _captured_output() as lines:
         if path is not None:
             plugin = int(p.loadPlugin(path, "_eglRendererPlugin", physicsClientId=client))

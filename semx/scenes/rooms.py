@@ -72,7 +72,7 @@ class RoomsScene(BulletScene):
         world = self.world
         if dr.get("lights"):
             az = rng.uniform(-math.pi, math.pi)
-            world.light_direction = (math.cos(az), math.sin(az), float(rng.uniform(0.8, 2.5)))
+            world.set_light((math.cos(az), math.sin(az), float(rng.uniform(0.8, 2.5))))
         if dr.get("textures"):
             prior = ROOM_PRIORS[layout.room_type]
             world.set_texture("floor", str(rng.choice(prior.floors)))

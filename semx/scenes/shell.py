@@ -10,8 +10,9 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+from typing import Any
 
-from semx.scenes import meshfiles
+from semx.scenes import meshfiles, shading
 
 WALL_TILE_M = 1.2  # one texture repeat per this many metres on walls
 FLOOR_TILE_M = 1.0
@@ -90,25 +91,23 @@ def walls_mesh(walls: tuple[tuple[tuple[float, float], tuple[float, float], tupl
     return verts, idx, uvs, normals
 
 
-@functools.cache
-def _surface_text(rects: tuple[tuple[float, float, float, float], ...], z: float, up: bool, tile: float,
-                  quad: float) -> str:
-    return meshfiles.obj_text(surface_mesh(rects, z, up, tile, quad))
+MeshKey = tuple[str, tuple[Any, ...]]
+
+
+def shell_obj(mesh_key: MeshKey, texture: str, light: tuple[float, float, float]) -> str:
+    """The shell piece ``mesh_key`` (``("surface", args of surface_mesh)`` or ``("walls", args of
+    walls_mesh)``) as an OBJ file for EGL, each face's normal replaced by the one with which EGL
+    shades it as TinyRenderer does under ``light`` (:func:`semx.scenes.shading.egl_normal`)."""
+    return meshfiles.with_material(_shell_text(mesh_key, light), texture)
 
 
 @functools.cache
-def _walls_text(walls: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...],
-                height: float, quad: float) -> str:
-    return meshfiles.obj_text(walls_mesh(walls, height, quad))
-
-
-def surface_obj(rects: tuple[tuple[float, float, float, float], ...], z: float, up: bool, tile: float,
-                quad: float, texture: str) -> str:
-    """:func:`surface_mesh` as an OBJ file with ``texture`` (for EGL, see :mod:`meshfiles`)."""
-    return meshfiles.with_material(_surface_text(rects, z, up, tile, quad), texture)
-
-
-def walls_obj(walls: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...],
-              height: float, quad: float, texture: str) -> str:
-    """:func:`walls_mesh` as an OBJ file with ``texture`` (for EGL, see :mod:`meshfiles`)."""
-    return meshfiles.with_material(_walls_text(walls, height, quad), texture)
+def _shell_text(mesh_key: MeshKey, light: tuple[float, float, float]) -> str:
+    kind, args = mesh_key
+    verts, idx, uvs, normals = surface_mesh(*args) if kind == "surface" else walls_mesh(*args)
+    shaded: dict[tuple[float, ...], list[float]] = {}
+    for n in normals:
+        key = tuple(n)
+        if key not in shaded:
+            shaded[key] = [round(v, 6) for v in shading.egl_normal((n[0], n[1], n[2]), light)]
+    return meshfiles.obj_text((verts, idx, uvs, [shaded[tuple(n)] for n in normals]))

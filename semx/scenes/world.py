@@ -21,7 +21,8 @@ from semx.errors import SemxError
 from semx.protocols import CameraIntrinsics, Pose
 from semx.scenes import rendering
 from semx.scenes.bodies import BodyBuilder, _path
-from semx.scenes.camera import TINY_AMBIENT, TINY_DIFFUSE, CameraView
+from semx.scenes.camera import CameraView
+from semx.scenes.shading import TINY_AMBIENT, TINY_DIFFUSE
 from semx.scenes.layout import RoomLayout
 from semx.scenes.shell import (
     CEILING_TILE_M,
@@ -29,15 +30,15 @@ from semx.scenes.shell import (
     SHELL_QUAD_M,
     WALL_TILE_M,
     Mesh,
+    MeshKey,
+    shell_obj,
     surface_mesh,
-    surface_obj,
     walls_mesh,
-    walls_obj,
 )
 
 __all__ = [
     "CEILING_TILE_M", "EGL_BUILDS_PER_CLIENT", "FLOOR_TILE_M", "SHELL_QUAD_M", "TINY_AMBIENT", "TINY_DIFFUSE",
-    "WALL_TILE_M", "BulletWorld", "Mesh", "surface_mesh", "surface_obj", "walls_mesh", "walls_obj",
+    "WALL_TILE_M", "BulletWorld", "Mesh", "shell_obj", "surface_mesh", "walls_mesh",
 ]
 
 #: under EGL, a client is replaced by a fresh one after this many room builds: the plugin keeps
@@ -76,6 +77,7 @@ class BulletWorld(BodyBuilder, CameraView):
         self.layout: RoomLayout | None = None
         self.bodies: dict[int, int] = {}  # instance id → body uid
         self.structure: dict[str, int] = {}  # floor / walls / ceiling → body uid
+        self._shell_textures: dict[str, str] = {}  # floor / walls / ceiling → its texture
         self._lut = np.full(1, -1, dtype=np.int32)
         self._keys: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.intp), np.zeros(0, np.intp))
         self.light_direction = (0.4, 0.3, 1.0)
@@ -159,11 +161,10 @@ class BulletWorld(BodyBuilder, CameraView):
         # the shell's pixels behind it are never shaded (benchmarks.md, "Rendering").
         if self.furniture_first:
             self.bodies = self._furniture(layout, paintings)
-        self.structure = {
-            "floor": self._surface(layout.floor_texture, 0.0, up=True, tile=FLOOR_TILE_M),
-            "ceiling": self._surface(layout.ceiling_texture, layout.wall_height, up=False, tile=CEILING_TILE_M),
-            "walls": self._walls(layout.wall_texture),
-        }
+        self.structure, self._shell_textures = {}, {}
+        self._shell("floor", layout.floor_texture)
+        self._shell("ceiling", layout.ceiling_texture)
+        self._shell("walls", layout.wall_texture)
         if not self.furniture_first:
             self.bodies = self._furniture(layout, paintings)
         self._index()
@@ -175,20 +176,30 @@ class BulletWorld(BodyBuilder, CameraView):
         client, _, plugin = rendering.open_client("egl", self.camera.width, self.camera.height)
         self.client, self._plugin, self._builds = client, plugin, 1
 
-    def _surface(self, texture: str, z: float, up: bool, tile: float) -> int:
-        assert self.layout is not None, "build() sets the layout first"
-        rects = tuple((float(r[0]), float(r[1]), float(r[2]), float(r[3])) for r in self.layout.rects)
-        if self.mesh_files:
-            return self._mesh_body(surface_obj(rects, z, up, tile, self.shell_quad_m, _path(texture)), texture)
-        return self._mesh_body(surface_mesh(rects, z, up, tile, self.shell_quad_m), texture)
-
-    def _walls(self, texture: str) -> int:
+    def _shell_mesh(self, which: str) -> MeshKey:
+        """The key :func:`semx.scenes.shell.shell_objs` takes for the ``floor``, ``ceiling`` or
+        ``walls`` of the room (the arguments of :func:`surface_mesh` or :func:`walls_mesh`)."""
         layout = self.layout
         assert layout is not None, "build() sets the layout first"
-        walls = tuple(((a[0], a[1]), (b[0], b[1]), (n[0], n[1])) for a, b, n in layout.walls())
-        if self.mesh_files:
-            return self._mesh_body(walls_obj(walls, layout.wall_height, self.shell_quad_m, _path(texture)), texture)
-        return self._mesh_body(walls_mesh(walls, layout.wall_height, self.shell_quad_m), texture)
+        if which == "walls":
+            walls = tuple(((a[0], a[1]), (b[0], b[1]), (n[0], n[1])) for a, b, n in layout.walls())
+            return "walls", (walls, layout.wall_height, self.shell_quad_m)
+        rects = tuple((float(r[0]), float(r[1]), float(r[2]), float(r[3])) for r in layout.rects)
+        up = which == "floor"
+        return "surface", (rects, 0.0 if up else layout.wall_height, up, FLOOR_TILE_M if up else CEILING_TILE_M,
+                           self.shell_quad_m)
+
+    def _shell(self, which: str, texture: str) -> None:
+        """Build the ``floor``, ``ceiling`` or ``walls`` with ``texture`` into :attr:`structure`:
+        a body of vertex lists under TinyRenderer, of an OBJ file under EGL whose normals make
+        EGL shade it as TinyRenderer does (:mod:`semx.scenes.shading`)."""
+        kind, args = self._shell_mesh(which)
+        self._shell_textures[which] = texture
+        if not self.mesh_files:
+            mesh = surface_mesh(*args) if kind == "surface" else walls_mesh(*args)
+            self.structure[which] = self._mesh_body(mesh, texture)
+            return
+        self.structure[which] = self._mesh_body(shell_obj((kind, args), _path(texture), self.light_direction), texture)
 
     def set_texture(self, which: str, texture: str) -> None:
         """Show ``texture`` on the ``floor``, ``ceiling`` or ``walls``."""
@@ -196,17 +207,23 @@ class BulletWorld(BodyBuilder, CameraView):
             self.p.changeVisualShape(self.structure[which], -1, textureUniqueId=self.texture(texture),
                                      physicsClientId=self.client)
             return
-        # the texture is part of the OBJ file: the surface is rebuilt from the file with it
-        layout = self.layout
-        assert layout is not None, "build() comes before set_texture()"
-        self.p.removeBody(self.structure[which], physicsClientId=self.client)
-        if which == "walls":
-            self.structure[which] = self._walls(texture)
-        else:
-            up = which == "floor"
-            self.structure[which] = self._surface(texture, 0.0 if up else layout.wall_height, up=up,
-                                                  tile=FLOOR_TILE_M if up else CEILING_TILE_M)
+        # the texture is part of the OBJ files: the surface is rebuilt from them with it
+        assert self.layout is not None, "build() comes before set_texture()"
+        self._rebuild_shell(which, texture)
         self._index()
+
+    def set_light(self, direction: tuple[float, float, float]) -> None:
+        """Light the built room from ``direction``; under EGL the shell is rebuilt with the
+        shading that matches TinyRenderer's under the new light (:mod:`semx.scenes.shading`)."""
+        self.light_direction = direction
+        if self.mesh_files and self.layout is not None:
+            for which, texture in list(self._shell_textures.items()):
+                self._rebuild_shell(which, texture)
+            self._index()
+
+    def _rebuild_shell(self, which: str, texture: str) -> None:
+        self.p.removeBody(self.structure.pop(which), physicsClientId=self.client)
+        self._shell(which, texture)
 
     def close(self) -> None:
         if self.client is not None and self.client >= 0:

@@ -3,8 +3,8 @@
 Both renderers render the same 10 rooms from the same 5 start poses each at 320×240. What the
 agent and the rewards read is compared: the depth (the state vector is made from it), the
 128-value depth state, the segmentation (objects and the VLM's ground truth come from it) and
-the ORB keypoint count (the geometric reward). RGB shading differs between the two (another
-lighting model) and is reported, not bounded. Runs wherever pybullet's EGL plugin loads (Mesa's
+the ORB keypoint count (the geometric reward), and the RGB frames themselves (the two renderers
+light differently; semx shades EGL's shell to TinyRenderer's, see ``semx.scenes.shading``). Runs wherever pybullet's EGL plugin loads (Mesa's
 llvmpipe on a CPU machine: ``.ci/run`` installs it); skipped with the reason elsewhere.
 """
 
@@ -92,7 +92,9 @@ def test_keypoint_counts_agree(frames, record_property):
     record_property("rgb_mean_abs_diff", rgb_mad)
     print(f"ORB count: median relative difference {np.median(rel):.3f}, {100 * (rel <= 0.15).mean():.0f} % of "
           f"frames within 15 %; RGB mean absolute difference {rgb_mad:.1f} grey levels")
-    assert float(np.median(rel)) <= 0.15
-    # per frame: rooms with little texture (a bare wall, 20 to 70 keypoints) swing most, and
-    # downward faces (the ceiling) are shaded darker by EGL's model than TinyRenderer's can be
-    assert float((rel <= 0.15).mean()) >= 0.85, f"{100 * (rel <= 0.15).mean():.0f} % of frames within 15 %"
+    assert float(np.median(rel)) <= 0.05
+    # per frame: the shell is shaded alike (semx.scenes.shading) and both sample textures without
+    # filtering; furniture keeps its true normals, which EGL shades darker where they face away
+    # from the light (one frame of the 50, a sofa, is 19 % off)
+    assert float((rel <= 0.15).mean()) >= 0.95, f"{100 * (rel <= 0.15).mean():.0f} % of frames within 15 %"
+    assert rgb_mad <= 4.0, f"RGB mean absolute difference {rgb_mad:.1f} grey levels"

@@ -72,8 +72,11 @@ def test_pinned_sets_the_variable_for_the_block_and_leaves_a_users_own(monkeypat
 
 def _blank_shell(monkeypatch) -> None:
     """Give EGL the shell as vertex lists again, which it does not draw (the bug the OBJ files fix)."""
-    monkeypatch.setattr(world_module, "surface_obj", lambda *a: world_module.surface_mesh(*a[:5]))
-    monkeypatch.setattr(world_module, "walls_obj", lambda *a: world_module.walls_mesh(*a[:3]))
+    def vertex_lists(key, texture, light):
+        kind, args = key
+        return world_module.surface_mesh(*args) if kind == "surface" else world_module.walls_mesh(*args)
+
+    monkeypatch.setattr(world_module, "shell_obj", vertex_lists)
 
 
 @needs_egl
@@ -168,7 +171,7 @@ def test_mesh_files_are_written_once_per_geometry_and_texture(tmp_path, monkeypa
         box = meshfiles.box_obj((0.5, 0.4, 0.3), tex)
         assert box.startswith(str(tmp_path / "meshes"))
         text = open(box).read()
-        assert text.count("\nv ") == 8 and text.count("\nf ") == 12
+        assert text.count("\nv ") == 24 and text.count("\nf ") == 12  # 4 corners per face: flat, own cell
         mtl = (tmp_path / "meshes" / text.split()[1]).read_text()
         assert "map_Kd tex-" in mtl and (tmp_path / "meshes" / mtl.split("map_Kd ")[1].strip()).is_file()
         mtime = os.stat(box).st_mtime_ns
