@@ -4,6 +4,7 @@ after the build (a moved object, a tinted one). A base of :class:`~semx.scenes.w
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from semx.scenes import assets, meshfiles
@@ -23,8 +24,12 @@ class BodyBuilder:
     p: Any
     client: int
     mesh_files: bool
+    light_direction: tuple[float, float, float]
     _textures: dict[str, int]
     bodies: dict[int, int]
+    #: per instance: what it was built as (its placement and painting), and its tint
+    _built: dict[int, tuple[Placed, str | None]]
+    _tints: dict[int, tuple[float, float, float]]
 
     def texture(self, path_or_name: str) -> int:
         path = _path(path_or_name)
@@ -36,6 +41,7 @@ class BodyBuilder:
 
     def _furniture(self, layout: RoomLayout, paintings: list[str] | None) -> dict[int, int]:
         bodies = {}
+        self._built, self._tints = {}, {}
         for o in layout.objects:
             painting = None
             if o.label == "painting" and paintings:
@@ -57,17 +63,18 @@ class BodyBuilder:
         p.changeVisualShape(uid, -1, textureUniqueId=self.texture(texture), physicsClientId=c)
         return uid
 
-    def _visual(self, part: Part) -> int:
+    def _visual(self, part: Part, light: tuple[float, float, float]) -> int:
+        """The visual shape of ``part``; ``light`` is the light's direction in the part's frame."""
         p, c = self.p, self.client
         rgba = [*part.color, 1.0]
         shape: int
         if self.mesh_files and part.shape == "box":
-            # under EGL every box is an OBJ file: flat-shaded as TinyRenderer shades GEOM_BOX (the
-            # GL renderer shades its own boxes smoothly, with corner normals), its texture, if
-            # any, in the file's material (see meshfiles)
-            shape = p.createVisualShape(p.GEOM_MESH, fileName=meshfiles.box_obj(part.dims, _path(part.texture)
-                                                                               if part.texture else None),
-                                        rgbaColor=rgba, physicsClientId=c)
+            # under EGL every box is an OBJ file: flat faces as TinyRenderer's GEOM_BOX has (the GL
+            # renderer shades its own boxes smoothly, with corner normals), each face's normal the
+            # one that makes EGL shade it as TinyRenderer does, its texture, if any, in the file's
+            # material (see meshfiles and shading)
+            path = meshfiles.box_obj(part.dims, _path(part.texture) if part.texture else None, light)
+            shape = p.createVisualShape(p.GEOM_MESH, fileName=path, rgbaColor=rgba, physicsClientId=c)
         elif self.mesh_files and part.texture and part.shape == "mesh":
             # under EGL the texture travels in the mesh file's material (see meshfiles)
             shape = p.createVisualShape(p.GEOM_MESH, fileName=meshfiles.retextured_obj(str(part.mesh), _path(part.texture)),
@@ -89,7 +96,11 @@ class BodyBuilder:
     def _object(self, o: Placed, painting: str | None) -> int:
         p, c = self.p, self.client
         plist = parts(o, painting)
-        vis = [self._visual(part) for part in plist]
+        cy, sy = math.cos(o.yaw), math.sin(o.yaw)
+        lx, ly, lz = self.light_direction
+        local = (cy * lx + sy * ly, -sy * lx + cy * ly, lz)  # the light in the object's frame
+        vis = [self._visual(part, local) for part in plist]
+        self._built[o.instance_id] = (o, painting)
         n = len(plist)
         orn = p.getQuaternionFromEuler([0, 0, o.yaw])
         uid: int = p.createMultiBody(
@@ -107,12 +118,31 @@ class BodyBuilder:
         return uid
 
     def move_object(self, o: Placed) -> None:
+        """Move ``o``'s body to its new placement; under EGL one that turned is rebuilt, as its
+        boxes' shading depends on their direction to the light."""
+        built, painting = self._built[o.instance_id]
+        if self.mesh_files and o.yaw != built.yaw:
+            self._rebuild_object(o, painting)
+            return
         uid = self.bodies[o.instance_id]
         orn = self.p.getQuaternionFromEuler([0, 0, o.yaw])
         self.p.resetBasePositionAndOrientation(uid, [o.x, o.y, o.z], orn, physicsClientId=self.client)
+        self._built[o.instance_id] = (o, painting)
+
+    def _rebuild_object(self, o: Placed, painting: str | None) -> None:
+        """Build ``o`` anew (a new body uid: the caller re-indexes), keeping its tint."""
+        self.p.removeBody(self.bodies[o.instance_id], physicsClientId=self.client)
+        self.bodies[o.instance_id] = self._object(o, painting)
+        if o.instance_id in self._tints:
+            self.set_color(o, self._tints[o.instance_id])
+
+    def _rebuild_furniture(self) -> None:
+        for o, painting in list(self._built.values()):
+            self._rebuild_object(o, painting)
 
     def set_color(self, o: Placed, scale: tuple[float, float, float]) -> None:
         """Tint every untextured part of ``o`` by ``scale`` (per channel) relative to its colour."""
+        self._tints[o.instance_id] = scale
         uid = self.bodies[o.instance_id]
         for i, part in enumerate(parts(o)):
             if part.texture is None:

@@ -25,6 +25,8 @@ import tempfile
 from pathlib import Path
 from typing import Callable, Sequence
 
+from semx.scenes import shading
+
 #: vertices, indices, uvs, normals of one mesh
 Mesh = tuple[Sequence[Sequence[float]], Sequence[int], Sequence[Sequence[float]], Sequence[Sequence[float]]]
 
@@ -152,16 +154,19 @@ _CUBE_UV: dict[tuple[int, int], tuple[tuple[float, tuple[int, float]], tuple[flo
 }
 
 
-def box_obj(dims: tuple[float, float, float], texture: str | None) -> str:
+def box_obj(dims: tuple[float, float, float], texture: str | None,
+            light: tuple[float, float, float] | None = None) -> str:
     """A box of full sizes ``dims`` centred on the origin, textured as pybullet textures its own
     boxes: each face flat-shaded (its own normal) and showing the cell of the texture that
     ``GEOM_BOX`` shows there (:data:`_CUBE_UV`), so a textured box looks under EGL as it does
-    in TinyRenderer."""
-    return with_material(_box_body(dims), texture)
+    in TinyRenderer. With ``light`` (the light's direction in the box's frame) each face's
+    normal is the one with which EGL shades it as TinyRenderer does
+    (:func:`semx.scenes.shading.egl_normal`); without, the face's own."""
+    return with_material(_box_body(dims, light), texture)
 
 
 @functools.cache
-def _box_body(dims: tuple[float, float, float]) -> str:
+def _box_body(dims: tuple[float, float, float], light: tuple[float, float, float] | None = None) -> str:
     verts: list[tuple[float, float, float]] = []
     uvs: list[tuple[float, float]] = []
     normals: list[tuple[float, float, float]] = []
@@ -177,7 +182,8 @@ def _box_body(dims: tuple[float, float, float]) -> str:
             uvs.append((u0 + us * unit[ua], 1.0 - (v0 + vs * unit[va])))  # OBJ's v counts from the bottom
             normal = [0.0, 0.0, 0.0]
             normal[axis] = float(side)
-            normals.append((normal[0], normal[1], normal[2]))
+            n = (normal[0], normal[1], normal[2])
+            normals.append(n if light is None else shading.egl_normal(n, light))
         # (a, b, axis) is right-handed when b follows a cyclically: the corners then run
         # counter-clockwise seen from +axis
         ccw_from_plus = (b - a) % 3 == 1

@@ -8,12 +8,12 @@ shades ``0.75 + 0.25·(n·l)`` for every normal (:func:`egl_shade`, checked on a
 under TinyRenderer and down to 0.50 under EGL, and a bare wall or the ceiling shows its
 texture with other contrast under each.
 
-The room's shell (floor, ceiling, walls: planar, one normal per face) is the part of a room
-whose shading semx controls under EGL: its OBJ files carry the normals EGL shades with. Since
-EGL's range holds TinyRenderer's, :func:`egl_normal` turns each face's normal towards or away
-from the light until EGL gives the face TinyRenderer's brightness; TinyRenderer's own frames
-do not change. Furniture keeps its true normals (its faces' directions change with the room's
-light and the furniture's jitter, which a cached mesh file cannot follow).
+The room's shell (floor, ceiling, walls) and every box of its furniture are OBJ files under
+EGL, planar faces with normals of semx's choosing. Since EGL's range holds TinyRenderer's,
+:func:`egl_normal` turns each face's normal towards or away from the light until EGL gives the
+face TinyRenderer's brightness; TinyRenderer's own frames do not change. The files depend on
+the light (and a box's on its turn), so a world rebuilds them when domain randomisation moves
+the light or turns an object. Cylinders, spheres and meshes from files keep their own normals.
 """
 
 from __future__ import annotations

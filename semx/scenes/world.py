@@ -23,7 +23,7 @@ from semx.scenes import rendering
 from semx.scenes.bodies import BodyBuilder, _path
 from semx.scenes.camera import CameraView
 from semx.scenes.shading import TINY_AMBIENT, TINY_DIFFUSE
-from semx.scenes.layout import RoomLayout
+from semx.scenes.layout import Placed, RoomLayout
 from semx.scenes.shell import (
     CEILING_TILE_M,
     FLOOR_TILE_M,
@@ -76,6 +76,8 @@ class BulletWorld(BodyBuilder, CameraView):
         self._textures: dict[str, int] = {}
         self.layout: RoomLayout | None = None
         self.bodies: dict[int, int] = {}  # instance id → body uid
+        self._built: dict[int, tuple[Placed, str | None]] = {}
+        self._tints: dict[int, tuple[float, float, float]] = {}
         self.structure: dict[str, int] = {}  # floor / walls / ceiling → body uid
         self._shell_textures: dict[str, str] = {}  # floor / walls / ceiling → its texture
         self._lut = np.full(1, -1, dtype=np.int32)
@@ -213,13 +215,19 @@ class BulletWorld(BodyBuilder, CameraView):
         self._index()
 
     def set_light(self, direction: tuple[float, float, float]) -> None:
-        """Light the built room from ``direction``; under EGL the shell is rebuilt with the
-        shading that matches TinyRenderer's under the new light (:mod:`semx.scenes.shading`)."""
+        """Light the built room from ``direction``; under EGL the shell and the furniture are
+        rebuilt with the shading that matches TinyRenderer's under the new light
+        (:mod:`semx.scenes.shading`)."""
         self.light_direction = direction
         if self.mesh_files and self.layout is not None:
             for which, texture in list(self._shell_textures.items()):
                 self._rebuild_shell(which, texture)
+            self._rebuild_furniture()
             self._index()
+
+    def move_object(self, o: Placed) -> None:
+        super().move_object(o)
+        self._index()  # a body rebuilt under EGL has a new uid
 
     def _rebuild_shell(self, which: str, texture: str) -> None:
         self.p.removeBody(self.structure.pop(which), physicsClientId=self.client)

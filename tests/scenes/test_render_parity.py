@@ -10,12 +10,12 @@ llvmpipe on a CPU machine: ``.ci/run`` installs it); skipped with the reason els
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pytest
 
 from semx.env import depth_state
-from semx.protocols import CameraIntrinsics, PluginContext
+from semx.protocols import CameraIntrinsics
+from semx.scenes.parity import compare, render_poses
 
 ROOMS = ("kitchen-01", "kitchen-06", "living_room-02", "living_room-05", "bedroom-03", "bedroom-07",
          "bathroom-04", "bathroom-08", "kitchen-11", "living_room-12")
@@ -30,25 +30,10 @@ def _egl_or_skip() -> None:
         pytest.skip("pybullet's EGL plugin does not load here (no EGL library or device)")
 
 
-def _frames(renderer: str) -> list:
-    from semx.scenes.rooms import RoomsParams, RoomsScene
-
-    scene = RoomsScene(RoomsParams(), PluginContext(camera=CAMERA, extras={"renderer": renderer}))
-    assert scene.renderer == renderer
-    out = []
-    try:
-        for room in ROOMS:
-            scene.load(room)
-            out += [scene.reset(seed) for seed in range(POSES)]
-    finally:
-        scene.close()
-    return out
-
-
 @pytest.fixture(scope="module")
 def frames() -> tuple[list, list]:
     _egl_or_skip()
-    return _frames("tiny"), _frames("egl")
+    return render_poses("tiny", ROOMS, POSES, CAMERA)[0], render_poses("egl", ROOMS, POSES, CAMERA)[0]
 
 
 def test_depth_and_state_agree(frames):
@@ -79,22 +64,33 @@ def test_segmentation_agrees(frames):
 
 
 def test_keypoint_counts_agree(frames, record_property):
-    tiny, egl = frames
-    orb = cv2.ORB_create(nfeatures=500)
-
-    def count(frame) -> int:
-        return len(orb.detect(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2GRAY), None))
-
-    rel = np.array([abs(count(b) - count(a)) / max(1, count(a)) for a, b in zip(tiny, egl)])
-    rgb_mad = float(np.mean([np.abs(a.rgb.astype(int) - b.rgb.astype(int)).mean() for a, b in zip(tiny, egl)]))
+    parity = compare(*frames)
+    rel = parity.orb_rel
+    rgb_mad = float(parity.rgb_mad.mean())
     record_property("orb_median_rel_diff", float(np.median(rel)))
     record_property("orb_frames_within_15pct", float((rel <= 0.15).mean()))
     record_property("rgb_mean_abs_diff", rgb_mad)
-    print(f"ORB count: median relative difference {np.median(rel):.3f}, {100 * (rel <= 0.15).mean():.0f} % of "
-          f"frames within 15 %; RGB mean absolute difference {rgb_mad:.1f} grey levels")
+    print(parity.summary())
     assert float(np.median(rel)) <= 0.05
-    # per frame: the shell is shaded alike (semx.scenes.shading) and both sample textures without
-    # filtering; furniture keeps its true normals, which EGL shades darker where they face away
-    # from the light (one frame of the 50, a sofa, is 19 % off)
-    assert float((rel <= 0.15).mean()) >= 0.95, f"{100 * (rel <= 0.15).mean():.0f} % of frames within 15 %"
+    # per frame: the shell and the boxes are shaded alike (semx.scenes.shading) and both renderers
+    # sample textures without filtering
+    worst = int(np.argmax(rel))
+    assert float(rel.max()) <= 0.15, f"{parity.scene_ids[worst]}: ORB counts differ by {100 * rel.max():.0f} %"
     assert rgb_mad <= 4.0, f"RGB mean absolute difference {rgb_mad:.1f} grey levels"
+
+
+def test_the_parity_benchmark_prints_the_same_measures(capsys):
+    import importlib.util
+    from pathlib import Path
+
+    _egl_or_skip()
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "render_parity.py"
+    spec = importlib.util.spec_from_file_location("render_parity", path)
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    assert bench.main(["--rooms", "kitchen-03", "--poses", "2", "--size", "160x120"]) == 0
+    out = capsys.readouterr().out
+    assert "2 frames: ORB counts within 15 % on" in out and "reset, median over frames" in out
+    assert bench.main(["--size", "wide"]) == 2
+    assert "--size: expected WxH, not 'wide'" in capsys.readouterr().err

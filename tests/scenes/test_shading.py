@@ -69,6 +69,17 @@ def test_a_box_file_looks_in_tinyrenderer_as_geom_box_does():
         p.disconnect(c)
 
 
+def test_a_box_file_with_a_light_carries_the_matching_normals():
+    light = (0.3, -0.5, 1.2)
+    text = open(meshfiles.box_obj((0.5, 0.4, 0.3), None, light)).read()
+    normals = [tuple(float(v) for v in ln.split()[1:]) for ln in text.splitlines() if ln.startswith("vn ")]
+    own = [tuple(float(v) for v in ln.split()[1:]) for ln in open(meshfiles.box_obj((0.5, 0.4, 0.3), None)).read()
+           .splitlines() if ln.startswith("vn ")]
+    assert len(normals) == len(own) == 24
+    for n, m in zip(normals, own):
+        assert shading.egl_shade(n, light) == pytest.approx(shading.tiny_shade(m, light), abs=1e-5)
+
+
 def _egl_or_skip() -> None:
     if rendering.egl_device() is None:
         pytest.skip("pybullet's EGL plugin does not load here (no EGL library or device)")
@@ -101,24 +112,30 @@ def test_egls_shading_model_is_what_semx_assumes():
         rendering.disconnect(client)
 
 
-def test_a_randomised_light_reshades_the_egl_shell():
-    """Domain randomisation moves the light after the build: EGL's shell follows it, and its
-    frames stay as bright as TinyRenderer's."""
+def test_domain_randomisation_keeps_egl_frames_like_tinyrenderers():
+    """Domain randomisation moves the light, retextures, tints, shifts furniture and turns small
+    objects after the build: EGL's shell and boxes follow (rebuilt with the new shading), and its
+    frames stay as bright as TinyRenderer's, with the same segmentation."""
     _egl_or_skip()
     from semx.scenes.rooms import RoomsParams, RoomsScene
 
     camera = CameraIntrinsics(width=160, height=120, fov_deg=90.0, height_m=1.5)
-    extras = {"domain_randomization": {"lights": True}}
-    frames = {}
+    dr = {"lights": True, "textures": True, "furniture_jitter_m": 0.1, "small_objects": True}
+    frames, lights = {}, set()
     for renderer in ("tiny", "egl"):
-        scene = RoomsScene(RoomsParams(), PluginContext(camera=camera, extras={**extras, "renderer": renderer}))
+        scene = RoomsScene(RoomsParams(), PluginContext(camera=camera, extras={"domain_randomization": dr,
+                                                                                "renderer": renderer}))
         try:
-            scene.load("living_room-12")
-            frames[renderer] = [scene.reset(seed) for seed in range(3)]
-            lights = {scene.world.light_direction}
+            frames[renderer] = []
+            for room in ("living_room-12", "kitchen-06"):
+                scene.load(room)
+                for seed in range(3):
+                    frames[renderer].append(scene.reset(seed))
+                    lights.add(scene.world.light_direction)
         finally:
             scene.close()
-    assert lights != {(0.4, 0.3, 1.0)}
+    assert len(lights) > 2, "the light did not move"
     for a, b in zip(frames["tiny"], frames["egl"]):
         mad = float(np.abs(a.rgb.astype(int) - b.rgb.astype(int)).mean())
         assert mad < 4.0, f"{a.scene_id}: EGL and TinyRenderer differ by {mad:.1f} grey levels"
+        assert float((a.seg == b.seg).mean()) >= 0.99, f"{a.scene_id}: segmentation differs"
