@@ -34,22 +34,29 @@ HiddenSizes = Annotated[list[Annotated[int, Field(ge=1, le=MAX_HIDDEN)]],
                         Field(min_length=1, max_length=MAX_HIDDEN_LAYERS)]
 
 
-def paper(where: str, note: str = "", *, unit: str | None = None) -> dict[str, Any]:
+def paper(where: str, note: str = "", *, unit: str | None = None, added: bool = False) -> dict[str, Any]:
     """Field keywords for a default the paper states, and where: ``Field(..., **paper("§3.2"))``.
 
     ``note`` says what semx adds around it (the other choices a field offers, say). The
     metadata lands in the field's ``json_schema_extra`` (so in ``semx spec schema`` and
     docs/spec.md), never in a dumped spec or its hash.
+
+    ``added`` marks a field added after specs were already hashed, whose default does what semx
+    did before it existed: :func:`hash_view` leaves it out of a spec's hash while it has that
+    default, so the trials of a grid keep their keys (and stay completed) when the option
+    arrives. Its default must never change: a new default is a new field.
     """
-    return _source("paper", where=where, why=note, unit=unit)
+    return _source("paper", where=where, why=note, unit=unit, added=added)
 
 
-def assumed(why: str, *, unit: str | None = None) -> dict[str, Any]:
-    """Field keywords for a default the paper does not state: semx's assumption and its reason."""
-    return _source("assumption", why=why, unit=unit)
+def assumed(why: str, *, unit: str | None = None, added: bool = False) -> dict[str, Any]:
+    """Field keywords for a default the paper does not state: semx's assumption and its reason
+    (``added``: as for :func:`paper`)."""
+    return _source("assumption", why=why, unit=unit, added=added)
 
 
-def _source(source: str, *, where: str = "", why: str = "", unit: str | None = None) -> dict[str, Any]:
+def _source(source: str, *, where: str = "", why: str = "", unit: str | None = None,
+            added: bool = False) -> dict[str, Any]:
     if not (where if source == "paper" else why):
         raise ValueError(f"a {source} source needs {'where the paper states it' if source == 'paper' else 'a reason'}")
     extra: dict[str, Any] = {"source": source}
@@ -59,7 +66,34 @@ def _source(source: str, *, where: str = "", why: str = "", unit: str | None = N
         extra["why"] = why
     if unit:
         extra["unit"] = unit
+    if added:
+        extra["added"] = True
     return {"json_schema_extra": extra}
+
+
+def hash_view(model: BaseModel) -> Any:
+    """``model`` dumped as JSON data for hashing: every field, except fields marked ``added``
+    (:func:`paper`, :func:`assumed`) that hold their default, in nested models and lists too."""
+    return _hash_view(model, model.model_dump(mode="json"))
+
+
+def _hash_view(value: Any, dumped: Any) -> Any:
+    if isinstance(value, BaseModel) and isinstance(dumped, dict):
+        out = {}
+        for name, field in type(value).model_fields.items():
+            if name not in dumped:
+                continue
+            extra = field.json_schema_extra if isinstance(field.json_schema_extra, dict) else {}
+            item = getattr(value, name)
+            if extra.get("added") and item == field.default:
+                continue
+            out[name] = _hash_view(item, dumped[name])
+        return out
+    if isinstance(value, (list, tuple)) and isinstance(dumped, list) and len(value) == len(dumped):
+        return [_hash_view(v, d) for v, d in zip(value, dumped)]
+    if isinstance(value, dict) and isinstance(dumped, dict):
+        return {k: _hash_view(value[k], d) if k in value else d for k, d in dumped.items()}
+    return dumped
 
 
 @dataclass(frozen=True)

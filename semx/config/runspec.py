@@ -22,6 +22,7 @@ from semx.config.base import (
     SceneSelector,
     StrictModel,
     assumed,
+    hash_view,
     paper,
 )
 from semx.config.schema import (
@@ -205,5 +206,5 @@ class RunSpec(StrictModel):
 
     def spec_hash(self) -> str:
         """A stable hash of the resolved spec (16 hex digits)."""
-        text = json.dumps(self.model_dump(mode="json"), sort_keys=True)
+        text = json.dumps(hash_view(self), sort_keys=True)  # options added later count once set
         return hashlib.sha256(text.encode()).hexdigest()[:16]

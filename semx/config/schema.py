@@ -126,6 +126,15 @@ class EnvSpec(StrictModel):
         5.0, gt=0.1, le=100.0, description="Depth that maps to 1.0 in the state vector, metres.",
         **assumed("Rooms are a few metres a side; deeper readings saturate at 1.0.", unit="m"),
     )
+    state_reduction: Literal["band", "obstacles"] = Field(
+        "band",
+        description="How the depth frame becomes the state vector: `band`, the nearest depth per "
+        "column bin over rows H/4–3H/4; `obstacles`, the nearest return per column bin over the "
+        "whole frame among points 0.05–2.0 m above the floor (floor and ceiling left out).",
+        **assumed("The paper says only \"spatially downsample\". `band` is semx's first reading and "
+                  "loses low furniture up close (docs/state.md); `obstacles` reads it down to the "
+                  "frame's bottom edge.", added=True),
+    )
     action_space: Literal["continuous", "discrete"] = Field(
         "continuous",
         description="`continuous`: Box(-1,1,(4,)) whose argmax is the action (DDPG); "

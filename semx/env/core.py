@@ -29,6 +29,7 @@ from gymnasium import spaces
 
 from semx.composition import camera_of, plan_composition, plugin_context
 from semx.env.perception import Perception, built_plugin
+from semx.env.state import state_reducer
 from semx.errors import SemxError
 from semx.protocols import Action, Frame, StepContext, VlmResult
 from semx.seeding import derive
@@ -43,21 +44,6 @@ ENV_ID = "semx/Explore-v0"
 def unwrap_env(env: Any) -> Any:
     """The innermost env under any gymnasium wrappers (``env`` itself when it has none)."""
     return getattr(env, "unwrapped", env)
-
-
-def depth_state(depth: np.ndarray, n: int, depth_max: float) -> np.ndarray:
-    """The depth state vector: N column bins of the frame's central horizontal band.
-
-    Rows ``[H/4, 3H/4)`` form the band; its columns are split into ``n`` contiguous bins of
-    (nearly) equal width; each value is the nearest depth in its bin, clipped to ``depth_max``
-    and divided by it. See ``docs/state.md``.
-    """
-    h, w = depth.shape
-    band = depth[h // 4 : max(h // 4 + 1, (3 * h) // 4)]
-    col_min = band.min(axis=0)
-    edges = np.linspace(0, w, n + 1).astype(np.intp)[:-1]
-    vec = np.minimum.reduceat(col_min, edges)
-    return (np.clip(vec, 0.0, depth_max) / depth_max).astype(np.float32)
 
 
 def run_spec_of(spec: RunSpec | Mapping[str, Any] | None, overrides: Sequence[str] = ()) -> RunSpec:
@@ -130,6 +116,7 @@ class ExploreEnv(gym.Env):
         self.camera = camera_of(s)
         self.state_size = e.state_size
         self.depth_max_m = e.depth_max_m
+        self._state = state_reducer(e.state_reduction, e.state_size, e.depth_max_m, self.camera)
         self.query_target = e.query_target
         self.detector_runs = e.detector_runs
         self.terminate_on_collision = e.terminate_on_collision
@@ -374,7 +361,7 @@ class ExploreEnv(gym.Env):
         return self._obs(frame), float(reward), terminated, truncated, info
 
     def _obs(self, frame: Frame) -> np.ndarray:
-        return depth_state(frame.depth, self.state_size, self.depth_max_m)
+        return self._state(frame.depth)
 
     def render(self) -> np.ndarray | None:
         if self.last_frame is None:

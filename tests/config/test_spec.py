@@ -1,5 +1,7 @@
 """Run specs: valid, invalid (every problem with its path), round trip, overrides, docs."""
 
+import hashlib
+import json
 from pathlib import Path
 
 import pytest
@@ -516,3 +518,22 @@ def test_validate_and_resume_refuse_what_the_rules_refuse_with_one_line(tmp_path
             lines = result.stderr.strip().splitlines()
             assert len(lines) == 1 and lines[0].startswith(f"{spec_path}: {field}: "), (args, lines)
             assert "Traceback" not in result.output
+
+
+def test_an_option_added_later_keeps_the_hash_at_its_default_and_changes_it_when_set():
+    """Fields marked ``added`` (their default is what semx did before them) stay out of the hash
+    while at their default, so a grid's finished trials keep their keys when an option arrives."""
+    from semx.config.base import hash_view
+
+    spec = RunSpec()
+    assert "state_reduction" in spec.model_dump()["env"]
+    assert "state_reduction" not in hash_view(spec)["env"]
+    before = json.dumps({**spec.model_dump(mode="json"),
+                         "env": {k: v for k, v in spec.model_dump(mode="json")["env"].items() if k != "state_reduction"}},
+                        sort_keys=True)
+    assert spec.spec_hash() == hashlib.sha256(before.encode()).hexdigest()[:16]
+    changed = spec_from_mapping({"env": {"state_reduction": "obstacles"}})
+    assert changed.spec_hash() != spec.spec_hash()
+    assert hash_view(changed)["env"]["state_reduction"] == "obstacles"
+    # in lists of models too: every phase and layer is walked
+    assert len(hash_view(spec)["curriculum"]) == len(spec.curriculum)

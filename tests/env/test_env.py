@@ -83,6 +83,17 @@ def test_observation_is_the_depth_state_vector(tiny_spec):
     env.close()
 
 
+def test_the_obstacles_reduction_is_the_observation_when_asked(tiny_spec):
+    from semx.env import obstacle_state
+
+    env = ExploreEnv(tiny_spec.model_copy(update={"env": tiny_spec.env.model_copy(update={"state_reduction": "obstacles"})}))
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(obs, obstacle_state(env.last_frame.depth, 16, env.depth_max_m, env.camera))
+    obs, *_ = env.step(np.array([0, 1, 0, 0], dtype=np.float32))
+    np.testing.assert_array_equal(obs, obstacle_state(env.last_frame.depth, 16, env.depth_max_m, env.camera))
+    env.close()
+
+
 def test_depth_state_takes_column_bin_minima_of_the_central_band():
     depth = np.full((8, 8), 4.0, dtype=np.float32)
     depth[0, :] = 0.1  # outside the band: ignored
@@ -279,3 +290,27 @@ def test_relabelled_runs_score_detection_layers_in_every_phase(tiny_spec_dict):
     info = env.step(one_hot(Action.ROTATE_LEFT))[4]
     assert not info["detector_ran"] and info["reward_terms"]["objects"] == 0.0
     env.close()
+
+
+def test_obstacle_state_leaves_floor_and_ceiling_out():
+    """A synthetic frame: floor below the horizon, a ceiling above, and a low table 1.5 m away in
+    columns 10–19 (only its bottom rows show it). The band reads the floor past the table; the
+    obstacles reading reads the table there and the free depth elsewhere."""
+    from semx.env import obstacle_state
+    from semx.protocols import CameraIntrinsics
+
+    cam = CameraIntrinsics(width=64, height=96, fov_deg=90.0, height_m=1.5)
+    rows = np.arange(96, dtype=np.float32)[:, None]
+    below = (rows + 1 - 48) / cam.fy  # tan of each row's ray below the horizon, as TinyRenderer samples it
+    depth = np.where(below > 0, 1.5 / np.maximum(below, 1e-6), 1.0 / np.maximum(-below, 1e-6))  # floor, ceiling 2.5 m
+    depth = np.minimum(depth, 9.0).astype(np.float32) * np.ones((1, 64), np.float32)
+    table_rows = 1.5 - 1.5 * below[:, 0] <= 0.6  # rows whose ray meets the table's 0.6 m height inside 1.5 m
+    assert table_rows[: (3 * 96) // 4].sum() == 0  # all of them below the band
+    depth[np.ix_(table_rows, np.arange(10, 20))] = 1.5
+    band = depth_state(depth, 8, 5.0) * 5.0
+    seen = obstacle_state(depth, 8, 5.0, cam) * 5.0
+    # the band cannot tell the table's bins (1 and 2: columns 8–23) from free ones: it reads the
+    # ceiling's nearest row in all of them
+    assert band[1] == pytest.approx(band[0]) and band[2] == pytest.approx(band[0]) and band[0] > 1.9
+    assert seen[1] == pytest.approx(1.5) and seen[2] == pytest.approx(1.5)
+    assert seen[0] == pytest.approx(5.0) and seen[7] == pytest.approx(5.0)  # nothing to hit: depth_max

@@ -95,3 +95,21 @@ def test_the_band_loses_a_table_nearer_than_the_formula(room):
     # and once the far edge is nearer than d*, the table is not in the band at all
     assert _look(room, d_star - depth + 0.05)[1]
     assert not _look(room, d_star - depth - 0.05)[1]
+
+
+def test_the_obstacles_reading_keeps_the_table_the_band_loses(room):
+    """``env.state_reduction: obstacles`` reads the table top inside d*, where the band reads past it."""
+    from semx.env import obstacle_state
+
+    scene, e, table, u, half, reach = room
+    tan = 0.5 * math.tan(math.radians(e.fov_deg) / 2)
+    d_star = (e.camera_height_m - table.top) / tan
+    cam = CameraIntrinsics(width=e.width, height=e.height, fov_deg=e.fov_deg, height_m=e.camera_height_m)
+    d = d_star - 0.3  # inside d*: the band no longer sees the table's edge
+    pose = Pose(table.x + u[0] * (half + d), table.y + u[1] * (half + d), math.atan2(-u[1], -u[0]))
+    f = scene.render_pose(pose)
+    mid = e.state_size // 2
+    band = float(depth_state(f.depth, e.state_size, e.depth_max_m)[mid - 1:mid + 1].min() * e.depth_max_m)
+    seen = float(obstacle_state(f.depth, e.state_size, e.depth_max_m, cam)[mid - 1:mid + 1].min() * e.depth_max_m)
+    assert band > d + 0.2, f"the band should read past the table: {band:.2f} m at {d:.2f} m"
+    assert seen == pytest.approx(d, abs=0.02), f"the obstacles reading gives {seen:.3f} m for the edge at {d:.3f} m"
