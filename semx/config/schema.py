@@ -183,6 +183,14 @@ class EnvSpec(StrictModel):
         **assumed("Off keeps the paper's state (§3.2). On, it raised the quickstart's coverage on the val "
                   "scenes (measured in docs/training.md)."),
     )
+    observe_loop: bool = Field(
+        False,
+        description="Append 3 values that let a policy leave a loop: steps since the last move that "
+        "went anywhere, repeats of the last action, and visits to the current cell this episode, "
+        "each log(1 + k) / log(1 + max_steps) (docs/state.md; beyond the paper).",
+        **assumed("Off keeps the paper's state (§3.2). The own map's visit count stops at 5, so turning on "
+                  "the spot or querying again becomes a fixed point of a greedy policy.", added=True),
+    )
     domain_randomization: DomainRandomizationSpec = Field(
         default_factory=DomainRandomizationSpec, description="Domain randomisation switches."
     )

@@ -21,14 +21,14 @@ import gymnasium as gym
 from semx.env.core import ENV_ID, ExploreEnv, run_spec_of, unwrap_env
 from semx.env.perception import Perception
 from semx.env.state import REDUCTIONS, depth_state, obstacle_state, state_reducer
-from semx.env.wrappers import (LAST_ACTION_SIZE, WRAPPERS, EgoMapObservation, LastActionObservation, observe,
-                               spec_wrappers)
+from semx.env.wrappers import (LAST_ACTION_SIZE, LOOP_SIZE, WRAPPERS, EgoMapObservation, LastActionObservation,
+                               LoopObservation, observe, spec_wrappers)
 from semx.errors import SemxError
 from semx.spec import EnvSettings, RunSpec, spec_from_mapping
 
-__all__ = ["ENV_ID", "LAST_ACTION_SIZE", "REDUCTIONS", "WRAPPERS", "EgoMapObservation", "ExploreEnv",
-           "LastActionObservation", "Perception", "depth_state", "make", "make_env", "observe", "obstacle_state",
-           "spec_wrappers", "state_reducer", "unwrap_env"]
+__all__ = ["ENV_ID", "LAST_ACTION_SIZE", "LOOP_SIZE", "REDUCTIONS", "WRAPPERS", "EgoMapObservation", "ExploreEnv",
+           "LastActionObservation", "LoopObservation", "Perception", "depth_state", "make", "make_env", "observe",
+           "obstacle_state", "spec_wrappers", "state_reducer", "unwrap_env"]
 
 
 def make_env(spec: RunSpec | Mapping[str, Any], run_dir: str | Path | None = None, registry: Any = None, *,

@@ -8,6 +8,8 @@ Each appends its values after those of the env it wraps, so composing them fixes
   action one-hot (4 values), then whether it collided (1 value); zeros after a reset.
 * :class:`EgoMapObservation` (``env.observe_map``, ``"map"``): 17 values of the agent's own
   map of the episode (:class:`~semx.perception.egomap.EgoMap`).
+* :class:`LoopObservation` (``env.observe_loop``, ``"loop"``): steps since the last move that
+  went anywhere, repeats of the last action, and visits to the current cell (3 values).
 
 :func:`observe` applies them by name (``observe(env, ["last_action", "map"])``), and
 :func:`spec_wrappers` names those a spec's ``env.observe_*`` turn on: :func:`semx.env.make`
@@ -109,15 +111,72 @@ class EgoMapObservation(ObservationExtra):
         return features
 
 
+#: values appended by ``env.observe_loop``
+LOOP_SIZE = 3
+
+
+class LoopObservation(ObservationExtra):
+    """What a policy needs to leave a loop (``env.observe_loop``): the steps since the last
+    move that went anywhere, how many times in a row the last action was taken, and how often
+    the agent has stood in its current cell this episode. Each count ``k`` appears as
+    ``log(1 + k) / log(1 + max_steps)``: it keeps growing over the whole episode where the own
+    map's visit count stops at 5 (a policy at a fixed point sees the values change, so the
+    fixed point can be learned away).
+
+    Cells are squares of ``env.step_size_m`` on the agent's odometry (its pose), so one forward
+    move is one cell."""
+
+    size = LOOP_SIZE
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.cell_m = float(env.unwrapped.run_spec.env.step_size_m)  # type: ignore[attr-defined]
+        self._visits: dict[tuple[int, int], int] = {}
+        self._still = self._repeats = 0
+        self._last = -1
+        self._scale = 1.0
+
+    def _cell(self, x: float, y: float) -> tuple[int, int]:
+        return int(np.floor(x / self.cell_m)), int(np.floor(y / self.cell_m))
+
+    def _values(self, cell: tuple[int, int]) -> np.ndarray:
+        counts = np.array([self._still, self._repeats, self._visits[cell]], dtype=np.float64)
+        return (np.log1p(counts) / self._scale).clip(0.0, 1.0).astype(np.float32)
+
+    def _extra_reset(self, info: Mapping[str, Any]) -> np.ndarray:
+        base = self.env.unwrapped
+        self._scale = float(np.log1p(max(1, int(base.max_steps))))  # type: ignore[attr-defined]
+        pose = base.last_frame.pose  # type: ignore[attr-defined]
+        cell = self._cell(pose.x, pose.y)
+        self._visits = {cell: 1}
+        self._still = self._repeats = 0
+        self._last = -1
+        return self._values(cell)
+
+    def _extra_step(self, info: Mapping[str, Any]) -> np.ndarray:
+        action = int(info["action"])
+        moved = action == int(Action.MOVE_FORWARD) and not bool(info["collided"])
+        self._still = 0 if moved else self._still + 1
+        self._repeats = self._repeats + 1 if action == self._last else 1
+        self._last = action
+        x, y, _ = info["pose"]
+        cell = self._cell(float(x), float(y))
+        self._visits[cell] = self._visits.get(cell, 0) + 1
+        return self._values(cell)
+
+
 #: the observation wrappers by name, in the order a spec's ``env.observe_*`` stack them
-WRAPPERS: dict[str, type[ObservationExtra]] = {"last_action": LastActionObservation, "map": EgoMapObservation}
+WRAPPERS: dict[str, type[ObservationExtra]] = {"last_action": LastActionObservation, "map": EgoMapObservation,
+                                               "loop": LoopObservation}
 
 
 def spec_wrappers(settings: Any) -> list[str]:
-    """The wrappers a spec's env section turns on (``observe_last_action``, ``observe_map``), in order.
-    ``settings`` is a :class:`~semx.spec.RunSpec` or its :class:`~semx.spec.EnvSettings`."""
+    """The wrappers a spec's env section turns on (``observe_last_action``, ``observe_map``,
+    ``observe_loop``), in order. ``settings`` is a :class:`~semx.spec.RunSpec` or its
+    :class:`~semx.spec.EnvSettings`."""
     e = getattr(settings, "env", settings)
-    return [name for name, on in (("last_action", e.observe_last_action), ("map", e.observe_map)) if on]
+    return [name for name, on in (("last_action", e.observe_last_action), ("map", e.observe_map),
+                                  ("loop", e.observe_loop)) if on]
 
 
 def observe(env: gym.Env, names: Sequence[str]) -> gym.Env:

@@ -170,3 +170,32 @@ def test_a_plugin_that_fails_while_the_env_builds_it_names_the_spec_field(tiny_s
 
     (problem,) = spec_plugin_problems(spec_from_mapping(tiny_spec_dict), reg, source="s.yaml", build=True)
     assert (problem.path, problem.message) == ("detector.plugin", str(info.value).split(": ", 2)[2])
+
+
+def test_the_loop_values_count_standing_still_repeats_and_visits(tiny_spec_dict):
+    """Turning on the spot: the steps since a move, the repeats and the cell's visits all grow,
+    and keep growing past 5 (where the own map's visit count stops); a forward move that goes
+    somewhere sets the first back to 0 and the repeats to 1."""
+    from semx.env import LOOP_SIZE, LoopObservation
+
+    tiny_spec_dict["env"].update(observe_loop=True)
+    env = make_env(tiny_spec_dict)
+    assert spec_wrappers(spec_from_mapping(tiny_spec_dict)) == ["loop"]
+    assert isinstance(env, LoopObservation) and LOOP_SIZE == 3
+    obs, _ = env.reset(seed=0)
+    n = unwrap_env(env).state_size
+    scale = np.log1p(unwrap_env(env).max_steps)
+    assert obs[n:].tolist() == pytest.approx([0.0, 0.0, np.log1p(1) / scale])
+    left = np.array([1, -1, -1, -1], dtype=np.float32)
+    for k in range(1, 9):
+        obs, *_ = env.step(left)
+        assert obs[n:] == pytest.approx([np.log1p(k) / scale, np.log1p(k) / scale, np.log1p(k + 1) / scale], abs=1e-6)
+    fwd = np.array([-1, 1, -1, -1], dtype=np.float32)
+    for _ in range(12):  # turn until a forward move goes somewhere
+        obs, _, _, _, info = env.step(fwd)
+        if not info["collided"]:
+            break
+        obs, *_ = env.step(left)
+    assert not info["collided"], "no free direction from the start"
+    assert obs[n] == 0.0 and obs[n + 1] == pytest.approx(np.log1p(1) / scale)
+    env.close()
