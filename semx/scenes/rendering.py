@@ -29,11 +29,11 @@ import os
 import pkgutil
 import struct
 import sys
-import tempfile
 from dataclasses import dataclass
 from typing import Any, Iterator, Literal
 
 from semx.errors import SemxError
+from semx.native import captured_output
 
 RendererName = Literal["auto", "tiny", "egl"]
 
@@ -101,36 +101,6 @@ def _egl_plugin_file() -> str | None:
     return loader.get_filename() if loader is not None else None  # type: ignore[attr-defined]
 
 
-@contextlib.contextmanager
-def _captured_output() -> Iterator[list[str]]:
-    """What C code writes to file descriptors 1 and 2 inside the block, as lines (the EGL plugin
-    prints its device and GL strings there; they would otherwise land in the middle of semx's
-    own output)."""
-    lines: list[str] = []
-    sys.stdout.flush()
-    sys.stderr.flush()
-    try:
-        saved = [os.dup(1), os.dup(2)]
-    except OSError:  # no usable descriptors: nothing to capture
-        yield lines
-        return
-    with tempfile.TemporaryFile() as tmp:
-        try:
-            os.dup2(tmp.fileno(), 1)
-            os.dup2(tmp.fileno(), 2)
-            yield lines
-        finally:
-            try:
-                ctypes.CDLL(None).fflush(None)
-            except (OSError, AttributeError):
-                pass
-            for fd, old in zip((1, 2), saved):
-                os.dup2(old, fd)
-                os.close(old)
-            tmp.seek(0)
-            lines += tmp.read().decode(errors="replace").splitlines()
-
-
 def load_egl(client: int) -> tuple[int, str]:
     """Load the EGL plugin into ``client``: ``(plugin id, GL_RENDERER)``; the id is < 0 when it
     does not load."""
@@ -141,7 +111,7 @@ def load_egl(client: int) -> tuple[int, str]:
     # does, so both renderers show the same texture detail (keypoint counts depend on it); a GPU
     # ignores the variable
     os.environ.setdefault("LP_PERF", "no_mipmap,no_linear")
-    with _captured_output() as lines:
+    with captured_output() as lines:
         if path is not None:
             plugin = int(p.loadPlugin(path, "_eglRendererPlugin", physicsClientId=client))
         else:
@@ -258,7 +228,7 @@ def _connect() -> int:
 def disconnect(client: int) -> None:
     """Disconnect ``client``, keeping the EGL plugin's goodbye line out of semx's output."""
     p = import_pybullet()
-    with _captured_output():
+    with captured_output():
         p.disconnect(client)
 
 
