@@ -71,6 +71,8 @@ def eval_progress(quiet: bool) -> tuple[Progress | None, Any]:
             bar.start()
         desc = (f"{ev.label} · {ev.scene_id} ({ev.scene_index + 1}/{ev.scenes}) · "
                 f"episode {ev.episode + 1}/{ev.episodes} · step {ev.step}/{ev.max_steps}")
+        if getattr(ev, "video", None):
+            desc += f" · video {ev.video[0]}/{ev.video[1]} frames"
         bar.update(task, description=desc, completed=ev.done, total=ev.total)
 
     return bar, update

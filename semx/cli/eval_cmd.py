@@ -39,6 +39,10 @@ def evaluate(
         None, "--workers", metavar="N|auto", help="Worker processes for the episodes: 0 runs them in this "
         "process, N on N processes, auto one per core (in this process under 2000 env steps in all). "
         "Default: the spec's eval.workers (auto). The records are the same either way."),
+    video: int = typer.Option(
+        0, "--video", metavar="N", help="Film the first N episodes of each policy (the same scenes and start "
+        "poses for every row) into OUT/videos: RGB, depth, own map beside the ground truth, actions and "
+        "rewards, as WebM (or GIF where no WebM encoder opens). 0: none."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress display; print Table 1 only."),
 ) -> None:
     """Evaluate a run's phase checkpoints and baselines on the same scenes and start poses.
@@ -57,7 +61,7 @@ def evaluate(
     try:
         done = evaluate_run(run, policy=policy, phases=phases, scenes=scenes, episodes=episodes, steps=steps,
                             seed=seed, figure_scenes=figs, spec_path=spec_path, overrides=overrides, out=out,
-                            progress=update)
+                            progress=update, video=video)
     except KeyboardInterrupt:
         if bar is not None:
             bar.stop()
@@ -73,3 +77,7 @@ def evaluate(
                   f"seed {plan.seed}; outputs in [bold]{done.out}[/bold] "
                   f"(table1/table2{'/paired' if len(done.tables) > 2 else ''} .csv .json .md, episodes.jsonl, "
                   f"trajectories.png, coverage.png)")
+    if done.videos:
+        console.print(f"{len(done.videos)} episode videos in [bold]{done.out / 'videos'}[/bold] (videos.json lists them)")
+    if done.video_note:
+        print(done.video_note, file=sys.stderr)

@@ -59,6 +59,7 @@ class EvalProgress:
     max_steps: int
     done: int  # episodes finished so far, over every label
     total: int  # episodes to run, over every label
+    video: tuple[int, int] | None = None  # (frames encoded, frames) while the episode's video is written
 
 
 ProgressFn = Callable[[EvalProgress], None]
@@ -164,10 +165,15 @@ def run_episode(
     progress: Callable[[int], None] | None = None,
     training_seed: int | None = None,
     levels: tuple[float, float] = (-0.3, 0.3),
+    video: str | None = None,
+    video_fps: float = 5.0,
+    video_progress: Callable[[int, int], None] | None = None,
 ) -> tuple[EpisodeRecord, TopDownMap]:
     """One episode of ``policy`` from the plan's start pose for (scene, episode). An agent row
     carries its run's ``training_seed``; ``levels`` are the thresholds that discretise a query's
-    VLM score (the semantic layer's)."""
+    VLM score (the semantic layer's). With ``video`` (a path stem) the episode is also filmed
+    (:class:`semx.video.EpisodeRecorder`), which changes nothing it records; ``video_progress``
+    is told (frames encoded, frames) while it is written."""
     seed = plan.episode_seed(scene_id, episode)
     obs, _ = env.reset(seed=seed, options={"scene_id": scene_id})
     base = unwrap_env(env)
@@ -180,9 +186,15 @@ def run_episode(
     meter = EpisodeMeter(label, scene_id, episode, seed, top, plan.visibility_m, phase=phase,
                          training_seed=training_seed if phase is not None else None, levels=levels)
     meter.start(base.last_frame)
+    recorder = None
+    if video is not None:
+        from semx.video import EpisodeRecorder
+
+        recorder = EpisodeRecorder(env, title=f"{label} | {scene_id} | episode {episode + 1}", truth=top)
+        recorder.reset()
     for t in range(plan.max_steps):
         action = policy(obs, env)
-        obs, _, terminated, truncated, info = env.step(to_env_action(env, action))
+        obs, reward, terminated, truncated, info = env.step(to_env_action(env, action))
         if measure is not None and "detections" not in info:
             info = dict(info)
             # a query or a blocked move shows the very frame of the step before: measuring it
@@ -190,10 +202,16 @@ def run_episode(
             unchanged = info.get("collided") or info.get("action") == int(Action.QUERY)
             info["detections"] = [] if unchanged else measure.detect(base.last_frame)
         meter.step(base.last_frame, info)
+        if recorder is not None:
+            recorder.step(info, float(reward))
         if progress is not None:
             progress(t + 1)
         if terminated or truncated:
             break
+    if recorder is not None and video is not None:
+        total = len(recorder.frames)
+        recorder.write(video, fps=video_fps,
+                       on_frame=(lambda i: video_progress(i, total)) if video_progress is not None else None)
     record = meter.finish()
     record.privileged = bool(getattr(type(policy), "privileged", False))
     return record, top

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 from semx.composition import run_detects_always
 from semx.env import make_env, unwrap_env
 from semx.errors import CheckpointError, RunError, SemxError
+from semx.evaluation.videos import VideoRequest, stem_for
 from semx.evaluation.episodes import (MAP_CELL_M, AgentPolicy, EvalPlan, EvalProgress, MeasureDetector, PolicyFn,
                                       ProgressFn, build_baseline, load_phase_agent, record_context, run_episode,
                                       scene_map, to_env_action)
@@ -100,6 +101,7 @@ def evaluate(
     env: Any = None,
     figure_scenes: Sequence[str] | None = None,
     workers: int | str | None = None,
+    video: VideoRequest | None = None,
 ) -> EvalResult:
     """Evaluate phase checkpoints (1-based numbers, needs ``run_dir``) and baselines
     (:class:`~semx.spec.BaselineSpec` entries, or plugin names with default params).
@@ -108,7 +110,8 @@ def evaluate(
     typo fails before any episode runs. ``workers`` (default the spec's ``eval.workers``): 0 runs
     the episodes in this process, ``N`` on N worker processes, ``auto`` picks
     (:func:`semx.evaluation.parallel.resolve_eval_workers`); the records are the same. With an
-    ``env`` given, the episodes run in this process on it.
+    ``env`` given, the episodes run in this process on it. ``video`` films the first episodes of
+    each policy (:mod:`semx.evaluation.videos`); the records are the same with it.
     """
     from semx.evaluation.parallel import parse_workers
     from semx.scenes import rendering
@@ -137,9 +140,9 @@ def evaluate(
             if n > 0:
                 from semx.evaluation.parallel import run_parallel
 
-                records, maps = run_parallel(spec, run_dir, labels, plan, n, progress)
+                records, maps = run_parallel(spec, run_dir, labels, plan, n, progress, video=video)
             else:
-                records, maps = _run_here(spec, env, plan, _policies(spec, env, labels, agents), progress)
+                records, maps = _run_here(spec, env, plan, _policies(spec, env, labels, agents), progress, video)
             return EvalResult(plan, records, maps)
         finally:
             if threads is not None:
@@ -156,7 +159,8 @@ def _workers_for(wanted: int | str, labels: int, plan: EvalPlan) -> int:
 
 
 def _run_here(spec: RunSpec, env: Any, plan: EvalPlan, jobs: list[tuple[str, int | None, Any, Mapping[str, float]]],
-              progress: ProgressFn | None) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
+              progress: ProgressFn | None, video: VideoRequest | None = None
+              ) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
     """The episodes in this process, on ``env``, with the measuring detector if the plan asks for it."""
     measure = MeasureDetector(env, spec) if plan.detections == "every_step" else None
     base = unwrap_env(env)
@@ -164,7 +168,7 @@ def _run_here(spec: RunSpec, env: Any, plan: EvalPlan, jobs: list[tuple[str, int
     if measure is not None and forced is not None:
         base.force_segmentation = True  # the measuring detector reads every frame
     try:
-        return _run_jobs(env, jobs, plan, measure, progress, record_context(spec))
+        return _run_jobs(env, jobs, plan, measure, progress, record_context(spec), video)
     finally:
         if measure is not None and forced is not None:
             base.force_segmentation = forced
@@ -194,7 +198,8 @@ def _policies(spec: RunSpec, env: Any, labels: Sequence[PolicyJob], agents: Mapp
 
 
 def _run_jobs(env: Any, jobs: list[tuple[str, int | None, Any, Mapping[str, float]]], plan: EvalPlan, measure: Any,
-              progress: ProgressFn | None, context: Mapping[str, Any]) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
+              progress: ProgressFn | None, context: Mapping[str, Any], video: VideoRequest | None = None
+              ) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
     """Every job's episodes on every planned scene, reporting progress; the records and one top-down map per scene."""
     total = len(jobs) * len(plan.scenes) * plan.episodes
     records: list[EpisodeRecord] = []
@@ -211,8 +216,16 @@ def _run_jobs(env: Any, jobs: list[tuple[str, int | None, Any, Mapping[str, floa
                         progress(EvalProgress(_l, _s, _si, len(plan.scenes), _e, plan.episodes, step,
                                               plan.max_steps, _d, total))
                     tick(0)
-                rec, top = run_episode(env, policy, plan, scene_id, ep, label, phase=phase,
-                                       measure=measure, progress=tick, **context)
+                stem = stem_for(video, label, si, scene_id, ep, plan.episodes)
+                vtick = None
+                if progress is not None and stem is not None:
+                    def vtick(frames: int, of: int, _l: str = label, _s: str = scene_id, _si: int = si,
+                              _e: int = ep, _d: int = done) -> None:
+                        progress(EvalProgress(_l, _s, _si, len(plan.scenes), _e, plan.episodes, plan.max_steps,
+                                              plan.max_steps, _d, total, video=(frames, of)))
+                rec, top = run_episode(env, policy, plan, scene_id, ep, label, phase=phase, measure=measure,
+                                       progress=tick, video=stem, video_fps=video.fps if video else 5.0,
+                                       video_progress=vtick, **context)
                 records.append(rec)
                 maps.setdefault(scene_id, top)
                 done += 1

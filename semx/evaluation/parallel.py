@@ -27,6 +27,7 @@ every episode is back, so an interrupted evaluation leaves earlier outputs as th
 from __future__ import annotations
 
 import collections
+import dataclasses
 import multiprocessing as mp
 import signal
 import sys
@@ -51,6 +52,7 @@ from semx.evaluation.episodes import (
     run_episode,
 )
 from semx.evaluation.metrics import EpisodeRecord
+from semx.evaluation.videos import VideoRequest, stem_for
 from semx.protocols import TopDownMap
 from semx.spec import RunSpec
 
@@ -97,6 +99,8 @@ class EpisodeJob:
     scene_id: str
     episode: int
     want_map: bool = False
+    video: str | None = None  # the stem of its video, when it is filmed
+    video_fps: float = 5.0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -201,7 +205,8 @@ class _Runner:
                                            max_steps=self.plan.max_steps)
             self.label = job.policy.label
         return run_episode(self.env, policy, self.plan, job.scene_id, job.episode, job.policy.label,
-                           phase=job.policy.phase, measure=self.measure, **record_context(self.spec))
+                           phase=job.policy.phase, measure=self.measure, video=job.video, video_fps=job.video_fps,
+                           **record_context(self.spec))
 
     def close(self) -> None:
         self.env.close()
@@ -310,13 +315,15 @@ class _Workers:
         reap(self.procs, self.conns, grace_s=0 if abort else 10, terminate=True)
 
 
-def episode_jobs(policies: Sequence[PolicyJob], plan: EvalPlan) -> list[EpisodeJob]:
+def episode_jobs(policies: Sequence[PolicyJob], plan: EvalPlan, video: VideoRequest | None = None) -> list[EpisodeJob]:
     """Every episode to run, in the in-process order: policy, then scene, then episode."""
     jobs: list[EpisodeJob] = []
     for policy in policies:
         for si, scene_id in enumerate(plan.scenes):
             for ep in range(plan.episodes):
-                jobs.append(EpisodeJob(len(jobs), policy, si, scene_id, ep))
+                jobs.append(EpisodeJob(len(jobs), policy, si, scene_id, ep,
+                                       video=stem_for(video, policy.label, si, scene_id, ep, plan.episodes),
+                                       video_fps=video.fps if video else 5.0))
     return jobs
 
 
@@ -345,15 +352,16 @@ class _Queue:
             del self.by_scene[chosen]
         if job.scene_id not in self.mapped:
             self.mapped.add(job.scene_id)
-            job = EpisodeJob(job.index, job.policy, job.scene_index, job.scene_id, job.episode, want_map=True)
+            job = dataclasses.replace(job, want_map=True)
         return job
 
 
 def run_parallel(spec: RunSpec, run_dir: str | Path | None, policies: Sequence[PolicyJob], plan: EvalPlan,
-                 workers: int, progress: ProgressFn | None = None) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
+                 workers: int, progress: ProgressFn | None = None, video: VideoRequest | None = None
+                 ) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
     """Every policy's episodes on every planned scene over ``workers`` processes: the records in
     the in-process order and one top-down map per scene (see the module doc)."""
-    jobs = episode_jobs(policies, plan)
+    jobs = episode_jobs(policies, plan, video)
     records: list[EpisodeRecord | None] = [None] * len(jobs)
     maps: dict[str, TopDownMap] = {}
     if not jobs:

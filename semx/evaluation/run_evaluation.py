@@ -7,7 +7,8 @@ the spec the baselines ran under, and writes the tables, records and figure.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import os
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -21,6 +22,8 @@ class Evaluation:
     result: Any  # the EvalResult (plan, records, maps)
     tables: list[Any]  # Table 1 and Table 2 over the merged records
     out: Path
+    videos: list[dict[str, Any]] = field(default_factory=list)  # the videos' index (semx.evaluation.videos)
+    video_note: str = ""  # one line when GIFs were written instead of WebM videos
 
 
 def evaluate_run(
@@ -37,17 +40,23 @@ def evaluate_run(
     overrides: Sequence[str] = (),
     out: str | Path | None = None,
     progress: Any = None,
+    video: int = 0,
 ) -> Evaluation:
     """Evaluate a run folder's phase checkpoints and/or baselines (``policy``: a comma-separated
     list of ``agent``, row labels of the spec's ``eval.baselines`` and baseline plugin names with
     options, ``frontier(turn_cost=0.5)``; default ``agent`` with a run, else ``eval.baselines``)
     and write the outputs into ``out`` (default ``<run>/eval``, or
-    ``<output_dir>/baselines/eval`` without a run, a run folder of its own for ``semx report``)."""
+    ``<output_dir>/baselines/eval`` without a run, a run folder of its own for ``semx report``).
+    ``video``: film the first that many episodes of each policy into ``out/videos``
+    (:mod:`semx.evaluation.videos`); checked, with the output folder, before any episode runs."""
     from semx.evaluation.evaluator import EVAL_DIR, evaluate, write_outputs
     from semx.spec import dump_spec
 
     from semx.baselines import check_baselines, choose_baselines, split_policies
+    from semx.evaluation.videos import VIDEO_DIR, VideoRequest, stem_for, write_index, written
 
+    if isinstance(video, bool) or not isinstance(video, int) or video < 0:
+        raise SemxError(f"--video: expected a number of episodes per policy, 0 or more, not {video!r}")
     wants_agent = ("agent" in split_policies(policy)) if policy is not None else run is not None
     run_dir, spec = _spec_for(run, spec_path, overrides, wants_agent)
     _, baselines = choose_baselines(spec, policy, default_agent=run is not None)
@@ -56,9 +65,11 @@ def evaluate_run(
     default_out = out is None
     target = Path(out) if out is not None else (
         run_dir / EVAL_DIR if run_dir is not None else Path(spec.output_dir) / "baselines" / EVAL_DIR)
+    _check_writable(target, "--out" if not default_out else "output folder")
+    request = VideoRequest(str(target / VIDEO_DIR), video) if video else None
     result = evaluate(spec, run_dir=run_dir, phases=phase_numbers, baselines=baselines,
                       scenes=scenes, episodes=episodes, steps=steps, seed=seed, progress=progress,
-                      figure_scenes=figure_scenes)
+                      figure_scenes=figure_scenes, video=request)
     if run_dir is None:  # record the spec the baselines ran under
         if default_out:  # <output_dir>/baselines is then a run folder of its own (for `semx report`)
             target.parent.mkdir(parents=True, exist_ok=True)
@@ -66,8 +77,30 @@ def evaluate_run(
         else:  # never write beside a folder the user named: that may hold their own spec.yaml
             target.mkdir(parents=True, exist_ok=True)
             dump_spec(spec, target / "eval_spec.yaml")
-    written = write_outputs(target, result, figure_scenes=figure_scenes)
-    return Evaluation(result, written["tables"], target)
+    outputs = write_outputs(target, result, figure_scenes=figure_scenes)
+    videos: list[dict[str, Any]] = []
+    note = ""
+    if request is not None:
+        plan = result.plan
+        filmed = [(r.label, r.scene_id, r.episode) for r in result.records
+                  if stem_for(request, r.label, plan.scenes.index(r.scene_id), r.scene_id, r.episode,
+                              plan.episodes) is not None]
+        videos = written(request, filmed)
+        write_index(target, videos)
+        if any(v["mime"] == "image/gif" for v in videos):
+            note = "no WebM encoder here (install semx[video] for VP9): the episodes were written as animated GIFs"
+    return Evaluation(result, outputs["tables"], target, videos, note)
+
+
+def _check_writable(folder: Path, what: str) -> None:
+    """``folder`` exists (made if need be) and takes a file: else one line, before any episode runs."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".semx-write-probe-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise SemxError(f"{what}: cannot write to {folder}: {err.strerror or err}") from None
 
 
 def _spec_for(run: Any, spec_path: Any, overrides: Sequence[str], wants_agent: bool) -> tuple[Path | None, Any]:

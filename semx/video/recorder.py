@@ -26,14 +26,15 @@ ACTION_LABELS = {Action.ROTATE_LEFT: "RotateLeft", Action.MOVE_FORWARD: "MoveFor
 class EpisodeRecorder:
     """The frames of one episode's video (see the module doc); ``title`` heads each strip."""
 
-    def __init__(self, env: Any, title: str = ""):
+    def __init__(self, env: Any, title: str = "", truth: TopDownMap | None = None):
         base = getattr(env, "unwrapped", env)
         self.env = base
         self.title = title
         self.depth_max = float(getattr(base, "depth_max_m", 5.0))
         self.frames: list[np.ndarray] = []
         self._map = DisplayMap(base.camera)
-        self._truth: TopDownMap | None = None
+        self._given = truth  # the scene's map, when the caller has it already
+        self._truth: TopDownMap | None = truth
         self._found: set[int] = set()
         self._size = 0
 
@@ -49,7 +50,7 @@ class EpisodeRecorder:
         frame: Frame = self.env.last_frame
         self.frames.clear()
         self._map = DisplayMap(self.env.camera)
-        self._truth = self._truth_map()
+        self._truth = self._given if self._given is not None else self._truth_map()
         self._found = set()
         self._size = frame.depth.shape[0] * scale_for(frame.depth.shape[1])
         self._add(frame, step=0, action="start", info={})
@@ -65,8 +66,11 @@ class EpisodeRecorder:
         if action != "VLM-Query":  # a query shows the frame of the step before: nothing new to map
             self._map.update(frame, collided)
         detections: list[tuple[str, float, tuple[int, int, int, int]]] = []
-        if info.get("detector_ran"):
-            for d in getattr(getattr(self.env, "perception", None), "last_detections", None) or []:
+        found = info.get("detections")  # the evaluator's measuring detector, where it ran
+        if found is None and info.get("detector_ran"):
+            found = getattr(getattr(self.env, "perception", None), "last_detections", None)
+        if found:
+            for d in found:
                 x0, y0, x1, y1 = (int(v) for v in d.bbox)
                 detections.append((str(d.label), float(d.confidence), (x0, y0, x1, y1)))
                 if d.instance_id >= 0:
