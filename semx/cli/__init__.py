@@ -9,6 +9,7 @@ from semx.cli import (  # noqa: F401  (each module registers its commands on `ap
     doctor_cmd,
     eval_cmd,
     report_cmd,
+    play_cmd,
     plugins_cmd,
     spec_cmd,
     train_cmd,

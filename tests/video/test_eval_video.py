@@ -65,3 +65,35 @@ def test_bad_video_requests_are_one_line_before_any_episode(tiny_spec_dict, tmp_
     lines = res.output.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"--out: cannot write to {blocker / 'eval'}")
     assert not (tmp_path / "a").exists() or not any((tmp_path / "a").iterdir())
+
+
+def test_play_films_the_episode_eval_runs_from_that_pose(tiny_spec_dict, tiny_spec, tmp_path):
+    import yaml
+
+    from semx.evaluation.play import play
+
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump(tiny_spec_dict))
+    evaluated = evaluate(tiny_spec, baselines=["frontier"], scenes="boxes-02", episodes=3, steps=10, workers=0)
+    played = play(policy="frontier", scene="boxes-02", pose=2, steps=10, spec_path=spec, out=tmp_path / "f.webm")
+    assert _plain([played.record]) == _plain([evaluated.records[2]])
+    assert played.video.path == tmp_path / "f.webm" and played.video.path.is_file()
+    res = runner.invoke(app, ["play", "--spec", str(spec), "--policy", "frontier", "--scene", "boxes-02",
+                              "--phase", "1"])
+    assert res.exit_code == 2 and res.output.strip() == "--phase: only the agent has phases; a baseline has none"
+    res = runner.invoke(app, ["play", "--spec", str(spec), "--policy", "random,frontier", "--scene", "boxes-02"])
+    assert res.exit_code == 2 and res.output.strip() == "--policy: film one policy at a time, not 2"
+
+
+def test_play_films_a_runs_agent_at_its_last_phase(tmp_path):
+    from tests.helpers.runs import cli_train, spec_dict
+
+    data = spec_dict(steps=40, layers=[{"name": "geometric"}], weights={"geometric": 1.0})
+    res, run = cli_train(tmp_path, data)
+    assert res.exit_code == 0, res.output
+    out = runner.invoke(app, ["play", str(run), "--scene", "boxes-01", "--steps", "6", "--quiet"])
+    assert out.exit_code == 0, out.output
+    assert "Phase 1 (p) on boxes-01, start pose 0: 6 steps" in out.output
+    assert (run / "play" / "phase-1-p-boxes-01-pose0.webm").is_file()
+    out = runner.invoke(app, ["play", str(run), "--scene", "boxes-01", "--phase", "4", "--quiet"])
+    assert out.exit_code == 2 and "--phase:" in out.output and "not 4" in out.output
