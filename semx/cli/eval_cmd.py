@@ -11,6 +11,11 @@ import typer
 from semx.cli._common import app, console, handles_errors
 
 
+VIDEO_HELP = ("Film the first N episodes of each policy (the same scenes and start poses for every row) into "
+              "OUT/videos: RGB, depth, own map beside the ground truth, actions and rewards, as WebM (or GIF where "
+              "no WebM encoder opens). 0: none.")
+
+
 @app.command("eval")
 @handles_errors
 def evaluate(
@@ -39,23 +44,18 @@ def evaluate(
         None, "--workers", metavar="N|auto", help="Worker processes for the episodes: 0 runs them in this "
         "process, N on N processes, auto one per core (in this process under 2000 env steps in all). "
         "Default: the spec's eval.workers (auto). The records are the same either way."),
-    video: int = typer.Option(
-        0, "--video", metavar="N", help="Film the first N episodes of each policy (the same scenes and start "
-        "poses for every row) into OUT/videos: RGB, depth, own map beside the ground truth, actions and "
-        "rewards, as WebM (or GIF where no WebM encoder opens). 0: none."),
+    video: int = typer.Option(0, "--video", metavar="N", help=VIDEO_HELP),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress display; print Table 1 only."),
 ) -> None:
     """Evaluate a run's phase checkpoints and baselines on the same scenes and start poses.
 
-    Writes Table 1 and Table 2 (CSV, JSON, Markdown), the per-episode records (episodes.jsonl) and the trajectory figure (trajectories.png) into the output folder. Baselines evaluated later under the same protocol join the earlier rows.
-    """
+    Writes Table 1 and Table 2 (CSV, JSON, Markdown), the per-episode records (episodes.jsonl), the trajectory figure (trajectories.png) and, with --video, episode videos into the output folder. Baselines evaluated later under the same protocol join the earlier rows."""
     from semx.cli._display import eval_progress, print_tables
     from semx.evaluation.parallel import parse_workers
     from semx.evaluation.run_evaluation import evaluate_run
 
-    overrides = list(set_ or ())
-    if workers is not None:  # the spec's eval.workers for this evaluation
-        overrides.append(f"eval.workers={parse_workers(workers)}")
+    # the spec's eval.workers for this evaluation
+    overrides = list(set_ or ()) + ([f"eval.workers={parse_workers(workers)}"] if workers is not None else [])
     figs = [s.strip() for s in figure_scenes.split(",") if s.strip()] if figure_scenes else None
     bar, update = eval_progress(quiet)
     try:
@@ -77,7 +77,12 @@ def evaluate(
                   f"seed {plan.seed}; outputs in [bold]{done.out}[/bold] "
                   f"(table1/table2{'/paired' if len(done.tables) > 2 else ''} .csv .json .md, episodes.jsonl, "
                   f"trajectories.png, coverage.png)")
-    if done.videos:
-        console.print(f"{len(done.videos)} episode videos in [bold]{done.out / 'videos'}[/bold] (videos.json lists them)")
-    if done.video_note:
-        print(done.video_note, file=sys.stderr)
+    _say_videos(done)
+
+
+def _say_videos(done: object) -> None:
+    videos, note, out = getattr(done, "videos", []), getattr(done, "video_note", ""), getattr(done, "out", "")
+    if videos:
+        console.print(f"{len(videos)} episode videos in [bold]{out}/videos[/bold] (videos.json lists them)")
+    if note:
+        print(note, file=sys.stderr)

@@ -186,12 +186,7 @@ def run_episode(
     meter = EpisodeMeter(label, scene_id, episode, seed, top, plan.visibility_m, phase=phase,
                          training_seed=training_seed if phase is not None else None, levels=levels)
     meter.start(base.last_frame)
-    recorder = None
-    if video is not None:
-        from semx.video import EpisodeRecorder
-
-        recorder = EpisodeRecorder(env, title=f"{label} | {scene_id} | episode {episode + 1}", truth=top)
-        recorder.reset()
+    recorder = _recorder(env, f"{label} | {scene_id} | episode {episode + 1}", top) if video is not None else None
     for t in range(plan.max_steps):
         action = policy(obs, env)
         obs, reward, terminated, truncated, info = env.step(to_env_action(env, action))
@@ -209,12 +204,23 @@ def run_episode(
         if terminated or truncated:
             break
     if recorder is not None and video is not None:
-        total = len(recorder.frames)
-        recorder.write(video, fps=video_fps,
-                       on_frame=(lambda i: video_progress(i, total)) if video_progress is not None else None)
+        _write(recorder, video, video_fps, video_progress)
     record = meter.finish()
     record.privileged = bool(getattr(type(policy), "privileged", False))
     return record, top
+
+
+def _recorder(env: Any, title: str, top: TopDownMap) -> Any:
+    from semx.video import EpisodeRecorder
+
+    recorder = EpisodeRecorder(env, title=title, truth=top)
+    recorder.reset()
+    return recorder
+
+
+def _write(recorder: Any, stem: str, fps: float, progress: Callable[[int, int], None] | None) -> None:
+    total = len(recorder.frames)
+    recorder.write(stem, fps=fps, on_frame=(lambda i: progress(i, total)) if progress is not None else None)
 
 
 def record_context(spec: RunSpec) -> dict[str, Any]:

@@ -110,15 +110,13 @@ def evaluate(
     typo fails before any episode runs. ``workers`` (default the spec's ``eval.workers``): 0 runs
     the episodes in this process, ``N`` on N worker processes, ``auto`` picks
     (:func:`semx.evaluation.parallel.resolve_eval_workers`); the records are the same. With an
-    ``env`` given, the episodes run in this process on it. ``video`` films the first episodes of
-    each policy (:mod:`semx.evaluation.videos`); the records are the same with it.
+    ``env`` given, the episodes run in this process on it. ``video``: :mod:`semx.evaluation.videos`.
     """
+    from semx.baselines import check_baselines
     from semx.evaluation.parallel import parse_workers
     from semx.scenes import rendering
-    from semx.training.run_training import renderer_pin
-
-    from semx.baselines import check_baselines
     from semx.spec import BaselineSpec
+    from semx.training.run_training import renderer_pin
 
     baselines = [b if isinstance(b, BaselineSpec) else BaselineSpec(name=str(b)) for b in baselines]
     check_baselines(baselines)

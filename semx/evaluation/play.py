@@ -28,13 +28,12 @@ def play(run: str | Path | None = None, *, policy: str | None = None, phase: int
     ``scene`` from start pose ``pose`` (0-based: the ``pose``-th episode of that scene under the
     protocol). ``phase`` picks the agent's checkpoint (default its last). ``out`` is the video's
     stem or file (default ``<run or output_dir>/play/<policy>-<scene>-pose<k>``)."""
-    from semx.baselines import check_baselines, choose_baselines
     from semx.composition import run_detects_always
     from semx.env import make_env, unwrap_env
     from semx.evaluation.episodes import (AgentPolicy, MeasureDetector, build_baseline, load_phase_agent,
                                           record_context, run_episode)
-    from semx.evaluation.evaluator import plan_from, policy_jobs, run_phases_present
-    from semx.evaluation.run_evaluation import _check_writable, _spec_for
+    from semx.evaluation.evaluator import plan_from
+    from semx.evaluation.run_evaluation import _check_writable
     from semx.evaluation.videos import slug
     from semx.scenes import rendering
     from semx.training.run_training import renderer_pin
@@ -44,28 +43,9 @@ def play(run: str | Path | None = None, *, policy: str | None = None, phase: int
         raise SemxError(f"--pose: a start pose is 0 or more, not {pose}")
     if fps <= 0:
         raise SemxError(f"--fps: must be above 0, not {fps}")
-    wants_agent = policy is None or policy.strip() == "agent"
     if policy is None and run is None:
         raise SemxError("--policy: name a baseline (e.g. frontier), or give a RUN to film its agent")
-    run_dir, spec = _spec_for(run, spec_path, overrides, wants_agent)
-    jobs: list[Any]
-    if wants_agent:
-        present = run_phases_present(run_dir) if run_dir is not None else []
-        if not present:
-            raise SemxError(f"{run_dir}: no phase checkpoints to film")
-        k = phase if phase is not None else present[-1]
-        if k not in present:
-            raise SemxError(f"--phase: {run_dir} has phase checkpoints {', '.join(map(str, present))}, not {k}")
-        jobs = policy_jobs(spec, [k], [])
-    else:
-        if phase is not None:
-            raise SemxError("--phase: only the agent has phases; a baseline has none")
-        _, baselines = choose_baselines(spec, policy, default_agent=False)
-        if len(baselines) != 1:
-            raise SemxError(f"--policy: film one policy at a time, not {len(baselines)}")
-        check_baselines(baselines)
-        jobs = policy_jobs(spec, [], baselines)
-    job = jobs[0]
+    run_dir, spec, job = _job(run, policy, phase, spec_path, overrides)
     base_dir = run_dir if run_dir is not None else Path(spec.output_dir)
     stem = Path(out) if out is not None else base_dir / "play" / f"{slug(job.label)}-{slug(scene)}-pose{pose}"
     if stem.suffix in (".webm", ".gif"):
@@ -95,3 +75,28 @@ def play(run: str | Path | None = None, *, policy: str | None = None, phase: int
     codec = "gif" if path.suffix == ".gif" else "webm"
     note = "no WebM encoder here (install semx[video] for VP9): wrote an animated GIF" if codec == "gif" else ""
     return Played(record, Encoded(path, codec, record.steps + 1, (record.steps + 1) / fps, note))
+
+
+def _job(run: Any, policy: str | None, phase: int | None, spec_path: Any, overrides: Sequence[str]) -> tuple[Any, Any, Any]:
+    """The run folder (or None), the spec, and the one PolicyJob to film."""
+    from semx.baselines import check_baselines, choose_baselines
+    from semx.evaluation.evaluator import policy_jobs, run_phases_present
+    from semx.evaluation.run_evaluation import _spec_for
+
+    wants_agent = policy is None or policy.strip() == "agent"
+    run_dir, spec = _spec_for(run, spec_path, overrides, wants_agent)
+    if wants_agent:
+        present = run_phases_present(run_dir) if run_dir is not None else []
+        if not present:
+            raise SemxError(f"{run_dir}: no phase checkpoints to film")
+        k = phase if phase is not None else present[-1]
+        if k not in present:
+            raise SemxError(f"--phase: {run_dir} has phase checkpoints {', '.join(map(str, present))}, not {k}")
+        return run_dir, spec, policy_jobs(spec, [k], [])[0]
+    if phase is not None:
+        raise SemxError("--phase: only the agent has phases; a baseline has none")
+    _, baselines = choose_baselines(spec, policy, default_agent=False)
+    if len(baselines) != 1:
+        raise SemxError(f"--policy: film one policy at a time, not {len(baselines)}")
+    check_baselines(baselines)
+    return run_dir, spec, policy_jobs(spec, [], baselines)[0]

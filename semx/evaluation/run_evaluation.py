@@ -47,13 +47,12 @@ def evaluate_run(
     options, ``frontier(turn_cost=0.5)``; default ``agent`` with a run, else ``eval.baselines``)
     and write the outputs into ``out`` (default ``<run>/eval``, or
     ``<output_dir>/baselines/eval`` without a run, a run folder of its own for ``semx report``).
-    ``video``: film the first that many episodes of each policy into ``out/videos``
-    (:mod:`semx.evaluation.videos`); checked, with the output folder, before any episode runs."""
+    ``video``: film the first that many episodes of each policy (:mod:`semx.evaluation.videos`)."""
     from semx.evaluation.evaluator import EVAL_DIR, evaluate, write_outputs
     from semx.spec import dump_spec
 
     from semx.baselines import check_baselines, choose_baselines, split_policies
-    from semx.evaluation.videos import VIDEO_DIR, VideoRequest, stem_for, write_index, written
+    from semx.evaluation.videos import VIDEO_DIR, VideoRequest
 
     if isinstance(video, bool) or not isinstance(video, int) or video < 0:
         raise SemxError(f"--video: expected a number of episodes per policy, 0 or more, not {video!r}")
@@ -78,18 +77,23 @@ def evaluate_run(
             target.mkdir(parents=True, exist_ok=True)
             dump_spec(spec, target / "eval_spec.yaml")
     outputs = write_outputs(target, result, figure_scenes=figure_scenes)
-    videos: list[dict[str, Any]] = []
-    note = ""
-    if request is not None:
-        plan = result.plan
-        filmed = [(r.label, r.scene_id, r.episode) for r in result.records
-                  if stem_for(request, r.label, plan.scenes.index(r.scene_id), r.scene_id, r.episode,
-                              plan.episodes) is not None]
-        videos = written(request, filmed)
-        write_index(target, videos)
-        if any(v["mime"] == "image/gif" for v in videos):
-            note = "no WebM encoder here (install semx[video] for VP9): the episodes were written as animated GIFs"
+    videos, note = _video_index(request, result, target) if request is not None else ([], "")
     return Evaluation(result, outputs["tables"], target, videos, note)
+
+
+def _video_index(request: Any, result: Any, target: Path) -> tuple[list[dict[str, Any]], str]:
+    """The videos written (``videos.json``) and a note when they are GIFs."""
+    from semx.evaluation.videos import stem_for, write_index, written
+
+    plan = result.plan
+    filmed = [(r.label, r.scene_id, r.episode) for r in result.records
+              if stem_for(request, r.label, plan.scenes.index(r.scene_id), r.scene_id, r.episode,
+                          plan.episodes) is not None]
+    videos = written(request, filmed)
+    write_index(target, videos)
+    gif = any(v["mime"] == "image/gif" for v in videos)
+    return videos, ("no WebM encoder here (install semx[video] for VP9): the episodes were written as animated "
+                    "GIFs" if gif else "")
 
 
 def _check_writable(folder: Path, what: str) -> None:
