@@ -2,8 +2,10 @@
 
 The page opens with what was trained and how well it explores (the Table-1 summary), then the
 spec in brief, the run's metadata, training curves from ``metrics.jsonl``, the evaluation
-tables and the trajectory figure. HTML embeds every image as base64, so the one file is the
-whole report; Markdown links the PNGs, written next to it in ``report_files/``.
+tables, results per room type, the trajectory and coverage figures and the episode videos.
+HTML embeds every image as base64; the videos stay beside the evaluation (``eval/videos/``)
+and both formats link them by relative paths. Markdown links the PNGs, written next to it in
+``report_files/``.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import os
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -19,7 +22,8 @@ from typing import Any, Sequence
 
 from semx.errors import RunError, SemxError
 from semx.evaluation.metrics import EpisodeRecord
-from semx.evaluation.tables import TABLE1_PAPER, Table, evaluation_tables, read_records, table1, to_markdown
+from semx.evaluation.tables import (TABLE1_PAPER, Table, evaluation_tables, read_records, room_type_table, table1,
+                                    to_markdown)
 
 EVAL_DIR = "eval"
 FORMATS = ("md", "html")
@@ -27,11 +31,12 @@ FORMATS = ("md", "html")
 
 @dataclass
 class Block:
-    kind: str  # "h1", "h2", "p", "table", "kv", "img", "code"
+    kind: str  # "h1", "h2", "p", "table", "kv", "img", "video", "code"
     text: str = ""
     table: Table | None = None
     pairs: Sequence[tuple[str, str]] = ()
     image: Path | None = None
+    mime: str = ""  # a video's: video/webm, or image/gif for the fall-back
 
 
 def _load_json(path: Path) -> dict[str, Any]:
@@ -173,9 +178,11 @@ def _summary_blocks(run_dir: Path, spec: Any, meta: dict[str, Any], records: lis
 
 
 def _evaluation_blocks(run_dir: Path, assets: Path, records: list[EpisodeRecord]) -> list[Block]:
-    """Tables 1 and 2, the paired comparison (a phase and a baseline evaluated), and the
-    trajectories and coverage figures where the evaluation drew them."""
+    """Tables 1 and 2, the paired comparison (a phase and a baseline evaluated), the results per
+    room type, the trajectories and coverage figures where the evaluation drew them, and the
+    episode videos of ``semx eval --video``."""
     blocks = [Block("h2", "Evaluation")] + [Block("table", table=t) for t in evaluation_tables(records)]
+    blocks.append(Block("table", table=room_type_table(records)))
     figures = (("trajectories.png", "Trajectories (Fig. 4 layout): one row per scene, one column per phase or "
                                     "baseline; orange rings: detections, purple stars: VLM queries."),
                ("coverage.png", "Coverage against steps: the mean curve per row over its episodes, ±1 s.e."))
@@ -184,6 +191,32 @@ def _evaluation_blocks(run_dir: Path, assets: Path, records: list[EpisodeRecord]
         if fig.is_file():
             shutil.copyfile(fig, assets / name)
             blocks.append(Block("img", caption, image=assets / name))
+    return blocks + _video_blocks(run_dir)
+
+
+def _video_blocks(run_dir: Path) -> list[Block]:
+    """The videos listed in ``eval/videos/videos.json``, grouped by scene and start pose, so each
+    group shows every policy from the same start (the files stay where they are, linked)."""
+    from semx.evaluation.videos import read_index
+
+    videos = [v for v in read_index(run_dir / EVAL_DIR) if (run_dir / EVAL_DIR / str(v.get("file", ""))).is_file()]
+    if not videos:
+        return []
+    blocks = [Block("h2", "Episode videos"),
+              Block("p", "Each frame: the RGB view with the step's detections, depth, the agent's own map (rebuilt "
+                         "from depth and odometry) beside the ground truth, and the step's action, reward terms, "
+                         "collision and VLM level.")]
+    seen: list[tuple[str, int]] = []
+    for v in videos:
+        key = (str(v["scene_id"]), int(v["episode"]))
+        if key not in seen:
+            seen.append(key)
+    for scene, episode in seen:
+        blocks.append(Block("p", f"{scene}, episode {episode + 1} (the same start pose for every policy):"))
+        for v in videos:
+            if (v["scene_id"], v["episode"]) == (scene, episode):
+                blocks.append(Block("video", str(v["policy"]), image=run_dir / EVAL_DIR / str(v["file"]),
+                                    mime=str(v.get("mime", "video/webm"))))
     return blocks
 
 
@@ -208,7 +241,14 @@ def render_markdown(blocks: Sequence[Block], base: Path) -> str:
         elif b.kind == "img" and b.image is not None:
             rel = b.image.relative_to(base).as_posix()
             out += [f"![{b.text}]({rel})", "", f"*{b.text}*", ""]
+        elif b.kind == "video" and b.image is not None:
+            out += [f"- [{b.text}]({_relative(b.image, base)})"]
     return "\n".join(out)
+
+
+def _relative(path: Path, base: Path) -> str:
+    """``path`` relative to the report's folder ``base`` (a video stays beside the evaluation)."""
+    return Path(os.path.relpath(path.resolve(), base.resolve())).as_posix()
 
 
 def _html_table(t: Table) -> str:
@@ -223,10 +263,11 @@ def _html_table(t: Table) -> str:
 _CSS = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
 table{border-collapse:collapse;margin:.5em 0;font-size:.9em}th,td{border:1px solid #ccc;padding:.25em .5em;
 text-align:right}th:first-child,td:first-child{text-align:left}th{background:#f3f3f3}.note{color:#666;
-font-size:.85em}img{max-width:100%}dt{font-weight:600}dd{margin:0 0 .4em 1em}"""
+font-size:.85em}img{max-width:100%}dt{font-weight:600}dd{margin:0 0 .4em 1em}
+figure.video{display:inline-block;margin:.5em 1em .5em 0;vertical-align:top}video{max-width:520px}"""
 
 
-def render_html(blocks: Sequence[Block]) -> str:
+def render_html(blocks: Sequence[Block], base: Path | None = None) -> str:
     parts = ["<!doctype html><html><head><meta charset='utf-8'>"]
     title = next((b.text for b in blocks if b.kind == "h1"), "semx report")
     parts.append(f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>")
@@ -244,6 +285,11 @@ def render_html(blocks: Sequence[Block]) -> str:
             data = base64.b64encode(b.image.read_bytes()).decode("ascii")
             parts.append(f"<figure><img alt='{html.escape(b.text)}' src='data:image/png;base64,{data}'>"
                          f"<figcaption>{html.escape(b.text)}</figcaption></figure>")
+        elif b.kind == "video" and b.image is not None:
+            src = html.escape(_relative(b.image, base) if base is not None else b.image.as_posix())
+            media = (f"<img alt='{html.escape(b.text)}' src='{src}'>" if b.mime == "image/gif" else
+                     f"<video controls preload='auto' muted playsinline><source src='{src}' type='{b.mime}'></video>")
+            parts.append(f"<figure class='video'>{media}<figcaption>{html.escape(b.text)}</figcaption></figure>")
     parts.append("</body></html>")
     return "\n".join(parts)
 
@@ -265,5 +311,5 @@ def write_report(run_dir: str | Path, fmt: str = "md", out: str | Path | None = 
     else:  # everything goes inside the page; a Markdown report's report_files/ stays untouched
         with tempfile.TemporaryDirectory(prefix="semx-report-") as tmp:
             blocks = build_blocks(run_dir, Path(tmp))
-            target.write_text(render_html(blocks), encoding="utf-8")
+            target.write_text(render_html(blocks, target.parent), encoding="utf-8")
     return target

@@ -17,6 +17,7 @@ import csv
 import io
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
@@ -272,6 +273,41 @@ def power_lines(comps: Sequence[Comparison], sep: str = " vs ") -> list[str]:
     """One line per comparison and planned effect (:data:`~semx.evaluation.measures.POWER_EFFECTS`):
     the training seeds needed for 80 % power given the observed per-seed variance."""
     return [f"{c.label}{sep}{c.baseline}, {p.text}" for c in comps for p in c.powers]
+
+
+def room_type(scene_id: str) -> str:
+    """The room type of a scene id: the id without its trailing number (``kitchen-07`` → ``kitchen``)."""
+    return re.sub(r"[-_]?\d+$", "", scene_id) or scene_id
+
+
+#: the measures of the per-room-type table
+ROOM_TYPE_MEASURES = ("coverage", "unique_instances", "collisions")
+
+
+def room_type_table(records: Sequence[EpisodeRecord]) -> Table:
+    """One row per room type (:func:`room_type`), each policy's coverage, instances and collisions
+    over that type's episodes."""
+    labels = labels_in_order(records)
+    cols = [Column("room_type", "Room type"), Column("episodes", "Episodes per policy")]
+    for label in labels:
+        shown = shown_label(label, records)
+        cols += [Column(f"{label}|{k}", f"{shown} {MEASURES[k].title}", MEASURES[k].unit, MEASURES[k].digits)
+                 for k in ROOM_TYPE_MEASURES]
+    by_type: dict[tuple[str, str], list[EpisodeRecord]] = {}
+    for r in records:
+        by_type.setdefault((room_type(r.scene_id), r.label), []).append(r)
+    rows = []
+    for kind in dict.fromkeys(room_type(r.scene_id) for r in records):
+        row: dict[str, Any] = {"room_type": kind}
+        for label in labels:
+            recs = by_type.get((kind, label))
+            if recs:
+                row["episodes"] = len(recs)
+                for k in ROOM_TYPE_MEASURES:
+                    row[f"{label}|{k}"] = measure_cell(MEASURES[k], recs)
+        rows.append(row)
+    return Table("room_types", "Per room type", cols, rows,
+                 note="Mean over the room type's episodes, ± the 95 % interval as in Table 1.")
 
 
 def evaluation_tables(records: Sequence[EpisodeRecord]) -> list[Table]:

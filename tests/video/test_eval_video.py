@@ -97,3 +97,26 @@ def test_play_films_a_runs_agent_at_its_last_phase(tmp_path):
     assert (run / "play" / "phase-1-p-boxes-01-pose0.webm").is_file()
     out = runner.invoke(app, ["play", str(run), "--scene", "boxes-01", "--phase", "4", "--quiet"])
     assert out.exit_code == 2 and "--phase:" in out.output and "not 4" in out.output
+
+
+def test_the_reports_link_the_videos_and_show_room_types(tiny_spec_dict, tmp_path):
+    import yaml
+
+    tiny_spec_dict["output_dir"] = str(tmp_path / "runs")
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump(tiny_spec_dict))
+    res = runner.invoke(app, ["eval", "--spec", str(spec), "--policy", "random", "--scenes", "boxes-01",
+                              "--episodes", "2", "--steps", "5", "--video", "1", "--quiet"])
+    assert res.exit_code == 0, res.output
+    run = tmp_path / "runs" / "baselines"
+    other = tmp_path / "elsewhere" / "r.html"
+    for fmt, out in (("md", None), ("html", None), ("html", other)):
+        args = ["report", str(run), "--format", fmt] + (["--out", str(out)] if out else [])
+        assert runner.invoke(app, args).exit_code == 0
+    md = (run / "report.md").read_text()
+    assert "### Per room type" in md and "| boxes |" in md
+    assert "- [random](eval/videos/random-boxes-01-ep1.webm)" in md
+    page = (run / "report.html").read_text()
+    assert "<source src='eval/videos/random-boxes-01-ep1.webm' type='video/webm'>" in page
+    # a report written elsewhere links the same file from where it is
+    assert "<source src='../runs/baselines/eval/videos/random-boxes-01-ep1.webm'" in other.read_text()
