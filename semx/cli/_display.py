@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import time
 from pathlib import Path
 from typing import Any
@@ -78,16 +80,80 @@ def eval_progress(quiet: bool) -> tuple[Progress | None, Any]:
     return bar, update
 
 
-def fitting(table: Any) -> Any:
-    """The table as rich renders it, transposed (measures down the side) when its natural width
-    would not fit the terminal, so that no number is broken across lines."""
+#: column headers in a narrow terminal (the legend under the table spells them out)
+SHORT_HEADERS = {"label": "Policy", "max_pl": "PL (m)", "tdo_total": "TDO", "tcs_total": "TCS", "mc": "MC",
+                 "coverage": "Cov (%)", "unique_instances": "Inst", "collisions": "Coll", "vlm_queries": "Q/ep",
+                 "baseline": "vs", "measure": "Measure", "over_episodes": "Δ ± eps", "over_seeds": "Δ ± seeds",
+                 "better": "P(better)"}
+_PHASE = re.compile(r"^Phase (\d+) \((.+)\)$")
+
+
+def _natural(renderable: Any) -> int:
     from rich.measure import Measurement
 
+    return int(Measurement.get(console, console.options.update(max_width=10_000), renderable).maximum)
+
+
+def shortened(table: Any) -> Any:
+    """``table`` for a narrow terminal: phases as ``P1``, ``P2``, ..., short column headers,
+    ``±`` without spaces, and a legend of what was shortened before the table's own note."""
+    from semx.evaluation.measures import MEASURES
+    from semx.evaluation.tables import Column
+
+    legend: dict[str, str] = {}
+    by_header = {m.header: m.key for m in MEASURES.values()}
+
+    def short(value: Any) -> Any:
+        text = str(value)
+        found = _PHASE.match(text)
+        if found:
+            legend[f"P{found.group(1)}"] = text
+            return f"P{found.group(1)}"
+        if text in by_header and by_header[text] in SHORT_HEADERS:
+            name = SHORT_HEADERS[by_header[text]]
+            legend[name] = text
+            return name
+        return value
+
+    rows = [{k: short(v) if isinstance(v, str) else v for k, v in r.items()} for r in table.rows]
+    cols = []
+    for c in table.columns:
+        head = SHORT_HEADERS.get(c.key)
+        if head is not None and head not in (c.header, c.title) and c.key not in ("label", "baseline", "measure"):
+            legend[head] = c.header
+        cols.append(Column(c.key, head or c.header, "", c.digits) if head else c)
+    note = "; ".join(f"{k} = {v}" for k, v in legend.items())
+    out = _Narrow(table.name, table.title, cols, rows, " ".join(x for x in (note + "." if note else "", table.note) if x))
+    return out
+
+
+class _Narrow:
+    """A table whose cells drop the spaces around ``±`` (see :func:`shortened`)."""
+
+    def __init__(self, name: str, title: str, columns: list[Any], rows: list[dict[str, Any]], note: str):
+        from semx.evaluation.tables import Table
+
+        self.table = Table(name, title, columns, rows, note)
+        self.name, self.title, self.columns, self.rows, self.note = name, title, columns, rows, note
+
+    def cell(self, row: dict[str, Any], col: Any) -> str:
+        return str(self.table.cell(row, col)).replace(" ± ", "±")
+
+
+def fitting(table: Any) -> Any:
+    """The table as rich renders it where it fits the terminal; else shortened
+    (:func:`shortened`); else shortened and transposed (measures down the side): no number is
+    broken across lines, and the paired differences keep their columns."""
     from semx.evaluation.tables import to_rich
 
     wide = to_rich(table)
-    natural = Measurement.get(console, console.options.update(max_width=10_000), wide).maximum
-    return wide if natural <= console.width else to_rich(table, transpose=True)
+    if _natural(wide) <= console.width:
+        return wide
+    short = shortened(table)
+    for candidate in (to_rich(short), to_rich(short, transpose=True)):
+        if _natural(candidate) <= console.width:
+            return candidate
+    return to_rich(short, transpose=True)
 
 
 def print_tables(tables: Any, quiet: bool = False) -> None:

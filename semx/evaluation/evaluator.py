@@ -294,17 +294,22 @@ def summary_tables(run_dir: str | Path, *, progress: ProgressFn | None = None, e
                         + (", quick protocol" if quick else ""))]
     paired = next((t for t in out["tables"] if t.name == "paired"), None)
     if paired is not None:
-        from semx.evaluation.measures import MEASURES
-
-        headers = {MEASURES[k].header for k in SUMMARY_PAIRED_MEASURES}
-        rows = [r for r in paired.rows if r["measure"] in headers]
-        compact = paired.subset(SUMMARY_PAIRED_COLUMNS, title="Each phase minus each baseline, same start poses")
-        compact.rows = rows
-        compact.note = ("Δ: the phase's value minus the baseline's; ± is the 95 % interval over the "
-                        f"{p.episodes * len(p.scenes)} start poses (one training seed). P(better): the chance the "
-                        "phase beats the baseline on a start pose. The full table: eval/paired.md.")
-        tables.append(compact)
+        tables.append(summary_paired(paired, p.episodes * len(p.scenes)))
     return tables
+
+
+def summary_paired(paired: Table, poses: int) -> Table:
+    """The closing summary's paired table: each phase minus each baseline on coverage and
+    instances, the interval over the ``poses`` start poses and P(better)."""
+    from semx.evaluation.measures import MEASURES
+
+    headers = {MEASURES[k].header for k in SUMMARY_PAIRED_MEASURES}
+    compact = paired.subset(SUMMARY_PAIRED_COLUMNS, title="Each phase minus each baseline, same start poses")
+    compact.rows = [r for r in paired.rows if r["measure"] in headers]
+    compact.note = ("Δ: the phase's value minus the baseline's; ± is the 95 % interval over the "
+                    f"{poses} start poses (one training seed). P(better): the chance the "
+                    "phase beats the baseline on a start pose. The full table: eval/paired.md.")
+    return compact
 
 
 SUMMARY_COLUMNS = ("label", "max_pl", "tdo_total", "tcs_total", "mc", "coverage", "unique_instances", "collisions",

@@ -407,3 +407,38 @@ def test_validate_builds_plugins_and_names_the_field(tmp_path, monkeypatch):
     path.write_text(yaml.safe_dump({"reward": {"layers": [{"name": "o", "plugin": "odd", "params": {"requires": "gps"}}]},
                                     "curriculum": [{"name": "a", "steps": 5, "weights": {"o": 1.0}}]}))
     assert "`requires` is str" in invoke("validate", str(path)).stderr
+
+
+def test_the_closing_summary_reads_at_80_columns(monkeypatch):
+    """The quickstart's closing summary (Table 1 columns and the paired differences) at 80 columns:
+    no line longer, no label cut short with '…', every number whole; phases as P1–P3 with a legend."""
+    import random
+
+    from rich.console import Console
+
+    import semx.cli._display as display
+    from semx.evaluation.evaluator import SUMMARY_COLUMNS, summary_paired
+    from semx.evaluation.metrics import EpisodeRecord
+    from semx.evaluation.tables import evaluation_tables
+
+    rng = random.Random(0)
+    labels = [("Phase 1 (geometric)", 1), ("Phase 2 (object-aware)", 2), ("Phase 3 (semantic)", 3),
+              ("random", None), ("frontier", None)]
+    records = [EpisodeRecord(label, f"kitchen-{s:02d}", 0, s, steps=100, path_length_m=rng.uniform(2, 14),
+                             tdo=rng.randint(8000, 15000), tcs=rng.uniform(5000, 8000), mc=rng.uniform(0.5, 0.6),
+                             detector_frames=100, unique_instances=rng.randint(10, 16), coverage=rng.uniform(0.4, 0.9),
+                             collisions=rng.randint(0, 9), vlm_queries=rng.randint(0, 30), phase=phase,
+                             training_seed=0 if phase else None)
+               for label, phase in labels for s in range(32)]
+    tables = evaluation_tables(records)
+    summary = [tables[0].subset(SUMMARY_COLUMNS, title="Evaluation summary (Table 1 layout)"),
+               summary_paired(next(t for t in tables if t.name == "paired"), 32)]
+    monkeypatch.setattr(display, "console", Console(width=80, record=True))
+    for table in summary:
+        display.console.print(display.fitting(table))
+    text = display.console.export_text()
+    lines = text.splitlines()
+    assert max(len(line) for line in lines) <= 80
+    assert "…" not in text
+    assert "P1 = Phase 1 (geometric)" in " ".join(lines) and "│ P3 " in text
+    assert any("frontier" in line and "Cov (%)" in line for line in lines)  # a paired row keeps its columns
