@@ -254,6 +254,29 @@ class TrainSpec(StrictModel):
                   "measured in docs/benchmarks.md).", unit="processes"),
     )
 
+    val_every: int = Field(
+        0, ge=0, le=MAX_STEPS,
+        description="Evaluate the agent (greedy) on the `val` scenes every N env steps of each phase and "
+        "at its end; log the results, keep each phase's best checkpoint by `val_measure` "
+        "(checkpoints/best-phase-<k>.pt) and film one episode per evaluation (val/). 0: off.",
+        **assumed("Off keeps a run's cost as it was; the evaluation runs on an env of its own and changes "
+                  "nothing the training does (docs/training.md).", unit="steps", added=True),
+    )
+    val_episodes: int = Field(
+        1, ge=1, le=100, description="Start poses per val scene in each periodic evaluation.",
+        **assumed("One pose on each val room keeps an evaluation to a few seconds per room.", unit="poses",
+                  added=True),
+    )
+    val_measure: Literal["coverage", "coverage_auc", "unique_instances", "instance_confidence"] = Field(
+        "coverage", description="The measure (higher is better) that picks each phase's best checkpoint.",
+        **assumed("Coverage is what exploration is judged by first; the rule is fixed before test is seen.",
+                  added=True),
+    )
+    val_video: bool = Field(
+        True, description="Film the first val episode of each periodic evaluation (RUN/val/step-<N>.webm).",
+        **assumed("One short video per evaluation shows what the numbers measure.", added=True),
+    )
+
     @field_validator("env_workers", mode="before")
     @classmethod
     def _workers_count_or_auto(cls, value: Any) -> Any:

@@ -171,6 +171,14 @@ class MetricsLogger(Callback):
             for key, value in values.items():
                 self.writer.add_scalar(key, value, step)
 
+    def record(self, record: dict[str, Any]) -> None:
+        """Append ``record`` to ``metrics.jsonl`` (for other callbacks, e.g. the val evaluation)."""
+        self._record(record)
+
+    def scalars(self, step: int, values: dict[str, float]) -> None:
+        """The same values as TensorBoard scalars at ``step``."""
+        self._scalars(step, values)
+
     def on_train_start(self, trainer: Trainer) -> None:
         # a resumed run's first window starts at its checkpoint, not at step 0
         self._window_reset(time.perf_counter(), trainer.global_step)
@@ -309,8 +317,11 @@ class HealthCheck(Callback):
 def run_callbacks(run: RunFolder, spec: RunSpec, purge_step: int | None = None) -> list[Callback]:
     """The run folder's own callbacks: metrics/TensorBoard, checkpoints, then the verdict on its health."""
     t = spec.train
-    return [
-        MetricsLogger(run, t.log_every, tensorboard=t.tensorboard, purge_step=purge_step),
-        CheckpointCallback(run, t.checkpoint_every, t.keep_checkpoints, save_buffer=t.save_buffer),
-        HealthCheck(run),
-    ]
+    metrics = MetricsLogger(run, t.log_every, tensorboard=t.tensorboard, purge_step=purge_step)
+    checkpoints = CheckpointCallback(run, t.checkpoint_every, t.keep_checkpoints, save_buffer=t.save_buffer)
+    out: list[Callback] = [metrics, checkpoints]
+    if t.val_every:
+        from semx.training.valeval import ValEvaluation
+
+        out.append(ValEvaluation(run, spec, checkpoints, metrics))
+    return out + [HealthCheck(run)]
