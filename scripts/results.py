@@ -305,14 +305,45 @@ def collect_ablation(grid_out: Path) -> Path:
     return out
 
 
+def _merged_grid(previous: dict[str, Any] | None, grid: dict[str, Any]) -> dict[str, Any]:
+    """``grid`` with the trials of an earlier collection's cells that it does not list (a grid run
+    again for some of its seeds, with the same cells: the same trial keys)."""
+    if previous is None:
+        return grid
+    cells = {c["id"]: {**c, "trials": list(c["trials"])} for c in previous["cells"]}
+    for cell in grid["cells"]:
+        old = cells.get(cell["id"])
+        if old is None or old["choices"] != cell["choices"]:
+            cells[cell["id"]] = cell
+            continue
+        keys = {t["key"] for t in cell["trials"]}
+        trials = [t for t in old["trials"] if t["key"] not in keys] + list(cell["trials"])
+        cells[cell["id"]] = {**cell, "trials": sorted(trials, key=lambda t: t["seed"])}
+    return {**previous, "cells": [cells[k] for k in sorted(cells)]}
+
+
+def _csv_row(row: dict[str, Any]) -> dict[str, Any]:
+    """A row of :func:`read_csv` as :func:`write_csv` writes it (query levels space-separated)."""
+    levels = row.get("query_levels")
+    return {**row, "query_levels": " ".join(str(v) for v in levels)} if isinstance(levels, list) else row
+
+
 def collect_grid(name: str, grid_out: Path) -> Path:
     """Copy the completed trials of a ``semx ablate`` grid into results/<name>/ (episodes.csv,
     trials.json, grid.json), as far as it has run: a grid that spans sessions is collected after
     each, and the tables say how many seeds each cell has. A record's policy is its cell's axis
-    value(s), e.g. ``curriculum``."""
+    value(s), e.g. ``curriculum``.
+
+    Run folders are not committed and need not survive from one machine to the next, so the
+    trials an earlier collection holds as completed are kept when their folder is not here
+    (the grid run again elsewhere for its remaining seeds, say ``seeds: [8, 9]``): a trial's key
+    is the hash of everything that defines it, so the same key is the same trial."""
     out = RESULTS / name
     out.mkdir(parents=True, exist_ok=True)
-    grid = json.loads((grid_out / "grid.json").read_text(encoding="utf-8"))
+    previous = json.loads((out / "grid.json").read_text(encoding="utf-8")) if (out / "grid.json").is_file() else None
+    old_trials = json.loads((out / "trials.json").read_text(encoding="utf-8")) if (out / "trials.json").is_file() else {}
+    old_rows = _by(read_csv(out / "episodes.csv"), "train_seed") if (out / "episodes.csv").is_file() else {}
+    grid = _merged_grid(previous, json.loads((grid_out / "grid.json").read_text(encoding="utf-8")))
     episodes, trials = [], {}
     for cell in grid["cells"]:
         policy = ",".join(str(v) for v in cell["choices"].values())
@@ -320,6 +351,11 @@ def collect_grid(name: str, grid_out: Path) -> Path:
             run = grid_out / "runs" / trial["key"]
             result_path = run / "result.json"
             result = json.loads(result_path.read_text(encoding="utf-8")) if result_path.is_file() else {}
+            kept = old_trials.get(trial["key"], {})
+            if result.get("status") != "completed" and kept.get("status") == "completed":
+                trials[trial["key"]] = kept  # collected before, its folder not on this machine
+                episodes += [_csv_row(r) for r in old_rows.get(trial["seed"], []) if r.get("cell") == cell["id"]]
+                continue
             trials[trial["key"]] = {"cell": cell["id"], "policy": policy, "seed": trial["seed"],
                                     "status": result.get("status", "pending"),
                                     **{k: result[k] for k in ("train_s", "eval_s", "global_step") if k in result}}
@@ -330,7 +366,7 @@ def collect_grid(name: str, grid_out: Path) -> Path:
                 row["policy"] = policy
                 episodes.append({"cell": cell["id"], **row})
     write_csv(out / "episodes.csv", ("cell", *EPISODE_FIELDS), episodes)
-    shutil.copyfile(grid_out / "grid.json", out / "grid.json")
+    (out / "grid.json").write_text(json.dumps(grid, indent=2) + "\n", encoding="utf-8")
     (out / "trials.json").write_text(json.dumps(trials, indent=2, sort_keys=True) + "\n", encoding="utf-8")
     done = sum(t["status"] == "completed" for t in trials.values())
     print(f"{done} of {len(trials)} trials completed", file=sys.stderr)

@@ -4,6 +4,7 @@ re-derive it here, so the document cannot drift from its data."""
 from __future__ import annotations
 
 import importlib.util
+import json
 import math
 from pathlib import Path
 
@@ -142,3 +143,42 @@ def test_collect_reads_the_records_benchmarks_learning_writes(tmp_path):
     assert results._baseline_records(tmp_path, key).name == f"bench-baselines-{key}.jsonl"  # none yet: named
     (tmp_path / f"bench-baselines-{key}-0badc0de.jsonl").write_text("", encoding="utf-8")
     assert results._baseline_records(tmp_path, key).name == f"bench-baselines-{key}-0badc0de.jsonl"
+
+
+def _grid_out(path, trials, completed):
+    """A `semx ablate` output folder of one cell: ``trials`` (seed, key), of which ``completed``
+    have a result and evaluation records."""
+    cell = {"id": 1, "choices": {"arm": "a"}, "info": "", "label": "arm=a", "input_shape": 128,
+            "reward_type": "geom", "trials": [{"seed": s, "key": k} for s, k in trials]}
+    path.mkdir(parents=True)
+    (path / "grid.json").write_text(json.dumps({"source": "g.yaml", "cells": [cell]}), encoding="utf-8")
+    for seed, key in trials:
+        if key not in completed:
+            continue
+        run = path / "runs" / key
+        (run / "eval").mkdir(parents=True)
+        (run / "result.json").write_text(json.dumps({"status": "completed", "train_s": 1.0}), encoding="utf-8")
+        rec = {**_ep("x", seed, "kitchen-23", cov=0.25 + seed / 10), "label": "final", "actions": [1, 2, 3, 4],
+               "query_levels": [1, -1]}
+        (run / "eval" / "episodes.jsonl").write_text(json.dumps(rec) + "\n", encoding="utf-8")
+
+
+def test_collect_grid_keeps_trials_collected_before_whose_folders_are_elsewhere(tmp_path, monkeypatch):
+    monkeypatch.setattr(results, "RESULTS", tmp_path / "results")
+    _grid_out(tmp_path / "first", [(0, "k0"), (1, "k1")], completed={"k0"})
+    results.collect_grid("g", tmp_path / "first")
+    first = (tmp_path / "results" / "g" / "episodes.csv").read_text(encoding="utf-8")
+    # the same grid for its remaining seed, on another machine: k0's folder is not there
+    _grid_out(tmp_path / "second", [(1, "k1")], completed={"k1"})
+    out = results.collect_grid("g", tmp_path / "second")
+    rows = results.read_csv(out / "episodes.csv")
+    assert sorted((r["train_seed"], r["coverage"]) for r in rows) == [(0, 0.25), (1, 0.35)]
+    assert all(r["query_levels"] == [1, -1] and r["policy"] == "a" for r in rows)
+    trials = json.loads((out / "trials.json").read_text(encoding="utf-8"))
+    assert {k: v["status"] for k, v in trials.items()} == {"k0": "completed", "k1": "completed"}
+    grid = json.loads((out / "grid.json").read_text(encoding="utf-8"))
+    assert [t["key"] for t in grid["cells"][0]["trials"]] == ["k0", "k1"]
+    # collecting again changes nothing, and the first collection's row is written as it was
+    results.collect_grid("g", tmp_path / "second")
+    assert results.read_csv(out / "episodes.csv") == rows
+    assert first.splitlines()[1] in (out / "episodes.csv").read_text(encoding="utf-8").splitlines()
