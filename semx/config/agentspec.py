@@ -273,7 +273,7 @@ class TrainSpec(StrictModel):
                   added=True),
     )
     val_video: bool = Field(
-        True, description="Film the first val episode of each periodic evaluation (RUN/val/step-<N>.webm).",
+        True, description="Film the first val episode of each periodic evaluation (RUN/val/phase-<k>-step-<N>.webm; with train.tensorboard, also a GIF under val/video).",
         **assumed("One short video per evaluation shows what the numbers measure.", added=True),
     )
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 
@@ -168,12 +168,14 @@ def run_episode(
     video: str | None = None,
     video_fps: float = 5.0,
     video_progress: Callable[[int, int], None] | None = None,
+    on_frames: Callable[[Sequence[np.ndarray], float], None] | None = None,
 ) -> tuple[EpisodeRecord, TopDownMap]:
     """One episode of ``policy`` from the plan's start pose for (scene, episode). An agent row
     carries its run's ``training_seed``; ``levels`` are the thresholds that discretise a query's
     VLM score (the semantic layer's). With ``video`` (a path stem) the episode is also filmed
     (:class:`semx.video.EpisodeRecorder`), which changes nothing it records; ``video_progress``
-    is told (frames encoded, frames) while it is written."""
+    is told (frames encoded, frames) while it is written, and ``on_frames`` is given the
+    video's frames and rate once it is (TensorBoard's copy of it)."""
     seed = plan.episode_seed(scene_id, episode)
     obs, _ = env.reset(seed=seed, options={"scene_id": scene_id})
     base = unwrap_env(env)
@@ -205,6 +207,8 @@ def run_episode(
             break
     if recorder is not None and video is not None:
         _write(recorder, video, video_fps, video_progress)
+        if on_frames is not None:
+            on_frames(recorder.frames, video_fps)
     record = meter.finish()
     record.privileged = bool(getattr(type(policy), "privileged", False))
     return record, top

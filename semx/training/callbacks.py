@@ -11,7 +11,7 @@ import json
 import signal
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Sequence
 
 from semx.training import checkpoints as ckpt
 from semx.training.events import Callback, StepEvent, StopNow, TrainResult
@@ -19,6 +19,8 @@ from semx.training.health import degraded_reason, health_metadata, health_scalar
 from semx.training.run_folder import DISK_ERRNOS, DiskError, RunFolder, disk_reason, vlm_stats
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from semx.spec import RunSpec
     from semx.training.trainer import Trainer
 
@@ -179,6 +181,21 @@ class MetricsLogger(Callback):
         """The same values as TensorBoard scalars at ``step``."""
         self._scalars(step, values)
 
+    def video(self, tag: str, frames: Sequence[np.ndarray], step: int, fps: float = 5.0) -> None:
+        """An episode's frames as an animated GIF in TensorBoard's image tab at ``step`` (the
+        summary torch's ``add_video`` writes; that needs moviepy 1's ``moviepy.editor``, which
+        moviepy 2 removed, so semx encodes the GIF itself)."""
+        if self.writer is None or not frames:
+            return
+        from tensorboard.compat.proto.summary_pb2 import Summary
+
+        from semx.video import gif_bytes
+
+        gif = gif_bytes(frames, fps)
+        h, w = _gif_size(gif)
+        image = Summary.Image(height=h, width=w, colorspace=3, encoded_image_string=gif)
+        self.writer._get_file_writer().add_summary(Summary(value=[Summary.Value(tag=tag, image=image)]), step)
+
     def on_train_start(self, trainer: Trainer) -> None:
         # a resumed run's first window starts at its checkpoint, not at step 0
         self._window_reset(time.perf_counter(), trainer.global_step)
@@ -325,3 +342,8 @@ def run_callbacks(run: RunFolder, spec: RunSpec, purge_step: int | None = None) 
 
         out.append(ValEvaluation(run, spec, checkpoints, metrics))
     return out + [HealthCheck(run)]
+
+
+def _gif_size(gif: bytes) -> tuple[int, int]:
+    """(height, width) from a GIF's logical screen descriptor."""
+    return int.from_bytes(gif[8:10], "little"), int.from_bytes(gif[6:8], "little")

@@ -11,7 +11,9 @@ buffer and the global RNGs are not touched, so the training run is the same with
 * keeps the phase's best checkpoint by ``train.val_measure`` (higher is better) as
   ``checkpoints/best-phase-<k>.pt``, with what it scored in ``checkpoints/best.json``; the rule
   is fixed in the spec before any test room is seen;
-* films its first episode (``train.val_video``) into ``val/phase-<k>-step-<N>.webm``.
+* films its first episode (``train.val_video``) into ``val/phase-<k>-step-<N>.webm`` and, with
+  ``train.tensorboard``, into TensorBoard's image tab as an animated GIF (``val/video``, scaled
+  to 480 pixels across, at most 50 frames).
 """
 
 from __future__ import annotations
@@ -92,7 +94,8 @@ class ValEvaluation(Callback):
                 if self.video and not records:
                     stem = str(self.run.path / "val" / f"phase-{phase_index + 1}-step-{step:09d}")
                 rec, _ = run_episode(self.env, policy, plan, scene_id, ep, f"Phase {phase_index + 1}",
-                                     phase=phase_index + 1, measure=self.detector, video=stem, **record_context(spec))
+                                     phase=phase_index + 1, measure=self.detector, video=stem,
+                                     on_frames=self._to_tensorboard(step), **record_context(spec))
                 records.append(rec)
         n = len(records)
         values = {key: sum(float(getattr(r, key)) for r in records) / n
@@ -103,6 +106,13 @@ class ValEvaluation(Callback):
             self.metrics.scalars(step, {f"val/{k}": v for k, v in values.items()})
         self._keep_best(trainer, phase_index, step, values[self.measure])
         return values
+
+    def _to_tensorboard(self, step: int) -> Any:
+        """What hands the filmed episode to TensorBoard (``val/video``), where it is switched on."""
+        metrics = self.metrics
+        if metrics is None or metrics.writer is None:
+            return None
+        return lambda frames, fps: metrics.video("val/video", frames, step, fps)
 
     def _keep_best(self, trainer: Trainer, phase_index: int, step: int, value: float) -> None:
         key = str(phase_index + 1)

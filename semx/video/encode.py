@@ -158,3 +158,25 @@ def _gif(frames: Iterable[np.ndarray], path: Path, fps: float, note: str,
             on_frame(i)
     images[0].save(path, save_all=True, append_images=images[1:], duration=int(round(1000 / fps)), loop=0)
     return Encoded(path, "gif", len(images), len(images) / fps, note)
+
+
+def gif_bytes(frames: Sequence[np.ndarray], fps: float = 5.0, *, width: int = 480, max_frames: int = 50) -> bytes:
+    """A small animated GIF of ``frames`` in memory: scaled to at most ``width`` pixels across and
+    thinned to at most ``max_frames`` frames (each shown as long as the frames it stands for), for
+    TensorBoard, whose image plugin plays an animated GIF (the summary ``add_video`` writes)."""
+    import io
+
+    from PIL import Image
+
+    if not frames:
+        raise ValueError("no frames to encode")
+    stride = max(1, -(-len(frames) // max_frames))
+    h, w = frames[0].shape[:2]
+    scale = min(1.0, width / w)
+    size = (max(1, round(w * scale)), max(1, round(h * scale)))
+    images = [Image.fromarray(np.ascontiguousarray(f, dtype=np.uint8)).resize(size, Image.Resampling.BILINEAR)
+              .quantize(colors=256) for f in frames[::stride]]
+    buf = io.BytesIO()
+    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:],
+                   duration=int(round(1000 * stride / fps)), loop=0)
+    return buf.getvalue()

@@ -3,9 +3,12 @@ changes nothing the training run does."""
 
 from __future__ import annotations
 
+import io
 import json
 
+import pytest
 import torch
+from PIL import Image
 
 from semx.training import checkpoints as ckpt
 from tests.helpers.runs import cli_train, records, spec_dict
@@ -50,3 +53,23 @@ def test_the_val_evaluation_logs_keeps_the_best_and_changes_nothing(tmp_path):
     videos = sorted(p.name for p in (with_val / "val").iterdir())
     assert videos == [f"phase-{k}-step-{s:09d}.webm" for s, k in ((50, 1), (100, 1), (120, 1), (170, 2), (180, 2))]
     assert not (plain / "val").exists() and not (plain / "checkpoints" / "best.json").exists()
+
+
+def test_the_val_video_and_scalars_reach_tensorboard(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    spec = _spec(val_every=100, val_video=True, tensorboard=True)
+    spec["curriculum"] = spec["curriculum"][:1]
+    res, run = cli_train(tmp_path, spec)
+    assert res.exit_code == 0, res.output
+    acc = EventAccumulator(str(run / "tb"), size_guidance={"images": 0})
+    acc.Reload()
+    vals = [r for r in records(run) if r.get("type") == "val"]
+    assert [e.step for e in acc.Scalars("val/coverage")] == [r["step"] for r in vals] == [100, 120]
+    assert [e.value for e in acc.Scalars("val/coverage")] == pytest.approx([r["coverage"] for r in vals], rel=1e-6)
+    images = acc.Images("val/video")
+    assert [e.step for e in images] == [100, 120]
+    for e in images:
+        assert e.encoded_image_string[:6] == b"GIF89a" and 0 < e.width <= 480 and e.height > 0
+        gif = Image.open(io.BytesIO(e.encoded_image_string))
+        assert gif.n_frames == 9 and gif.size == (e.width, e.height)  # the start frame and 8 steps
