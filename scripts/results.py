@@ -6,7 +6,8 @@ document cannot drift from its data::
 
     # 1. train 3 seeds and evaluate them, with random and frontier, on the 32 test scenes
     python benchmarks/learning.py examples/paper-cpu.yaml --targets none --out runs/results/paper-cpu
-    # 2. copy the per-episode records and training curves into results/paper-cpu/
+    # 2. copy the per-episode records and training curves into results/paper-cpu/ (added to the
+    #    seeds already there for the same protocol, so seeds can be trained in several sessions)
     python scripts/results.py collect paper-cpu runs/results/paper-cpu
     # 3. the trajectory figure: seed 0's phases and the baselines on the four Table-2 scenes
     python scripts/results.py trajectories paper-cpu runs/results/paper-cpu
@@ -256,26 +257,58 @@ def _run_info(run_dir: Path) -> dict[str, Any]:
     return info
 
 
+def _previous(out: Path) -> tuple[dict[str, Any], list[dict[str, Any]], list[dict[str, Any]]]:
+    """An earlier collection of the same protocol in ``out``: runs.json, episodes and training rows
+    (nothing when there is none, or it is of another protocol)."""
+    try:
+        info = json.loads((out / "runs.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}, [], []
+    if info.get("protocol") != EVAL_PROTOCOL:
+        return {}, [], []
+    training = read_csv(out / "training.csv") if (out / "training.csv").is_file() else []
+    return info, [_csv_row(r) for r in read_csv(out / "episodes.csv")], training
+
+
 def collect(config: str, runs: Path, commit: str | None = None) -> Path:
-    """Copy benchmarks/learning.py's per-episode records and training logs into results/<config>/."""
+    """Copy benchmarks/learning.py's per-episode records and training logs into results/<config>/.
+
+    Seeds are added to what an earlier collection of the same protocol holds: a seed collected
+    before whose run folder is not here (run folders are not committed; another machine, another
+    session) is kept as it was, a seed evaluated here replaces its rows, and the baselines' rows
+    are kept where their records are not here. A seed folder without its evaluation (still
+    training) is left out and named."""
     key = PROTOCOL.key()
-    seeds = sorted(int(p.name.split("-")[1]) for p in runs.glob("seed-*") if p.is_dir())
-    if not seeds:
-        raise SystemExit(f"{runs}: no seed-<n> run folders (run benchmarks/learning.py first)")
-    base = _baseline_records(runs, key)
-    missing = [p for p in [base, *(runs / f"seed-{s}" / f"bench-eval-{key}.jsonl" for s in seeds)] if not p.is_file()]
-    if missing:
-        raise SystemExit(f"{missing[0]}: missing; evaluate with benchmarks/learning.py's default protocol "
-                         f"({EVAL_PROTOCOL})")
-    episodes = [_episode_row(r, s) for s in seeds for r in _jsonl(runs / f"seed-{s}" / f"bench-eval-{key}.jsonl")]
-    episodes += [_episode_row(r, -1) for r in _jsonl(base)]
-    training = [row for s in seeds for row in _training_rows(runs / f"seed-{s}", s)]
     out = RESULTS / config
+    info, old_rows, old_training = _previous(out)
+    found = sorted(int(p.name.split("-")[1]) for p in runs.glob("seed-*") if p.is_dir())
+    seeds = [s for s in found if (runs / f"seed-{s}" / f"bench-eval-{key}.jsonl").is_file()]
+    if found != seeds:
+        print(f"not evaluated yet, left out: seeds {sorted(set(found) - set(seeds))}", file=sys.stderr)
+    kept = sorted(int(s) for s in info.get("seeds", {}) if int(s) not in seeds)
+    base = _baseline_records(runs, key)
+    if not seeds and not kept:
+        raise SystemExit(f"{runs}: no evaluated seed-<n> run folders (run benchmarks/learning.py first)")
+    if not base.is_file() and not any(r["train_seed"] == -1 for r in old_rows):
+        raise SystemExit(f"{base}: missing; evaluate with benchmarks/learning.py's default protocol "
+                         f"({EVAL_PROTOCOL})")
+    episodes = [r for r in old_rows if r["train_seed"] in kept]
+    episodes += [_episode_row(r, s) for s in seeds for r in _jsonl(runs / f"seed-{s}" / f"bench-eval-{key}.jsonl")]
+    episodes += ([_episode_row(r, -1) for r in _jsonl(base)] if base.is_file()
+                 else [r for r in old_rows if r["train_seed"] == -1])
+    training = [r for r in old_training if r["train_seed"] in kept]
+    training += [row for s in seeds for row in _training_rows(runs / f"seed-{s}", s)]
+    order = {s: i for i, s in enumerate(sorted([*kept, *seeds]))}
+    episodes.sort(key=lambda r: (r["train_seed"] == -1, order.get(r["train_seed"], 0)))  # stable within a seed
+    training.sort(key=lambda r: order[r["train_seed"]])
     write_csv(out / "episodes.csv", EPISODE_FIELDS, episodes)
     write_csv(out / "training.csv", TRAINING_FIELDS, training)
-    shutil.copyfile(runs / f"seed-{seeds[0]}" / "spec.yaml", out / "spec.yaml")
-    runs_info = {"protocol": EVAL_PROTOCOL, "commit": commit,
-                 "seeds": {s: _run_info(runs / f"seed-{s}") for s in seeds}}
+    if seeds:
+        shutil.copyfile(runs / f"seed-{seeds[0]}" / "spec.yaml", out / "spec.yaml")
+    by_seed = {int(s): v for s, v in info.get("seeds", {}).items() if int(s) in kept}
+    by_seed.update({s: {**_run_info(runs / f"seed-{s}"), "commit": commit} for s in seeds})
+    runs_info = {"protocol": EVAL_PROTOCOL, "commit": commit if seeds else info.get("commit"),
+                 "seeds": {s: by_seed[s] for s in sorted(by_seed)}}
     (out / "runs.json").write_text(json.dumps(runs_info, indent=2) + "\n", encoding="utf-8")
     return out
 

@@ -182,3 +182,43 @@ def test_collect_grid_keeps_trials_collected_before_whose_folders_are_elsewhere(
     results.collect_grid("g", tmp_path / "second")
     assert results.read_csv(out / "episodes.csv") == rows
     assert first.splitlines()[1] in (out / "episodes.csv").read_text(encoding="utf-8").splitlines()
+
+
+def _bench_out(path, seeds, *, baselines=True, evaluated=None):
+    """A benchmarks/learning.py output folder: a run folder per seed (``evaluated`` of them with
+    their records) and the baselines' records."""
+    key = results.PROTOCOL.key()
+    for s in seeds:
+        run = path / f"seed-{s}"
+        run.mkdir(parents=True)
+        (run / "spec.yaml").write_text(f"seed: {s}\n", encoding="utf-8")
+        (run / "metadata.json").write_text(json.dumps({"seed": s, "status": "completed"}), encoding="utf-8")
+        (run / "metrics.jsonl").write_text(json.dumps({"type": "scalars", "step": 100, "phase": 0,
+                                                       "charts/steps_per_second": 10.0 + s}) + "\n", encoding="utf-8")
+        if evaluated is None or s in evaluated:
+            recs = [{**_ep("x", s, "kitchen-23", cov=0.1 * (s + 1)), "phase": k, "label": "x"} for k in (1, 2)]
+            (run / f"bench-eval-{key}.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs), encoding="utf-8")
+    if baselines:
+        rec = {**_ep("random", -1, "kitchen-23"), "phase": None, "label": "random"}
+        (path / f"bench-baselines-{key}-abc.jsonl").write_text(json.dumps(rec) + "\n", encoding="utf-8")
+
+
+def test_collect_adds_seeds_to_an_earlier_collection_of_the_same_protocol(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(results, "RESULTS", tmp_path / "results")
+    _bench_out(tmp_path / "first", [0, 1])
+    results.collect("explore-cpu", tmp_path / "first", commit="aaa")
+    # another machine: seeds 1 (again) and 2 evaluated, 3 still training, no baseline records
+    _bench_out(tmp_path / "second", [1, 2, 3], baselines=False, evaluated={1, 2})
+    out = results.collect("explore-cpu", tmp_path / "second", commit="bbb")
+    assert "left out: seeds [3]" in capsys.readouterr().err
+    rows = results.read_csv(out / "episodes.csv")
+    assert [(r["policy"], r["train_seed"]) for r in rows] == [
+        ("Phase 1", 0), ("Phase 2", 0), ("Phase 1", 1), ("Phase 2", 1), ("Phase 1", 2), ("Phase 2", 2), ("random", -1)]
+    info = json.loads((out / "runs.json").read_text(encoding="utf-8"))
+    assert {s: v["commit"] for s, v in info["seeds"].items()} == {"0": "aaa", "1": "bbb", "2": "bbb"}
+    assert [r["train_seed"] for r in results.read_csv(out / "training.csv")] == [0, 1, 2]
+    # another protocol is not merged: an earlier collection of it is replaced
+    info["protocol"] = {**info["protocol"], "episodes": 1}
+    (out / "runs.json").write_text(json.dumps(info), encoding="utf-8")
+    results.collect("explore-cpu", tmp_path / "first", commit="ccc")
+    assert {r["train_seed"] for r in results.read_csv(out / "episodes.csv")} == {0, 1, -1}
