@@ -34,12 +34,34 @@ import numpy as np
 from semx.errors import SemxError
 
 
+#: the exit code of a spawned worker that was about to start workers of its own while it still
+#: imported its parent's main script: the script has no ``if __name__ == "__main__":`` guard
+UNGUARDED_EXIT = 86
+
+
+def worker_stopped(what: str, code: int | None, when: str) -> str:
+    """The one line for a worker that stopped with exit code ``code``: ``what`` names the worker
+    (``env worker 0 stopped``), ``when`` the moment (``before it replied``)."""
+    if code == UNGUARDED_EXIT:
+        return (f"{what} {when}: the script that started it runs semx's workers at import time; spawn "
+                f"imports that script again in every worker, so put the script's work under "
+                f"`if __name__ == \"__main__\":` (docs/training.md, Env workers)")
+    return f"{what} (exit code {code}) {when}"
+
+
 def start_ignoring_sigint(proc: Any) -> None:
     """Start ``proc`` with SIGINT ignored from its first instruction: a Ctrl-C to the process
     group must not kill a worker while it still imports (before its own handler is set). A
     blocked signal mask does not survive multiprocessing's spawn (``fork_exec`` resets it), an
     ignored disposition does, and Python then keeps it ignored. This process ignores SIGINT only
-    for the fork and exec of ``start()``."""
+    for the fork and exec of ``start()``.
+
+    Called in a spawned worker that is still importing its parent's main script (a script
+    without the ``__main__`` guard, run again by spawn), it ends that worker at once with
+    :data:`UNGUARDED_EXIT` instead of multiprocessing's page-long RuntimeError; the parent then
+    says what to do in one line (:func:`worker_stopped`)."""
+    if getattr(mp.current_process(), "_inheriting", False):  # spawn's own test (spawn._check_not_importing_main)
+        raise SystemExit(UNGUARDED_EXIT)
     try:
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     except ValueError:  # not the main thread: signals are the main thread's to change
@@ -208,8 +230,8 @@ class EnvPool:
         try:
             status, value = self._conns[i].recv()
         except (EOFError, OSError):
-            code = self._procs[i].exitcode
-            raise SemxError(f"env worker {i} stopped (exit code {code}) before it replied") from None
+            self._procs[i].join(timeout=5)
+            raise SemxError(worker_stopped(f"env worker {i} stopped", self._procs[i].exitcode, "before it replied")) from None
         if status == "err":
             raise value
         return value

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
+from semx.envpool import UNGUARDED_EXIT
+
 TrialFn = Callable[[Mapping[str, Any], Path, int], dict[str, Any]]
 StartFn = Callable[["Job"], None]
 FinishFn = Callable[["Job", dict[str, Any]], None]
@@ -41,4 +43,7 @@ def describe_exit(code: int | None) -> str:
             return f"killed by {signal.Signals(-code).name}"
         except ValueError:
             return f"killed by signal {-code}"
+    if code == UNGUARDED_EXIT:
+        return (f"exit code {code}: the script that started it runs semx's workers at import time; put its "
+                f"work under `if __name__ == \"__main__\":`")
     return f"exit code {code}"

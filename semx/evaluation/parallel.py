@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from semx.env import unwrap_env
-from semx.envpool import _portable, reap, start_ignoring_sigint, usable_cpus
+from semx.envpool import _portable, reap, start_ignoring_sigint, usable_cpus, worker_stopped
 from semx.errors import SemxError
 from semx.evaluation.episodes import (
     AgentPolicy,
@@ -276,8 +276,8 @@ class _Workers:
             self.conns[i].send(job)
         except (OSError, ValueError):
             self.procs[i].join(timeout=5)
-            raise WorkerError(f"eval worker {i} stopped (exit code {self.procs[i].exitcode}) before "
-                              f"{_where(job, self.plan)}") from None
+            raise WorkerError(worker_stopped(f"eval worker {i} stopped", self.procs[i].exitcode,
+                                             f"before {_where(job, self.plan)}")) from None
 
     def ready(self, busy: Sequence[int]) -> list[int]:
         """The busy workers with a reply waiting, or that stopped (blocks until one is)."""
@@ -293,8 +293,8 @@ class _Workers:
             reply = conn.recv()
         except (EOFError, OSError):
             self.procs[i].join(timeout=5)
-            raise WorkerError(f"eval worker {i} stopped (exit code {self.procs[i].exitcode}) while running "
-                              f"{_where(job, self.plan)}") from None
+            raise WorkerError(worker_stopped(f"eval worker {i} stopped", self.procs[i].exitcode,
+                                             f"while running {_where(job, self.plan)}")) from None
         if reply[0] == "ok":
             return reply[1], reply[2]
         err, tb = reply[1], reply[2]
