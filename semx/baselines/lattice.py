@@ -279,7 +279,7 @@ def state_gains(gain: np.ndarray, n_cells: int, keep: np.ndarray, inv: np.ndarra
 
 
 def heading_of(yaw0: float, k: Sequence[int] | np.ndarray, rotation: float) -> np.ndarray:
-    return yaw0 + np.asarray(k) * rotation
+    return np.asarray(yaw0 + np.asarray(k) * rotation, dtype=np.float64)
 
 
 def far_state(lat: Lattice, x: float, y: float, wander_steps: int, cell_m: float,

@@ -18,7 +18,7 @@ are offered (``env.state_reduction``):
 from __future__ import annotations
 
 import functools
-from typing import Callable, Literal
+from typing import Callable, Literal, cast
 
 import numpy as np
 
@@ -37,7 +37,7 @@ def _bins(values: np.ndarray, n: int, depth_max: float) -> np.ndarray:
     """The nearest of each of ``n`` contiguous column bins, clipped to ``depth_max`` and scaled by it."""
     edges = np.linspace(0, values.shape[0], n + 1).astype(np.intp)[:-1]
     vec = np.minimum.reduceat(values, edges)
-    return (np.clip(vec, 0.0, depth_max) / depth_max).astype(np.float32)
+    return cast(np.ndarray, (np.clip(vec, 0.0, depth_max) / depth_max).astype(np.float32))
 
 
 def depth_state(depth: np.ndarray, n: int, depth_max: float) -> np.ndarray:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence, cast
 
 import numpy as np
 
@@ -144,12 +144,11 @@ MAP_CELL_M = 0.1
 def scene_map(scene: Any) -> TopDownMap:
     """The loaded scene's top-down map at :data:`MAP_CELL_M` where the plugin takes a cell size
     (the built-in scenes do), else at the plugin's own resolution."""
-    top: TopDownMap
     try:
         top = scene.top_down(cell_size=MAP_CELL_M)
     except TypeError:
         top = scene.top_down()
-    return top
+    return cast(TopDownMap, top)
 
 
 def run_episode(

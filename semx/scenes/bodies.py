@@ -61,7 +61,7 @@ class BodyBuilder:
                                   rgbaColor=[1, 1, 1, 1], physicsClientId=c)
         uid = p.createMultiBody(0, -1, vis, [0, 0, 0], physicsClientId=c)
         p.changeVisualShape(uid, -1, textureUniqueId=self.texture(texture), physicsClientId=c)
-        return uid
+        return int(uid)
 
     def _visual(self, part: Part, light: tuple[float, float, float]) -> int:
         """The visual shape of ``part``; ``light`` is the light's direction in the part's frame."""
@@ -91,7 +91,7 @@ class BodyBuilder:
         else:
             shape = p.createVisualShape(p.GEOM_MESH, fileName=part.mesh, meshScale=list(part.mesh_scale),
                                         visualFrameOrientation=list(part.mesh_orn), rgbaColor=rgba, physicsClientId=c)
-        return shape
+        return int(shape)
 
     def _object(self, o: Placed, painting: str | None) -> int:
         p, c = self.p, self.client

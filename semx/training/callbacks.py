@@ -194,7 +194,8 @@ class MetricsLogger(Callback):
         gif = gif_bytes(frames, fps)
         h, w = _gif_size(gif)
         image = Summary.Image(height=h, width=w, colorspace=3, encoded_image_string=gif)
-        self.writer._get_file_writer().add_summary(Summary(value=[Summary.Value(tag=tag, image=image)]), step)
+        writer: Any = self.writer  # add_video's own route: the file writer takes a ready summary
+        writer._get_file_writer().add_summary(Summary(value=[Summary.Value(tag=tag, image=image)]), step)
 
     def on_train_start(self, trainer: Trainer) -> None:
         # a resumed run's first window starts at its checkpoint, not at step 0
