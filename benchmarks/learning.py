@@ -155,7 +155,8 @@ def evaluate_all(args: argparse.Namespace, out: Path, seeds: list[int]) -> dict[
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         for job, rows in zip(jobs, pool.map(_evaluate_job, jobs)):
             for r in rows:
-                label = r["label"] if job["owner"] == -1 else f"Phase {r['phase']}"
+                sampled = " (sampled)" if r.get("sampled") else ""  # eval.acting: a row of its own
+                label = r["label"] if job["owner"] == -1 else f"Phase {r['phase']}{sampled}"
                 by_label.setdefault(label, {}).setdefault(job["owner"], []).append(r)
     print(f"evaluated in {time.perf_counter() - t0:.0f} s", flush=True)
     return by_label

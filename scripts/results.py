@@ -224,7 +224,8 @@ def _episode_row(rec: dict[str, Any], train_seed: int) -> dict[str, Any]:
     row = {k: rec.get(k) for k in EPISODE_FIELDS if k in rec}
     if "query_levels" in rec:  # a list: space-separated in the CSV
         row["query_levels"] = " ".join(str(int(v)) for v in rec["query_levels"])
-    row.update(policy=f"Phase {phase}" if phase else rec["label"], phase=phase or 0, train_seed=train_seed,
+    sampled = " (sampled)" if rec.get("sampled") else ""  # eval.acting: its own row, never the greedy one's
+    row.update(policy=f"Phase {phase}{sampled}" if phase else rec["label"], phase=phase or 0, train_seed=train_seed,
                a_left=acts[0], a_forward=acts[1], a_right=acts[2], a_query=acts[3])
     return row
 

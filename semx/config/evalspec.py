@@ -111,6 +111,15 @@ class EvalSpec(StrictModel):
         **assumed("The paper prints '/' for phase 1, where no detector ran; detecting on every step makes "
                   "every row comparable. `as_run` is the paper's reading."),
     )
+    acting: Literal["greedy", "sampled", "both"] = Field(
+        "greedy",
+        description="How the agent's phases act: `greedy`, the actor's action as it is; `sampled`, plus its own "
+        "exploration noise at the end of its schedule (agent.noise's kind at sigma_final), seeded by each "
+        "episode's start-pose seed, in rows labelled `Phase k (name, sampled)`; `both`: a greedy and a "
+        "sampled row per phase. Baselines act as they do.",
+        **assumed("DDPG's policy is deterministic and the paper evaluates it so; a sampled row is its own "
+                  "row, never averaged with the greedy one.", added=True),
+    )
     baselines: list[BaselineSpec] = Field(
         default_factory=_default_baselines, max_length=MAX_LIST,
         description="Baselines `semx eval` runs beside the agent when `--policy` names none, and the rows "

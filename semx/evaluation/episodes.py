@@ -108,6 +108,41 @@ class AgentPolicy:
         return self.agent.act(obs, noise=None)
 
 
+class SampledAgentPolicy(AgentPolicy):
+    """The actor plus its own exploration noise at the end of its schedule (``agent.noise``'s
+    kind at ``sigma_final``; OU's state reset each episode), drawn from a generator seeded by the
+    episode's start-pose seed: a stochastic policy that gives the same episode every time."""
+
+    sampled = True
+
+    def __init__(self, agent: Any, name: str, noise: Any):
+        super().__init__(agent, name)
+        self.noise_spec = noise
+        self.noise: Any = None
+
+    def reset(self, seed: int) -> None:
+        from semx.agent.noise import make_noise
+
+        rng = np.random.default_rng(derive(seed, "eval-sampled"))
+        self.noise = make_noise(self.noise_spec, len(Action), rng)
+        self.noise.reset()
+
+    def __call__(self, obs: Any, env: Any) -> Any:
+        if self.noise is None:
+            raise RuntimeError("SampledAgentPolicy: reset(seed) before acting")
+        final = int(self.noise_spec.decay_steps)  # the schedule's end: sigma_final
+        return self.agent.act(obs, noise=self.noise(final))
+
+
+def agent_policy(agent: Any, job: Any, spec: RunSpec) -> AgentPolicy:
+    """The policy a phase's :class:`~semx.evaluation.parallel.PolicyJob` asks for: greedy, or
+    sampled with the spec's exploration noise (``eval.acting``)."""
+    name = f"phase-{job.phase}"
+    if getattr(job, "sampled", False):
+        return SampledAgentPolicy(agent, name, spec.agent.noise)
+    return AgentPolicy(agent, name)
+
+
 def to_env_action(env: Any, action: Any) -> Any:
     """An :class:`Action` (or int) in the env's own action format; vectors pass unchanged."""
     if isinstance(action, (Action, int, np.integer)):
@@ -175,15 +210,7 @@ def run_episode(
     (:class:`semx.video.EpisodeRecorder`), which changes nothing it records; ``video_progress``
     is told (frames encoded, frames) while it is written, and ``on_frames`` is given the
     video's frames and rate once it is (TensorBoard's copy of it)."""
-    seed = plan.episode_seed(scene_id, episode)
-    obs, _ = env.reset(seed=seed, options={"scene_id": scene_id})
-    base = unwrap_env(env)
-    top = scene_map(base.scene)
-    reset = getattr(policy, "reset", None)
-    if callable(reset):
-        reset(seed)
-    if measure is not None:
-        measure.reset(derive(seed, "eval-detector"))
+    seed, obs, base, top = _start(env, policy, plan, scene_id, episode, measure)
     meter = EpisodeMeter(label, scene_id, episode, seed, top, plan.visibility_m, phase=phase,
                          training_seed=training_seed if phase is not None else None, levels=levels)
     meter.start(base.last_frame)
@@ -192,11 +219,7 @@ def run_episode(
         action = policy(obs, env)
         obs, reward, terminated, truncated, info = env.step(to_env_action(env, action))
         if measure is not None and "detections" not in info:
-            info = dict(info)
-            # a query or a blocked move shows the very frame of the step before: measuring it
-            # again would credit a policy for standing still and asking
-            unchanged = info.get("collided") or info.get("action") == int(Action.QUERY)
-            info["detections"] = [] if unchanged else measure.detect(base.last_frame)
+            info = _measured(info, measure, base.last_frame)
         meter.step(base.last_frame, info)
         if recorder is not None:
             recorder.step(info, float(reward))
@@ -210,7 +233,34 @@ def run_episode(
             on_frames(recorder.frames, video_fps)
     record = meter.finish()
     record.privileged = bool(getattr(type(policy), "privileged", False))
+    record.sampled = bool(getattr(type(policy), "sampled", False))
     return record, top
+
+
+def _start(env: Any, policy: PolicyFn, plan: EvalPlan, scene_id: str, episode: int,
+           measure: MeasureDetector | None) -> tuple[int, Any, Any, TopDownMap]:
+    """Reset the env, the policy and the measuring detector for the episode: its seed, the first
+    observation, the unwrapped env and the scene's map."""
+    seed = plan.episode_seed(scene_id, episode)
+    obs, _ = env.reset(seed=seed, options={"scene_id": scene_id})
+    base = unwrap_env(env)
+    top = scene_map(base.scene)
+    reset = getattr(policy, "reset", None)
+    if callable(reset):
+        reset(seed)
+    if measure is not None:
+        measure.reset(derive(seed, "eval-detector"))
+    return seed, obs, base, top
+
+
+def _measured(info: dict[str, Any], measure: MeasureDetector, frame: Any) -> dict[str, Any]:
+    """``info`` with the measuring detector's detections of ``frame``. A query or a blocked move
+    shows the very frame of the step before: measuring it again would credit a policy for
+    standing still and asking, so it detects nothing."""
+    info = dict(info)
+    unchanged = info.get("collided") or info.get("action") == int(Action.QUERY)
+    info["detections"] = [] if unchanged else measure.detect(frame)
+    return info
 
 
 def _recorder(env: Any, title: str, top: TopDownMap) -> Any:

@@ -30,8 +30,8 @@ from semx.env import make_env, unwrap_env
 from semx.errors import CheckpointError, RunError, SemxError
 from semx.evaluation.videos import VideoRequest, stem_for
 from semx.evaluation.episodes import (MAP_CELL_M, AgentPolicy, EvalPlan, EvalProgress, MeasureDetector, PolicyFn,
-                                      ProgressFn, build_baseline, load_phase_agent, record_context, run_episode,
-                                      scene_map, to_env_action)
+                                      ProgressFn, agent_policy, build_baseline, load_phase_agent, record_context,
+                                      run_episode, scene_map, to_env_action)
 from semx.evaluation.metrics import EpisodeRecord
 from semx.evaluation.outputs import (COVERAGE_FIGURE_FILE, EVAL_DIR, FIGURE_FILE, PROTOCOL_FILE, RECORDS_FILE,
                                      EvalResult, check_figure_scenes, merge_previous, run_phases_present,
@@ -174,11 +174,15 @@ def _run_here(spec: RunSpec, env: Any, plan: EvalPlan, jobs: list[tuple[str, int
 
 def policy_jobs(spec: RunSpec, phases: Sequence[int], baselines: Sequence[Any]) -> list[PolicyJob]:
     """What is evaluated, in order: a :class:`~semx.evaluation.parallel.PolicyJob` (label, phase or
-    baseline, reward weights) per phase, then per baseline."""
+    baseline, reward weights) per phase (two with ``eval.acting: both``: greedy, then sampled,
+    labelled ``Phase k (name, sampled)``), then per baseline."""
     from semx.evaluation.parallel import PolicyJob
 
-    out = [PolicyJob(f"Phase {k} ({spec.curriculum[k - 1].name})", k, None, dict(spec.curriculum[k - 1].weights))
-           for k in phases]
+    acting = spec.eval.acting
+    modes = [False, True] if acting == "both" else [acting == "sampled"]
+    out = [PolicyJob(f"Phase {k} ({spec.curriculum[k - 1].name}{', sampled' if sampled else ''})", k, None,
+                     dict(spec.curriculum[k - 1].weights), sampled=sampled)
+           for k in phases for sampled in modes]
     return out + [PolicyJob(b.row, None, b.name, dict(spec.curriculum[-1].weights), dict(b.params)) for b in baselines]
 
 
@@ -188,7 +192,7 @@ def _policies(spec: RunSpec, env: Any, labels: Sequence[PolicyJob], agents: Mapp
     jobs: list[tuple[str, int | None, Any, Mapping[str, float]]] = []
     for job in labels:
         if job.phase is not None:
-            policy: Any = AgentPolicy(agents[job.phase], f"phase-{job.phase}")
+            policy: Any = agent_policy(agents[job.phase], job, spec)
         else:
             policy = build_baseline(spec, env, job)
         jobs.append((job.label, job.phase, policy, job.weights))

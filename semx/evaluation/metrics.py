@@ -85,6 +85,7 @@ class EpisodeRecord:
     instance_confidence: float = 0.0  # sum over distinct instances of each one's best confidence
     coverage_auc: float = 0.0  # mean coverage after steps 1..T: the area under coverage-vs-step over T
     privileged: bool = False  # the policy read the scene's ground truth (a privileged reference baseline)
+    sampled: bool = False  # the agent acted with its exploration noise (eval.acting), not greedily
     stuck_steps: int = 0  # longest run of steps without moving or new coverage while reachable floor stayed unseen
     actions: list[int] = field(default_factory=lambda: [0, 0, 0, 0])  # steps per Action, in Action order
     trace: list[tuple[float, float, float]] = field(default_factory=list)

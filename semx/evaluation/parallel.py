@@ -41,7 +41,7 @@ from semx.env import unwrap_env
 from semx.envpool import _portable, reap, start_ignoring_sigint, usable_cpus, worker_stopped
 from semx.errors import SemxError
 from semx.evaluation.episodes import (
-    AgentPolicy,
+    agent_policy,
     EvalPlan,
     EvalProgress,
     MeasureDetector,
@@ -87,6 +87,7 @@ class PolicyJob:
     baseline: str | None  # the baseline plugin's name
     weights: Mapping[str, float]
     params: Mapping[str, Any] = field(default_factory=dict)  # the baseline's params
+    sampled: bool = False  # a phase acting with its exploration noise (eval.acting), not greedily
 
 
 @dataclass(frozen=True)
@@ -193,7 +194,7 @@ class _Runner:
                 if self.run_dir is None:
                     raise SemxError("evaluating the agent needs a run folder with phase checkpoints")
                 agent = load_phase_agent(self.run_dir, job.phase, self.env, self.spec)
-                self.policies[job.label] = AgentPolicy(agent, f"phase-{job.phase}")
+                self.policies[job.label] = agent_policy(agent, job, self.spec)
             else:
                 self.policies[job.label] = build_baseline(self.spec, self.env, job)
         return self.policies[job.label]

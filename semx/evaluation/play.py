@@ -30,7 +30,7 @@ def play(run: str | Path | None = None, *, policy: str | None = None, phase: int
     stem or file (default ``<run or output_dir>/play/<policy>-<scene>-pose<k>``)."""
     from semx.composition import run_detects_always
     from semx.env import make_env, unwrap_env
-    from semx.evaluation.episodes import (AgentPolicy, MeasureDetector, build_baseline, load_phase_agent,
+    from semx.evaluation.episodes import (MeasureDetector, agent_policy, build_baseline, load_phase_agent,
                                           record_context, run_episode)
     from semx.evaluation.evaluator import plan_from
     from semx.evaluation.run_evaluation import _check_writable
@@ -58,7 +58,7 @@ def play(run: str | Path | None = None, *, policy: str | None = None, phase: int
             if job.phase is not None:
                 assert run_dir is not None  # an agent comes with its run folder (checked above)
                 agent = load_phase_agent(run_dir, job.phase, env, spec)
-                fn: Any = AgentPolicy(agent, f"phase-{job.phase}")
+                fn: Any = agent_policy(agent, job, spec)
             else:
                 fn = build_baseline(spec, env, job)
             unwrap_env(env).set_phase(dict(job.weights), scenes=plan.scenes, max_steps=plan.max_steps)

@@ -1,0 +1,75 @@
+"""``eval.acting``: the agent's phases evaluated greedily, sampled with its own exploration noise,
+or both, each in rows of their own; sampled episodes are the same every time and on workers."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+from typer.testing import CliRunner
+
+from semx.cli import app
+from semx.evaluation.evaluator import evaluate
+from semx.evaluation.metrics import EpisodeRecord
+from semx.spec import load_spec
+
+runner = CliRunner()
+SCENES = ["boxes-01", "boxes-02"]
+TIMING = {"wall_s", "steps_per_s"}
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory, tiny_quickstart):
+    tmp = tmp_path_factory.mktemp("sampled")
+    spec = tiny_quickstart(tmp)
+    res = runner.invoke(app, ["train", str(spec), "--name", "tiny", "--output-dir", str(tmp / "runs"), "-q"])
+    assert res.exit_code == 0, res.output
+    return tmp / "runs" / "tiny"
+
+
+def _records(run_dir, acting, workers=0, sigma=None):
+    overrides = [f"eval.acting={acting}"] + ([f"agent.noise.sigma_final={sigma}"] if sigma is not None else [])
+    spec = load_spec(run_dir / "spec.yaml", overrides=overrides)
+    return evaluate(spec, run_dir=run_dir, phases=[1, 3], baselines=["random"], scenes=SCENES, episodes=2,
+                    steps=15, workers=workers).records
+
+
+def _fields(rec):
+    return {f.name: getattr(rec, f.name) for f in dataclasses.fields(EpisodeRecord) if f.name not in TIMING}
+
+
+def test_both_gives_the_greedy_rows_unchanged_and_sampled_rows_of_their_own(run_dir):
+    greedy = _records(run_dir, "greedy")
+    both = _records(run_dir, "both", sigma=0.5)
+    labels = list(dict.fromkeys(r.label for r in both))
+    assert labels == ["Phase 1 (geometric)", "Phase 1 (geometric, sampled)", "Phase 3 (semantic)",
+                      "Phase 3 (semantic, sampled)", "random"]
+    plain = [r for r in both if not r.sampled]
+    assert [_fields(r) for r in plain] == [_fields(r) for r in greedy]
+    sampled = [r for r in both if r.sampled]
+    assert {r.label for r in sampled} == {"Phase 1 (geometric, sampled)", "Phase 3 (semantic, sampled)"}
+    assert all(r.phase in (1, 3) for r in sampled) and not any(r.sampled for r in greedy)
+    # the same start poses, other actions: the noise changes what the agent does
+    pairs = list(zip([r for r in plain if r.phase], sampled))
+    assert all(a.seed == b.seed and a.trace[0] == b.trace[0] for a, b in pairs)
+    assert any(a.actions != b.actions for a, b in pairs)
+
+
+def test_sampled_episodes_repeat_and_are_the_same_on_workers(run_dir):
+    first = _records(run_dir, "sampled", sigma=0.5)
+    again = _records(run_dir, "sampled", sigma=0.5)
+    workers = _records(run_dir, "sampled", workers=2, sigma=0.5)
+    assert [_fields(r) for r in first] == [_fields(r) for r in again] == [_fields(r) for r in workers]
+    assert [r.label for r in first if r.phase] == ["Phase 1 (geometric, sampled)"] * 4 + ["Phase 3 (semantic, sampled)"] * 4
+
+
+def test_a_zero_noise_samples_the_greedy_episode(run_dir):
+    greedy = {(_fields(r)["scene_id"], r.episode, r.phase): r.actions for r in _records(run_dir, "greedy") if r.phase}
+    zero = {(r.scene_id, r.episode, r.phase): r.actions for r in _records(run_dir, "sampled", sigma=0.0) if r.phase}
+    assert zero == greedy
+
+
+def test_a_bad_acting_value_is_one_line_naming_the_field(run_dir, tmp_path):
+    res = runner.invoke(app, ["eval", str(run_dir), "--set", "eval.acting=noisy", "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2
+    assert "eval.acting" in res.output and "Traceback" not in res.output
