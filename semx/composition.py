@@ -145,6 +145,14 @@ class CompositionPlan:
     def needs_under(self, weights: Mapping[str, float]) -> Needs:
         return self.needs(self.requires_under(weights))
 
+    def query_useful(self, weights: Mapping[str, float], detector_on_query: bool) -> bool:
+        """Whether a query can earn anything under ``weights``: its VLM answer read by a weighted
+        layer, or (``query_target: detector`` with the detector run ``on_query``) its detections."""
+        requires = self.requires_under(weights)
+        if self.query_target == "vlm":
+            return "vlm" in requires
+        return self.query_target == "detector" and detector_on_query and "detections" in requires
+
     def segmentation(self, requires: frozenset[str]) -> bool:
         """Whether frames need the segmentation channel: a detector or a VLM may read them (the
         built-in oracles read the ground truth it gives)."""

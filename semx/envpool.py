@@ -317,8 +317,9 @@ class RemoteEnv:
         self.vlm = _RemoteVlm(pool)
 
     def _set_phase(self, weights: Any, scenes: Any = None, max_steps: Any = None,
-                   collision_penalty: Any = None) -> None:
-        self.pool.call_all("set_phase", dict(weights), scenes, max_steps, collision_penalty)
+                   collision_penalty: Any = None) -> Any:
+        """Every worker's ``set_phase``; worker 0's answer (whether the phase masks the query)."""
+        return self.pool.call_all("set_phase", dict(weights), scenes, max_steps, collision_penalty)[0]
 
     def vlm_state_dict(self) -> dict[str, Any]:
         """Worker 0's VLM state with one worker; ``{"workers": [...]}`` with several.

@@ -26,6 +26,8 @@ ACTOR_GRADIENTS = ("straight_through", "all_actions")
 #: softmax temperature of the straight-through gradient for ``critic_action: onehot``; the actor's
 #: outputs lie in [-1, 1], so 0.5 keeps the softmax far from flat and far from saturated
 ONEHOT_TEMPERATURE = 0.5
+#: the index of the VLM-Query action (semx.protocols.Action.QUERY), which ``query_masked`` masks
+QUERY = 3
 
 
 class NonFiniteLoss(FloatingPointError):
@@ -158,6 +160,9 @@ class DDPG:
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=actor_lr)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=critic_lr)
         self.updates = 0
+        #: set by the trainer per phase (``env.mask_query``): the env does not execute a query,
+        #: so acting, the critic's target and the actor's objective leave it out
+        self.query_masked = False
 
     @classmethod
     def from_spaces(cls, observation_space: Any, action_space: Any, agent: Any, device: str | None = None) -> DDPG:
@@ -195,7 +200,18 @@ class DDPG:
         if noise is not None:
             action = action + noise.astype(np.float32) * (self.high - self.low) / 2.0
         clipped: np.ndarray = np.clip(action, self.low, self.high).astype(np.float32)
+        if self.query_masked:  # the env executes the argmax of the first three (env.mask_query)
+            clipped[QUERY] = self.low[QUERY]
         return clipped
+
+    def _masked(self, action: torch.Tensor) -> torch.Tensor:
+        """A batch of actor outputs as the env executes them while the query is masked: the
+        query's value at its low bound, so neither the critic's target nor the actor's objective
+        counts on a query the env would not run."""
+        if not self.query_masked:
+            return action
+        low = torch.full_like(action[..., QUERY:QUERY + 1], float(self.low[QUERY]))
+        return torch.cat([action[..., :QUERY], low, action[..., QUERY + 1:]], dim=-1)
 
     # -- learning -------------------------------------------------------------------------
 
@@ -213,7 +229,8 @@ class DDPG:
         the tanh dies, and the actor can no longer follow the critic.
         """
         with torch.no_grad():
-            next_q = self.critic_target(batch.next_obs, self._critic_input(self.actor_target(batch.next_obs)))
+            next_q = self.critic_target(batch.next_obs,
+                                        self._critic_input(self._masked(self.actor_target(batch.next_obs))))
             target = batch.rewards + self.gamma * (1.0 - batch.dones) * next_q
         q = self.critic(batch.obs, self._critic_input(batch.actions))
         critic_loss = F.mse_loss(q, target)
@@ -223,7 +240,7 @@ class DDPG:
         self.critic_opt.step()
 
         action, pre = self.actor.forward_with_preactivation(batch.obs)
-        actor_loss = -self._actor_q(batch.obs, action).mean()
+        actor_loss = -self._actor_q(batch.obs, self._masked(action)).mean()
         if self.action_l2 > 0.0:
             actor_loss = actor_loss + self.action_l2 * pre.pow(2).mean()
         self.actor_opt.zero_grad()

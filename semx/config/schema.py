@@ -183,6 +183,14 @@ class EnvSpec(StrictModel):
         **assumed("Off keeps the paper's state (§3.2). On, it raised the quickstart's coverage on the val "
                   "scenes (measured in docs/training.md)."),
     )
+    mask_query: bool = Field(
+        False,
+        description="Make the fourth action (VLM-Query) unavailable in a phase where no weighted layer reads "
+        "what a query returns (phases 1-2 of the curriculum): a continuous action's argmax is taken over the "
+        "first three values; the env's action_masks() says so for maskable learners (docs/training.md).",
+        **assumed("Off keeps the paper's four actions in every phase (§3.2); there a query in phases 1-2 "
+                  "costs a step and earns nothing.", added=True),
+    )
     observe_loop: bool = Field(
         False,
         description="Append 3 values that let a policy leave a loop: steps since the last move that "

@@ -28,6 +28,7 @@ import numpy as np
 from gymnasium import spaces
 
 from semx.composition import camera_of, plan_composition, plugin_context
+from semx.env.actions import action_mask, decode_action
 from semx.env.perception import Perception, built_plugin
 from semx.env.state import state_reducer
 from semx.errors import SemxError
@@ -119,6 +120,7 @@ class ExploreEnv(gym.Env):
         self._state = state_reducer(e.state_reduction, e.state_size, e.depth_max_m, self.camera)
         self.query_target = e.query_target
         self.detector_runs = e.detector_runs
+        self.mask_query = e.mask_query
         self.terminate_on_collision = e.terminate_on_collision
         ctx = plugin_context(s, "scene", env_index=self.env_index, run_dir=run_dir)
         self.scene = built_plugin(source, "scene.plugin", self.registry.create, "scene", s.scene.plugin,
@@ -164,6 +166,7 @@ class ExploreEnv(gym.Env):
         # every weighting makes its term 0); set_phase() weighting it scores it again
         self.stack.set_idle(self.composition.idle)
         self.stack.collision_penalty = s.phase_collision_penalty(0)
+        self.query_masked = self._masks_query(s.curriculum[0].weights)
         # a bad config (a missing API key, an unreadable replay cache) fails here, not in step()
         if self.composition.detector:
             self.perception.ensure_detector()
@@ -253,11 +256,11 @@ class ExploreEnv(gym.Env):
         return self.perception.prompt_text()
 
     def set_phase(self, weights: Mapping[str, float], scenes: str | Sequence[str] | None = None,
-                  max_steps: int | None = None, collision_penalty: float | None = None) -> None:
+                  max_steps: int | None = None, collision_penalty: float | None = None) -> bool:
         """Switch curriculum phase: new layer weights, and optionally a scene set, an episode length
-        and the collision penalty R_C.
+        and the collision penalty R_C. Returns whether the phase masks the query (``env.mask_query``).
 
-        Takes effect at the next reset (weights and R_C at once). ``None`` keeps the current value.
+        Takes effect at the next reset (weights, R_C and the mask at once). ``None`` keeps the current value.
         """
         try:
             self.stack.set_weights(weights)
@@ -273,6 +276,11 @@ class ExploreEnv(gym.Env):
             if int(max_steps) < 1:
                 raise SemxError(f"max_steps: must be ≥ 1, not {max_steps}")
             self.max_steps = int(max_steps)
+        self.query_masked = self._masks_query(weights)
+        return self.query_masked
+
+    def _masks_query(self, weights: Mapping[str, float]) -> bool:
+        return self.mask_query and not self.composition.query_useful(weights, self.detector_runs == "on_query")
 
     @property
     def scene_ids(self) -> list[str]:
@@ -315,18 +323,11 @@ class ExploreEnv(gym.Env):
         return self._obs(frame), info
 
     def _to_action(self, action: Any) -> Action:
-        if isinstance(self.action_space, spaces.Discrete):
-            try:
-                a = int(np.asarray(action).item())
-            except (TypeError, ValueError):
-                raise SemxError(f"action: expected an integer in 0..3, got {action!r}") from None
-            if not 0 <= a < 4:
-                raise SemxError(f"action: expected an integer in 0..3, got {a}")
-            return Action(a)
-        arr = np.asarray(action, dtype=np.float32).reshape(-1)
-        if arr.shape != (4,) or not np.all(np.isfinite(arr)):
-            raise SemxError(f"action: expected 4 finite values, got shape {arr.shape}")
-        return Action(int(np.argmax(arr)))
+        return decode_action(self.action_space, action, self.query_masked)
+
+    def action_masks(self) -> np.ndarray:
+        """The actions this phase allows (all but VLM-Query where ``env.mask_query`` masks it)."""
+        return action_mask(self.query_masked)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self.last_frame is None:

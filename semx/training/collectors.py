@@ -54,6 +54,7 @@ from semx.agent.buffer import ReplayBuffer
 from semx.agent.ddpg import DDPG
 from semx.agent.noise import GaussianNoise, LinearSchedule, OUNoise
 from semx.composition import run_detects_always
+from semx.env.actions import executed_vector
 from semx.envpool import EnvPool, RemoteEnv, default_env
 from semx.seeding import derive, generator
 from semx.training import health as run_health
@@ -209,6 +210,8 @@ class Collector:
         assert episode.obs is not None, "an episode is running"
         terms = _terms_vector(info, self.term_names, float(reward))
         collided = bool(info.get("collided", False))
+        if "action" in info and np.ndim(action) == 1 and len(action) == 4:
+            action = executed_vector(action, int(info["action"]))  # a masked query: what the env ran
         self.buffer.add(episode.obs, action, float(reward), next_obs, terminated, stored_end, terms, collided)
         vlm_error = run_health.count_vlm(self.health, info)
         episode.add(reward, terms, info, vlm_error)

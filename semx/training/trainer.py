@@ -140,9 +140,11 @@ class Trainer:
         spec, phase = self.spec, self.spec.curriculum[index]
         base = unwrap_env(self.env)
         if hasattr(base, "set_phase"):
-            base.set_phase(dict(phase.weights), scenes=spec.phase_scenes(index),
-                           max_steps=spec.phase_max_steps(index),
-                           collision_penalty=spec.phase_collision_penalty(index))
+            masked = base.set_phase(dict(phase.weights), scenes=spec.phase_scenes(index),
+                                    max_steps=spec.phase_max_steps(index),
+                                    collision_penalty=spec.phase_collision_penalty(index))
+            # the learner acts and learns as the env executes (env.mask_query)
+            self.agent.query_masked = bool(masked)
         if fresh and index > 0 and self.layered:
             self.buffer.apply_phase_change(spec.agent.relabel, self.phase_weights(index),
                                            spec.phase_collision_penalty(index))
