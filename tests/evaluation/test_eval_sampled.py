@@ -73,3 +73,30 @@ def test_a_bad_acting_value_is_one_line_naming_the_field(run_dir, tmp_path):
     res = runner.invoke(app, ["eval", str(run_dir), "--set", "eval.acting=noisy", "--out", str(tmp_path / "o")])
     assert res.exit_code == 2
     assert "eval.acting" in res.output and "Traceback" not in res.output
+
+
+def _acting_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "scripts" / "acting.py"
+    spec = importlib.util.spec_from_file_location("semx_acting_script", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_acting_script_pairs_sampled_with_greedy(run_dir, tmp_path, capsys):
+    from semx.evaluation.tables import read_records, write_records
+
+    both, greedy = tmp_path / "both.jsonl", tmp_path / "greedy.jsonl"
+    write_records(both, _records(run_dir, "both", sigma=0.5))
+    write_records(greedy, _records(run_dir, "greedy"))
+    script = _acting_script()
+    assert script.main([str(both), "--records", str(tmp_path / "kept.jsonl")]) == 0
+    out = capsys.readouterr().out
+    assert "| Phase 3 (semantic, sampled) | Phase 3 (semantic) | Coverage (%) |" in out
+    assert "| Phase 1 (geometric, sampled) | Phase 1 (geometric) |" in out
+    assert len(read_records(tmp_path / "kept.jsonl")) == len(read_records(both))
+    assert script.main([str(greedy)]) == 2
+    assert "eval.acting=both" in capsys.readouterr().err
