@@ -5,6 +5,7 @@ scene:
   plugin: rooms
   params: {}
   scenes: train
+  max_repaired_share: 0.5
 env:
   width: 128
   height: 96
@@ -15,6 +16,7 @@ env:
   max_steps: 100
   state_size: 128
   depth_max_m: 5.0
+  state_reduction: band
   action_space: continuous
   renderer: auto
   query_target: vlm
@@ -22,6 +24,7 @@ env:
   terminate_on_collision: false
   observe_last_action: true
   observe_map: true
+  observe_loop: false
   domain_randomization:
     textures: false
     lights: false
@@ -51,6 +54,7 @@ vlm:
   cache:
     mode: 'off'
     path: null
+  max_failure_share: 0.5
 agent:
   algo: ddpg
   actor_hidden:
@@ -114,6 +118,11 @@ train:
   save_buffer: true
   log_every: 500
   tensorboard: true
+  env_workers: 0
+  val_every: 0
+  val_episodes: 1
+  val_measure: coverage
+  val_video: true
 eval:
   scenes: test
   episodes: 2
@@ -121,3 +130,11 @@ eval:
   seed: 1000
   visibility_m: 3.0
   detections: every_step
+  baselines:
+  - name: random
+    label: null
+    params: {}
+  - name: frontier
+    label: null
+    params: {}
+  workers: auto
