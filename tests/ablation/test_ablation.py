@@ -223,6 +223,17 @@ def test_example_grid_is_the_papers_five_rows():
     assert total <= 150_000  # what 2 cores train in well under an hour (docs/ablation.md)
 
 
+def test_the_mask_query_screen_varies_only_the_mask_and_evaluates_on_val():
+    cells = expand(load_grid(ROOT / "examples" / "screens" / "mask-query.yaml"))
+    assert [c.spec.env.mask_query for c in cells] == [False, True]
+    assert all(c.spec.eval.scenes == "val" and c.spec.eval.episodes == 4 for c in cells)
+    assert [t.seed for t in cells[0].trials] == [t.seed for t in cells[1].trials] == [0, 1, 2]
+    # the two cells differ in env.mask_query alone
+    off, on = (c.spec.model_dump(mode="json") for c in cells)
+    assert {k for k in off if off[k] != on[k]} == {"env"}
+    assert {k for k in off["env"] if off["env"][k] != on["env"][k]} == {"mask_query"}
+
+
 def test_table3_and_fig5_from_stored_results(tmp_path):
     cells = expand(grid_from_mapping({**GRID, "base": BASE, "seeds": 2}, "g.yaml"))
     results = {}

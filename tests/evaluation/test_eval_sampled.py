@@ -100,3 +100,34 @@ def test_the_acting_script_pairs_sampled_with_greedy(run_dir, tmp_path, capsys):
     assert len(read_records(tmp_path / "kept.jsonl")) == len(read_records(both))
     assert script.main([str(greedy)]) == 2
     assert "eval.acting=both" in capsys.readouterr().err
+
+
+def test_the_screen_script_pairs_each_cell_with_the_first(tmp_path, capsys):
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    from semx.evaluation.tables import write_records
+
+    path = Path(__file__).resolve().parents[2] / "scripts" / "screen.py"
+    spec = importlib.util.spec_from_file_location("semx_screen_script", path)
+    screen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(screen)
+    cells = []
+    for cid, label, cov in ((1, "mask_query=false", 0.5), (2, "mask_query=true", 0.6)):
+        trials = []
+        for seed in (0, 1):
+            key = f"k{cid}{seed}"
+            recs = [EpisodeRecord(label="Phase 3 (semantic)", scene_id=f"room-{i}", episode=0, seed=i, steps=10,
+                                  path_length_m=1.0, tdo=1, tcs=0.5, tdc=0, coverage=cov + 0.01 * (i + seed),
+                                  unique_instances=3 + cid, phase=3, training_seed=seed) for i in range(3)]
+            (tmp_path / "runs" / key / "eval").mkdir(parents=True)
+            write_records(tmp_path / "runs" / key / "eval" / "episodes.jsonl", recs)
+            trials.append({"seed": seed, "key": key})
+        cells.append({"id": cid, "label": label, "choices": {}, "trials": trials})
+    (tmp_path / "grid.json").write_text(json.dumps({"cells": cells}), encoding="utf-8")
+    assert screen.main([str(tmp_path), "--records", str(tmp_path / "kept.jsonl")]) == 0
+    out = capsys.readouterr().out
+    assert "| mask_query=true | mask_query=false | Coverage (%) | 2 | 3 | +10.0 ± 0.0 |" in out
+    assert screen.main([str(tmp_path / "kept.jsonl")]) == 0 and "+10.0" in capsys.readouterr().out
+    assert screen.main([str(tmp_path / "nothing")]) == 2

@@ -1,0 +1,80 @@
+"""A screen's paired differences: every cell of a ``semx ablate`` grid minus its first cell.
+
+A screen (``examples/screens/*.yaml``) varies one option; its first cell is the reference (the
+option off). Each trial's final policy was evaluated on the same start poses, so a cell and the
+reference pair on (training seed, room, pose)::
+
+    semx ablate examples/screens/mask-query.yaml
+    python scripts/screen.py runs/ablations/screen-mask-query [--records results/screens/mask-query.jsonl]
+
+``--records`` writes the records it paired (without traces, labelled by cell) to one JSON-lines
+file; given that file instead of a grid folder, the script reads it again.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from semx.evaluation.measures import compare
+from semx.evaluation.metrics import EpisodeRecord
+from semx.evaluation.tables import paired_table, read_records, to_markdown
+
+
+def grid_records(grid_out: Path) -> list[EpisodeRecord]:
+    """The completed trials' records, each labelled with its cell (``mask_query=true``), in cell order."""
+    grid = json.loads((grid_out / "grid.json").read_text(encoding="utf-8"))
+    out: list[EpisodeRecord] = []
+    for cell in grid["cells"]:
+        for trial in cell["trials"]:
+            path = grid_out / "runs" / trial["key"] / "eval" / "episodes.jsonl"
+            if not path.is_file():
+                continue
+            for r in read_records(path):
+                r.label, r.phase = cell["label"], None
+                out.append(r)
+    return out
+
+
+def comparisons(records: Sequence[EpisodeRecord]) -> list:
+    labels = list(dict.fromkeys(r.label for r in records))
+    ref = [r for r in records if r.label == labels[0]]
+    return [compare(lb, [r for r in records if r.label == lb], labels[0], ref) for lb in labels[1:]]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("source", type=Path, help="a `semx ablate` output folder, or a --records file")
+    ap.add_argument("--records", type=Path, default=None, help="also write the paired records (no traces) here")
+    args = ap.parse_args(argv)
+    if args.source.is_dir():
+        if not (args.source / "grid.json").is_file():
+            print(f"{args.source}/grid.json: missing (run semx ablate first)", file=sys.stderr)
+            return 2
+        records = grid_records(args.source)
+    elif args.source.is_file():
+        records = read_records(args.source)
+    else:
+        print(f"{args.source}: missing", file=sys.stderr)
+        return 2
+    if len({r.label for r in records}) < 2:
+        print(f"{args.source}: fewer than two cells have evaluated trials", file=sys.stderr)
+        return 2
+    if args.records is not None:
+        args.records.parent.mkdir(parents=True, exist_ok=True)
+        args.records.write_text("".join(json.dumps(r.to_json(with_trace=False)) + "\n" for r in records),
+                                encoding="utf-8")
+    comps = comparisons(records)
+    for label in dict.fromkeys(r.label for r in records):
+        seeds = sorted({r.training_seed for r in records if r.label == label})
+        print(f"{label}: training seeds {seeds}")
+    # the table's rows read "cell minus reference"; the power lines come with it
+    print(to_markdown(paired_table(records, comps)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
