@@ -49,13 +49,18 @@ RelabelMode = Literal["relabel", "keep", "clear"]
 
 @dataclass
 class Batch:
-    """A sampled minibatch, as float32 tensors; ``dones`` is 1.0 for terminal states only."""
+    """A sampled minibatch, as float32 tensors; ``dones`` is 1.0 for terminal states only.
+
+    With n-step returns ``rewards`` is the discounted sum of up to ``n`` rewards, ``next_obs``
+    the observation after the last of them and ``discounts`` the factor ``γ^m`` (``m`` the
+    rewards summed) that the bootstrapped value gets; ``None`` means one step, factor ``γ``."""
 
     obs: torch.Tensor
     actions: torch.Tensor
     rewards: torch.Tensor
     next_obs: torch.Tensor
     dones: torch.Tensor
+    discounts: torch.Tensor | None = None
 
 
 class ReplayBuffer:
@@ -205,24 +210,55 @@ class ReplayBuffer:
             idx[bad] = (start + self.rng.integers(0, n, size=int(bad.sum()))) % self.capacity
         return idx
 
-    def sample(self, batch_size: int, device: str | torch.device = "cpu") -> Batch:
+    def sample(self, batch_size: int, device: str | torch.device = "cpu", *, n_step: int = 1,
+               gamma: float = 1.0) -> Batch:
+        """A uniform minibatch. ``n_step > 1``: each transition's return is summed over up to
+        ``n_step`` steps of its episode (:meth:`_n_step`), from the rewards as they are stored
+        now, so a phase change that re-weights them (``relabel``) re-weights the returns too."""
         idx = self._indices(batch_size)
-        fs = self.final_slot[idx]
-        next_obs = self.obs[(idx + 1) % self.capacity].copy()
-        ended = fs >= 0
-        if ended.any():
-            next_obs[ended] = self.final_obs[fs[ended]]
 
         def t(x: np.ndarray) -> torch.Tensor:
             return torch.as_tensor(np.asarray(x, dtype=np.float32), device=device)
 
+        if n_step > 1:
+            rewards, last, discounts = self._n_step(idx, int(n_step), float(gamma))
+        else:
+            rewards, last, discounts = self.rewards[idx], idx, None
+        fs = self.final_slot[last]
+        next_obs = self.obs[(last + 1) % self.capacity].copy()
+        ended = fs >= 0
+        if ended.any():
+            next_obs[ended] = self.final_obs[fs[ended]]
         return Batch(
             obs=t(self.obs[idx]),
             actions=t(self.actions[idx]),
-            rewards=t(self.rewards[idx]),
+            rewards=t(rewards),
             next_obs=t(next_obs),
-            dones=t(self.terminated[idx]),
+            dones=t(self.terminated[last]),
+            discounts=None if discounts is None else t(discounts),
         )
+
+    def _n_step(self, idx: np.ndarray, n: int, gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``Σ_{k<m} γ^k r_{i+k}``, the last slot ``i+m−1`` and ``γ^m`` for each start slot ``i``.
+
+        ``m ≤ n`` stops early where the episode ends (terminated or truncated: slot ``i+m−1``
+        holds its final observation), where the next slot is the write head (not yet written),
+        and before a slot whose final observation was recycled (it could not be bootstrapped
+        from; the return stops at the one before, whose next observation is in the ring)."""
+        ret = self.rewards[idx].astype(np.float64)
+        last = idx.copy()
+        m = np.ones(len(idx), dtype=np.int64)
+        going = self.final_slot[idx] == -1
+        for k in range(1, n):
+            j = (idx + k) % self.capacity
+            going &= (j != self.pos) & (self.final_slot[j] != -2)
+            if not going.any():
+                break
+            ret[going] += gamma ** k * self.rewards[j[going]]
+            last[going] = j[going]
+            m[going] += 1
+            going &= self.final_slot[j] == -1
+        return ret.astype(np.float32), last, (gamma ** m).astype(np.float32)
 
     # -- checkpointing --------------------------------------------------------------------
 

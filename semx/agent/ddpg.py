@@ -219,7 +219,8 @@ class DDPG:
         """One DDPG step on a minibatch; returns the losses.
 
         Critic: minimise ``(r + γ(1−d) Q'(s', μ'(s')) − Q(s, a))²`` (eq. 5, with ``d`` = 1 only
-        for a true terminal state; a time-limit truncation bootstraps). Actor: maximise
+        for a true terminal state; a time-limit truncation bootstraps). An n-step batch brings its
+        own ``r`` (the discounted sum) and factor ``γ^m`` in place of ``γ``. Actor: maximise
         ``Q(s, μ(s))`` minus ``action_l2 · mean(u²)``, ``u`` the actor's output before the tanh.
         Targets: Polyak averaging with τ.
 
@@ -231,7 +232,8 @@ class DDPG:
         with torch.no_grad():
             next_q = self.critic_target(batch.next_obs,
                                         self._critic_input(self._masked(self.actor_target(batch.next_obs))))
-            target = batch.rewards + self.gamma * (1.0 - batch.dones) * next_q
+            discount = self.gamma if batch.discounts is None else batch.discounts
+            target = batch.rewards + discount * (1.0 - batch.dones) * next_q
         q = self.critic(batch.obs, self._critic_input(batch.actions))
         critic_loss = F.mse_loss(q, target)
         self.critic_opt.zero_grad()

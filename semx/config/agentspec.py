@@ -130,6 +130,15 @@ class AgentSpec(StrictModel):
         1.0, gt=0.0, le=64.0, description="Gradient updates per env step (fractions allowed).",
         **assumed("One gradient step per env step, as in DDPG.", unit="updates a step"),
     )
+    n_step: int = Field(
+        1, ge=1, le=100,
+        description="Steps summed into each critic target: the return r_t + γ r_{t+1} + … over up "
+        "to n steps of the transition's episode, bootstrapped with γ^m Q'(s_{t+m}) (m ≤ n, fewer where "
+        "the episode ends); summed from the stored rewards when sampled, so a phase's re-weighting "
+        "(`relabel`) reaches them. 1: the one-step DDPG target.",
+        **paper("eq. 5: the one-step target", "n > 1 is semx's option, beyond the paper (docs/training.md).",
+                unit="steps", added=True),
+    )
     critic_action: Literal["continuous", "onehot"] = Field(
         "continuous",
         description="What the critic sees of an action: the continuous 4-vector (the paper's "

@@ -12,8 +12,9 @@ class Learner:
     """Samples the buffer and updates the agent, ``updates_per_step`` times per env step."""
 
     def __init__(self, agent: DDPG, buffer: ReplayBuffer, *, batch_size: int, learning_starts: int,
-                 updates_per_step: float = 1.0):
+                 updates_per_step: float = 1.0, n_step: int = 1):
         self.agent, self.buffer = agent, buffer
+        self.n_step = int(n_step)
         self.batch_size, self.learning_starts = int(batch_size), int(learning_starts)
         self.updates_per_step = float(updates_per_step)
         self.credit = 0.0  # fractional updates owed (e.g. 0.5 per step = one update every 2 steps)
@@ -26,7 +27,8 @@ class Learner:
         losses = None
         while self.credit >= 1.0 - 1e-9:
             self.credit -= 1.0
-            losses = self.agent.update(self.buffer.sample(self.batch_size, self.agent.device))
+            batch = self.buffer.sample(self.batch_size, self.agent.device, n_step=self.n_step, gamma=self.agent.gamma)
+            losses = self.agent.update(batch)
         return losses
 
     def state_dict(self) -> dict[str, Any]:

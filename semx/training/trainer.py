@@ -88,7 +88,8 @@ class Trainer:
         )
         self.collector = self._collector()
         self.learner = Learner(self.agent, self.buffer, batch_size=a.batch_size,
-                               learning_starts=a.learning_starts, updates_per_step=a.updates_per_step)
+                               learning_starts=a.learning_starts, updates_per_step=a.updates_per_step,
+                               n_step=a.n_step)
         self.phase_index = 0  # the phase running now (= phases completed)
         self.phase_step = 0  # env steps done in that phase
         self.global_step = 0

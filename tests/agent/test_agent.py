@@ -262,3 +262,24 @@ def test_all_actions_needs_the_onehot_critic():
     spaces4 = spaces.Box(0.0, 1.0, (3,), dtype=np.float32), spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
     with pytest.raises(ValueError, match="needs critic_action 'onehot'"):
         tiny_agent(*spaces4, actor_gradient="all_actions")
+
+
+def test_n_step_batch_brings_its_own_discount_to_the_critic_target():
+    """A batch's ``discounts`` replaces γ in the target: with zeros the target is the reward."""
+    import torch.nn.functional as F
+
+    from semx.agent.buffer import Batch
+
+    torch.manual_seed(0)
+    agent = DDPG(3, 2, -np.ones(2), np.ones(2), actor_hidden=(8,), critic_hidden=(8,), gamma=0.99)
+    g = torch.Generator().manual_seed(1)
+    obs, act, nxt = (torch.randn(16, k, generator=g) for k in (3, 2, 3))
+    rew = torch.randn(16, generator=g)
+    with torch.no_grad():
+        q = agent.critic(obs, act)
+        bootstrapped = F.mse_loss(q, rew + 0.99 * agent.critic_target(nxt, agent.actor_target(nxt))).item()
+    batch = Batch(obs, act, rew, nxt, torch.zeros(16), discounts=torch.zeros(16))
+    with torch.no_grad():
+        want = F.mse_loss(q, rew).item()
+    assert want != pytest.approx(bootstrapped)
+    assert agent.update(batch)["critic"] == pytest.approx(want, rel=1e-5)

@@ -116,3 +116,75 @@ def test_memory_per_transition_is_well_under_storing_next_obs_twice():
     assert buf.bytes_per_transition() < 0.6 * naive
     half = ReplayBuffer(10_000, (128,), 4, ["g", "o", "s"], final_capacity=119, obs_dtype="float16")
     assert half.bytes_per_transition() < 0.6 * buf.bytes_per_transition()
+
+
+# -- n-step returns ---------------------------------------------------------------------------
+
+
+def naive_n_step(t, n, gamma, episode_len, newest):
+    """Transition t's n-step target from fill()'s layout: reward t, episodes of episode_len."""
+    episode_end = (t // episode_len + 1) * episode_len - 1
+    m = min(n, episode_end - t + 1, newest - t + 1)
+    ret = sum(gamma ** k * (t + k) for k in range(m))
+    last = t + m - 1
+    nxt = last + 1000 if last == episode_end else last + 1
+    return ret, nxt, gamma ** m
+
+
+@pytest.mark.parametrize("n", [2, 3, 5])
+def test_n_step_sums_within_the_episode_and_stops_at_the_write_head(n):
+    buf = ReplayBuffer(20, (2,), 2, ["a", "b", "c"], rng=np.random.default_rng(7))
+    fill(buf, 47, episode_len=6)  # a full ring: 28..46 sampleable, 46 the newest
+    b = buf.sample(2000, n_step=n, gamma=0.9)
+    seen = set()
+    for t, r, nxt, disc in zip(b.obs[:, 0].tolist(), b.rewards.tolist(), b.next_obs[:, 0].tolist(),
+                               b.discounts.tolist()):
+        ret, want_next, want_disc = naive_n_step(int(t), n, 0.9, 6, newest=46)
+        assert r == pytest.approx(ret, rel=1e-5) and nxt == want_next and disc == pytest.approx(want_disc)
+        seen.add(int(t))
+    assert seen == set(range(28, 47))
+
+
+def test_n_step_one_is_the_one_step_batch_draw_for_draw():
+    a = ReplayBuffer(50, (2,), 2, ["a", "b", "c"], rng=np.random.default_rng(8))
+    b = ReplayBuffer(50, (2,), 2, ["a", "b", "c"], rng=np.random.default_rng(8))
+    fill(a, 37, episode_len=10)
+    fill(b, 37, episode_len=10)
+    x, y = a.sample(64), b.sample(64, n_step=1, gamma=0.5)
+    for f in ("obs", "actions", "rewards", "next_obs", "dones"):
+        assert torch.equal(getattr(x, f), getattr(y, f))
+    assert y.discounts is None
+
+
+def test_n_step_stops_at_a_terminal_state_and_does_not_bootstrap_from_it():
+    buf = ReplayBuffer(10, (1,), 1, rng=np.random.default_rng(9))
+    buf.add([0], [0], 1.0, [1], False, False)
+    buf.add([1], [0], 2.0, [99], True, False)  # terminal: the episode ends here
+    buf.add([5], [0], 4.0, [6], False, False)
+    b = buf.sample(200, n_step=3, gamma=0.5)
+    rows = set(zip(b.obs[:, 0].tolist(), b.rewards.tolist(), b.next_obs[:, 0].tolist(), b.dones.tolist(),
+                   b.discounts.tolist()))
+    assert rows == {(0, 1.0 + 0.5 * 2.0, 99, 1.0, 0.25), (1, 2.0, 99, 1.0, 0.5), (5, 4.0, 6, 0.0, 0.5)}
+
+
+def test_n_step_stops_before_a_transition_whose_final_obs_was_recycled():
+    buf = ReplayBuffer(30, (1,), 1, final_capacity=1, rng=np.random.default_rng(10))
+    buf.add([0], [0], 1.0, [1], False, False)
+    buf.add([1], [0], 1.0, [101], False, True)  # its final obs is recycled by the next episode end
+    buf.add([2], [0], 1.0, [102], False, True)
+    assert buf.dropped == 1
+    b = buf.sample(200, n_step=4, gamma=1.0)
+    rows = set(zip(b.obs[:, 0].tolist(), b.rewards.tolist(), b.next_obs[:, 0].tolist(), b.discounts.tolist()))
+    assert rows == {(0, 1.0, 1, 1.0), (2, 1.0, 102, 1.0)}
+
+
+def test_n_step_returns_follow_a_phase_relabel():
+    buf = ReplayBuffer(64, (2,), 2, ["a", "b", "c"], rng=np.random.default_rng(11))
+    fill(buf, 40, episode_len=8)
+    w = np.array([0.0, 2.0, 0.0], dtype=np.float32)
+    buf.apply_phase_change("relabel", w, collision_penalty=-3.0)
+    b = buf.sample(500, n_step=2, gamma=0.5)
+    r = combine(buf.terms[:40], w, buf.collided[:40], -3.0)
+    for t, got in zip(b.obs[:, 0].numpy().astype(int), b.rewards.tolist()):
+        want = r[t] + (0.5 * r[t + 1] if (t + 1) % 8 and t + 1 < 40 else 0.0)
+        assert got == pytest.approx(want)

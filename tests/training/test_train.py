@@ -126,6 +126,21 @@ def test_same_spec_and_seed_give_the_same_losses_and_returns(relabel_run):
     assert trace(other) != first
 
 
+def test_n_step_reaches_the_critic_and_one_step_is_the_spec_as_before(relabel_run):
+    """``agent.n_step`` changes what the critic learns; ``n_step: 1`` is the same run, and the
+    same spec hash, as a spec without the field."""
+    from semx.config.base import hash_view
+
+    base = tiny_spec(relabel="relabel")
+    one = tiny_spec(relabel="relabel", n_step=1)
+    assert hash_view(one) == hash_view(base) and hash_view(tiny_spec(relabel="relabel", n_step=3)) != hash_view(base)
+    _, _, three = train(tiny_spec(relabel="relabel", n_step=3))
+    first = [e.losses["critic"] for e in relabel_run[2].events if e.losses][:40]
+    other = [e.losses["critic"] for e in three.events if e.losses][:40]
+    assert len(first) == len(other) == 40 and first != other
+    assert all(np.isfinite(other))
+
+
 def test_on_step_false_stops_after_that_step():
     class StopAt(Callback):
         def on_step(self, trainer, event):
