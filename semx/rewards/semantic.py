@@ -20,6 +20,9 @@ and ``r_sem = level(SC) - consecutive_penalty·[previous action was a query] - q
   (temperature 0, or a cache) would otherwise pay the same +1 for the same good view every time
   the agent comes back to ask, and turning on the spot to ask about each heading would pay
   more than going somewhere new.
+* A cap on paid queries (``paid_per_episode``, beyond the paper): once that many queries of the
+  episode have earned +1, a later query scores ``min(level, 0)``, so a policy cannot make
+  asking its main income; null (the default) sets no cap.
 * "Consecutive" uses ``step.previous_action`` when the host gives it, otherwise the layer's own
   memory of the last step it scored (cleared by ``reset``).
 """
@@ -62,6 +65,11 @@ class SemanticLayer:
             description="A query of a view already queried this episode: `no_gain` scores min(level, 0) "
             "(cannot be farmed); `pay` scores it like any other (the paper is silent).",
         )
+        paid_per_episode: int | None = Field(
+            None, ge=0, le=100_000,
+            description="Queries per episode that can earn +1; a later query scores min(level, 0). "
+            "null: no cap (the paper sets none).",
+        )
         view_cell_m: float = Field(0.5, gt=0.0, le=10.0, description="Floor cell that identifies a view, metres.")
         view_deg: float = Field(
             360.0, gt=0.0, le=360.0,
@@ -86,6 +94,7 @@ class SemanticLayer:
         self._queries = 0
         self._failed = 0
         self._consecutive = 0
+        self._paid = 0
         self._views: set[tuple[int, int, int]] = set()
 
     def _view(self, step: StepContext) -> tuple[int, int, int]:
@@ -114,6 +123,11 @@ class SemanticLayer:
             level = discretise(float(vlm.score), self.params.low, self.params.high)
             if repeat and self.params.repeats == "no_gain":
                 level = min(level, 0.0)
+            cap = self.params.paid_per_episode
+            if level > 0 and cap is not None:
+                metrics["capped"] = float(self._paid >= cap)
+                level = level if self._paid < cap else 0.0
+                self._paid += int(level > 0)
             value += level
             metrics.update(score=float(vlm.score), level=level)
         elif vlm is not None:

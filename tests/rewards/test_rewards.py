@@ -243,6 +243,19 @@ def test_consecutive_uses_own_memory_without_previous_action():
     assert out.value == pytest.approx(-0.35) and out.metrics["failed"] == 0.0
 
 
+def test_paid_queries_per_episode_are_capped_and_the_cap_resets():
+    layer = SemanticLayer(SemanticLayer.Params(paid_per_episode=2, repeats="pay"), PluginContext())
+    prev = Action.MOVE_FORWARD
+    assert [layer.score(q(0.9, prev=prev)).value for _ in range(2)] == [1.0, 1.0]
+    third = layer.score(q(0.9, prev=prev))
+    assert third.value == 0.0 and third.metrics["capped"] == 1.0
+    assert layer.score(q(-0.9, prev=prev)).value == -1.0  # a bad view still costs past the cap
+    layer.reset()
+    assert layer.score(q(0.9, prev=prev)).value == 1.0
+    uncapped = SemanticLayer(SemanticLayer.Params(repeats="pay"), PluginContext())
+    assert [uncapped.score(q(0.9, prev=prev)).value for _ in range(4)] == [1.0] * 4
+
+
 def test_semantic_params_are_checked():
     with pytest.raises(ValueError, match="low"):
         SemanticLayer.Params(low=0.5, high=0.1)
