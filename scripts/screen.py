@@ -8,7 +8,10 @@ reference pair on (training seed, room, pose)::
     python scripts/screen.py runs/ablations/screen-mask-query [--records results/screens/mask-query.jsonl]
 
 ``--records`` writes the records it paired (without traces, labelled by cell) to one JSON-lines
-file; given that file instead of a grid folder, the script reads it again.
+file; given that file instead of a grid folder, the script reads it again. ``--against`` adds a
+baseline's records (``semx eval --policy random --scenes val ...``, same start poses): every
+cell minus that baseline, paired on (room, pose), beside the cell-minus-reference table; with
+``--records`` its records join the file, so one file holds what the tables came from.
 """
 
 from __future__ import annotations
@@ -45,18 +48,49 @@ def comparisons(records: Sequence[EpisodeRecord]) -> list:
     return [compare(lb, [r for r in records if r.label == lb], labels[0], ref) for lb in labels[1:]]
 
 
+def against(records: Sequence[EpisodeRecord], baseline: Sequence[EpisodeRecord]) -> list:
+    """Every cell of ``records`` minus the ``baseline`` records (one policy, evaluated once)."""
+    name = baseline[0].label
+    return [compare(lb, [r for r in records if r.label == lb], name, baseline)
+            for lb in dict.fromkeys(r.label for r in records)]
+
+
+def split(records: Sequence[EpisodeRecord]) -> tuple[list[EpisodeRecord], dict[str, list[EpisodeRecord]]]:
+    """A --records file read back: the cells' records, and each baseline's (no training seed)."""
+    cells = [r for r in records if r.training_seed is not None]
+    base: dict[str, list[EpisodeRecord]] = {}
+    for r in records:
+        if r.training_seed is None:
+            base.setdefault(r.label, []).append(r)
+    return cells, base
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("source", type=Path, help="a `semx ablate` output folder, or a --records file")
     ap.add_argument("--records", type=Path, default=None, help="also write the paired records (no traces) here")
+    ap.add_argument("--against", type=Path, action="append", default=[], metavar="EPISODES_JSONL",
+                    help="a baseline's episode records on the same start poses: each cell minus it (repeatable)")
     args = ap.parse_args(argv)
+    baselines: dict[str, list[EpisodeRecord]] = {}
+    for path in args.against:
+        if not path.is_file():
+            print(f"{path}: missing (semx eval --policy random --scenes val ... writes it)", file=sys.stderr)
+            return 2
+        for r in read_records(path):
+            if r.training_seed is None:
+                baselines.setdefault(r.label, []).append(r)
+        if not baselines:
+            print(f"{path}: holds no baseline records", file=sys.stderr)
+            return 2
     if args.source.is_dir():
         if not (args.source / "grid.json").is_file():
             print(f"{args.source}/grid.json: missing (run semx ablate first)", file=sys.stderr)
             return 2
         records = grid_records(args.source)
     elif args.source.is_file():
-        records = read_records(args.source)
+        records, kept = split(read_records(args.source))
+        baselines = {**kept, **baselines}
     else:
         print(f"{args.source}: missing", file=sys.stderr)
         return 2
@@ -65,7 +99,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     if args.records is not None:
         args.records.parent.mkdir(parents=True, exist_ok=True)
-        args.records.write_text("".join(json.dumps(r.to_json(with_trace=False)) + "\n" for r in records),
+        every = [*records, *(r for rs in baselines.values() for r in rs)]
+        args.records.write_text("".join(json.dumps(r.to_json(with_trace=False)) + "\n" for r in every),
                                 encoding="utf-8")
     comps = comparisons(records)
     for label in dict.fromkeys(r.label for r in records):
@@ -73,6 +108,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{label}: training seeds {seeds}")
     # the table's rows read "cell minus reference"; the power lines come with it
     print(to_markdown(paired_table(records, comps)))
+    for name, recs in baselines.items():
+        print(f"\neach cell minus {name} ({len(recs)} episodes, evaluated once):")
+        print(to_markdown(paired_table([*records, *recs], against(records, recs))))
     return 0
 
 

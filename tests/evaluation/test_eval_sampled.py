@@ -131,3 +131,16 @@ def test_the_screen_script_pairs_each_cell_with_the_first(tmp_path, capsys):
     assert "| mask_query=true | mask_query=false | Coverage (%) | 2 | 3 | +10.0 ± 0.0 |" in out
     assert screen.main([str(tmp_path / "kept.jsonl")]) == 0 and "+10.0" in capsys.readouterr().out
     assert screen.main([str(tmp_path / "nothing")]) == 2
+    # a baseline evaluated once on the same rooms: every cell minus it, kept in the records file
+    rand = [EpisodeRecord(label="random", scene_id=f"room-{i}", episode=0, seed=i, steps=10, path_length_m=0.5,
+                          tdo=1, tcs=0.5, tdc=0, coverage=0.3, unique_instances=2) for i in range(3)]
+    write_records(tmp_path / "random.jsonl", rand)
+    assert screen.main([str(tmp_path), "--against", str(tmp_path / "random.jsonl"),
+                        "--records", str(tmp_path / "kept.jsonl")]) == 0
+    out = capsys.readouterr().out
+    assert "each cell minus random (3 episodes" in out
+    assert "| mask_query=false | random | Coverage (%) | 2 | 3 | +21.5 ± 6.4 |" in out
+    assert "| mask_query=true | random | Coverage (%) | 2 | 3 | +31.5 ± 6.4 |" in out
+    assert screen.main([str(tmp_path / "kept.jsonl")]) == 0 and "each cell minus random" in capsys.readouterr().out
+    assert screen.main([str(tmp_path), "--against", str(tmp_path / "none.jsonl")]) == 2
+    assert "none.jsonl: missing" in capsys.readouterr().err
