@@ -38,8 +38,27 @@ def import_ray() -> Any:
     return ray
 
 
-def ray_trial(fn: TrialFn, spec_data: Mapping[str, Any], key: str, threads: int) -> dict[str, Any]:
-    """The body of a Ray task: one trial in a temporary folder, its files shipped back."""
+def reaches(reach: tuple[str, str] | None) -> bool:
+    """Whether this process sees the driver's grid folder: it reads the driver's token there."""
+    if reach is None:
+        return False
+    try:
+        return Path(reach[0]).read_text(encoding="utf-8") == reach[1]
+    except OSError:
+        return False
+
+
+def ray_trial(fn: TrialFn, spec_data: Mapping[str, Any], key: str, threads: int,
+              shared_dir: str | None = None, reach: tuple[str, str] | None = None) -> dict[str, Any]:
+    """The body of a Ray task: one trial. Where the worker sees the driver's folder
+    (:func:`reaches`), in the trial's own run folder ``shared_dir``, so a trial cut short
+    continues from its checkpoint; elsewhere in a temporary folder, its files shipped back."""
+    if shared_dir is not None and reaches(reach):
+        try:
+            result = fn(spec_data, Path(shared_dir), threads)
+        except SemxError as err:  # deterministic: report it, do not let Ray retry it
+            return {"ok": False, **failure(err), "shared": True}
+        return {"ok": True, "result": result, "shared": True}
     tmp = tempfile.mkdtemp(prefix="semx-trial-")
     run_dir = Path(tmp) / key
     try:
@@ -82,8 +101,12 @@ def run_ray(
     on_finish: FinishFn,
     trial_fn: TrialFn | None = None,
     poll_s: float = 0.5,
+    reach: tuple[str, str] | None = None,
 ) -> dict[str, Any]:
     """Run ``jobs`` as Ray tasks and report each start and end through the callbacks.
+
+    ``reach`` (:meth:`GridStore.reach_probe`) lets a task that sees the driver's folder run its
+    trial there (:func:`ray_trial`).
 
     ``address`` None starts a local cluster for this run (``workers × threads`` CPUs, default all
     of this machine's) and shuts it down at the end; otherwise ``ray.init(address=...)`` joins
@@ -105,7 +128,7 @@ def run_ray(
             name="semx-trial",
         )
         _drive(ray, task, fn, jobs, workers=workers, capacity=capacity, threads=threads, max_failures=max_failures,
-               on_start=on_start, on_finish=on_finish, poll_s=poll_s)
+               on_start=on_start, on_finish=on_finish, poll_s=poll_s, reach=reach)
         return {"cluster_cpus": cluster_cpus, "capacity": capacity, "started_cluster": started}
     finally:
         if started:
@@ -126,7 +149,8 @@ def _init_ray(ray: Any, address: str | None, workers: int | None, threads: int) 
 
 
 def _drive(ray: Any, task: Any, fn: TrialFn, jobs: Sequence[Job], *, workers: int | None, capacity: int,
-           threads: int, max_failures: int, on_start: StartFn, on_finish: FinishFn, poll_s: float) -> None:
+           threads: int, max_failures: int, on_start: StartFn, on_finish: FinishFn, poll_s: float,
+           reach: tuple[str, str] | None = None) -> None:
     """Submit ``jobs`` (at most ``capacity`` in flight when ``workers`` is set), report starts and
     ends as they happen, and cancel what is still in flight when interrupted."""
     pending = list(jobs)
@@ -143,7 +167,7 @@ def _drive(ray: Any, task: Any, fn: TrialFn, jobs: Sequence[Job], *, workers: in
         while pending or inflight:
             while pending and (not workers or len(inflight) < capacity):
                 job = pending.pop(0)
-                ref = task.remote(fn, job.spec_data, job.key, threads)
+                ref = task.remote(fn, job.spec_data, job.key, threads, str(job.run_dir.resolve()), reach)
                 inflight[ref] = (job, time.perf_counter())
                 order.append(ref)
             # Ray does not tell the driver when a task starts; with FIFO scheduling on a

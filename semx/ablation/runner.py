@@ -14,7 +14,7 @@ from typing import Any, Callable, Literal, Sequence
 
 from semx.ablation.grid import Cell, Grid, expand, load_grid
 from semx.ablation.jobs import Job, TrialFn
-from semx.ablation.store import GridStore
+from semx.ablation.store import ERROR_FILE, GridStore
 from semx.ablation.table import counted, fig5, table3
 from semx.errors import Problem, SemxError, SpecError
 from semx.evaluation.tables import Table, write_tables
@@ -215,13 +215,15 @@ def _execute(executor: str, jobs: list[Job], store: GridStore, *, workers: int |
 
         run_local(jobs, workers=workers or _default_workers(threads), threads=threads,
                   max_failures=max_failures, on_start=on_start, on_finish=on_finish,
-                  prepare=lambda job: store.prepare(job.key), trial_fn=trial_fn)
+                  prepare=lambda job: store.prepare(job.key, keep_run=True), trial_fn=trial_fn)
         return {}
     from semx.ablation.ray_executor import run_ray
 
+    for job in jobs:  # a folder with a checkpoint stays for a worker that can reach it
+        store.prepare(job.key, keep_run=True)
     return run_ray(jobs, workers=workers, threads=threads, gpus_per_trial=gpus_per_trial,
                    address=address, max_failures=max_failures, on_start=on_start,
-                   on_finish=on_finish, trial_fn=trial_fn)
+                   on_finish=on_finish, trial_fn=trial_fn, reach=store.reach_probe())
 
 
 def _open_store(grid: Grid, output_dir: str | Path | None) -> GridStore:
@@ -237,11 +239,17 @@ def _open_store(grid: Grid, output_dir: str | Path | None) -> GridStore:
 def _save_finished(store: GridStore, job: Job, msg: dict[str, Any], executor: str) -> dict[str, Any]:
     """Write a finished trial's record (and, from Ray, the files it shipped back); returns the record."""
     files = msg.pop("files", None)
-    if executor == "ray":  # the trial ran elsewhere: its folder is what it shipped back
+    restarted = None
+    if executor == "ray" and not msg.get("shared"):  # it ran elsewhere: its folder is what it shipped back
+        if store.has_checkpoint(job.key):
+            restarted = (f"{job.key}: the Ray worker cannot reach {store.run_dir(job.key)} (no shared folder), "
+                         "so the trial started again instead of continuing its checkpoint")
         store.prepare(job.key)
         store.save_files(job.key, files or {})
     record: dict[str, Any] = {"cell": job.cell_id, "seed": job.seed, "executor": executor,
                               "attempts": msg.get("attempts", 1), "wall_s": msg.get("wall_s")}
+    if restarted:
+        record["restarted"] = restarted
     if msg.get("ok"):
         result = dict(msg["result"])
         if not result.get("degraded_reason"):
@@ -250,8 +258,8 @@ def _save_finished(store: GridStore, job: Job, msg: dict[str, Any], executor: st
     else:
         record.update(status="failed", error=msg.get("error", "unknown error"))
         if msg.get("traceback"):
-            (job.run_dir / "error.txt").parent.mkdir(parents=True, exist_ok=True)
-            (job.run_dir / "error.txt").write_text(msg["traceback"], encoding="utf-8")
+            (job.run_dir / ERROR_FILE).parent.mkdir(parents=True, exist_ok=True)
+            (job.run_dir / ERROR_FILE).write_text(msg["traceback"], encoding="utf-8")
     store.save_result(job.key, record)
     return record
 

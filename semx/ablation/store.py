@@ -31,9 +31,11 @@ from typing import Any, Iterable, Iterator
 from semx.errors import RunError
 
 RESULT_FILE = "result.json"
+ERROR_FILE = "error.txt"
 GRID_FILE = "grid.json"
 RUNS_DIR = "runs"
 LOCK_FILE = ".ablate.lock"
+REACH_FILE = ".reach"
 #: the statuses of a finished trial's result.json
 FINISHED = ("completed", "degraded", "failed")
 
@@ -70,13 +72,22 @@ class GridStore:
             return str(found["status"])
         return "partial" if self.run_dir(key).exists() else "new"
 
-    def prepare(self, key: str) -> Path:
-        """An empty run folder for a (re)try of the trial."""
+    def prepare(self, key: str, keep_run: bool = False) -> Path:
+        """The trial's run folder made ready for a (re)try: emptied, or with ``keep_run``, where it
+        holds a checkpoint, kept for the trial to continue (:func:`semx.ablation.trial.continuation`
+        decides whether it can) with only the last attempt's outcome removed."""
         path = self.run_dir(key)
-        if path.exists():
+        if keep_run and self.has_checkpoint(key):
+            for name in (RESULT_FILE, ERROR_FILE):
+                (path / name).unlink(missing_ok=True)
+        elif path.exists():
             shutil.rmtree(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         return path
+
+    def has_checkpoint(self, key: str) -> bool:
+        """Whether the trial's folder holds a checkpoint (of an attempt cut short, or finished)."""
+        return any((self.run_dir(key) / "checkpoints").glob("*.pt"))
 
     def save_result(self, key: str, data: dict[str, Any]) -> None:
         data = {**data, "key": key, "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
@@ -91,6 +102,18 @@ class GridStore:
                 raise RunError(f"{rel}: a shipped file outside its run folder")
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_bytes(blob)
+
+    def reach_probe(self) -> tuple[str, str]:
+        """``(path, token)``: a file in the grid's folder holding a fresh random token. A worker
+        that reads the token there sees this folder (a shared file system, or this machine) and
+        can run a trial in its run folder, so a trial cut short continues from its checkpoint."""
+        import secrets
+
+        token = secrets.token_hex(16)
+        path = (self.path / REACH_FILE).resolve()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(token, encoding="utf-8")
+        return str(path), token
 
     def save_grid(self, cells: Iterable[Any], source: str) -> None:
         write_json_atomic(self.path / GRID_FILE, {

@@ -5,11 +5,18 @@ or a Ray task), so the same spec gives the same numbers under either. It trains 
 :class:`semx.training.trainer.Trainer` into an ordinary run folder (:mod:`semx.training.run_folder`), evaluates the last
 phase's checkpoint with :func:`semx.evaluation.evaluator.evaluate` on the spec's ``eval`` protocol, writes
 the episode records into ``<run>/eval/`` and returns the trial's summary.
+
+A trial whose folder already holds its run (an attempt that a stop, a crash or a dead worker cut
+short) continues from that run's last good checkpoint, as ``semx train --resume`` does, and its
+result says so (``resumed_from``, ``resumed_step``); a folder that cannot be continued (another
+spec's run, no checkpoint, unreadable checkpoints) is cleared and the trial starts again, and its
+result says why (``restarted``).
 """
 
 from __future__ import annotations
 
 import json
+import shutil
 import time
 import traceback
 from pathlib import Path
@@ -63,15 +70,63 @@ def summarize(records: Sequence[Any]) -> dict[str, Any]:
     }
 
 
+def continuation(run_dir: Path, spec_hash: str) -> str | None:
+    """Why the run folder ``run_dir`` cannot be continued as the run of the spec with
+    ``spec_hash``, or None when it can (it holds that spec's run and a checkpoint)."""
+    try:
+        saved = json.loads((run_dir / "metadata.json").read_text(encoding="utf-8")).get("spec_hash")
+    except (OSError, ValueError, AttributeError):
+        return "it holds no readable run (metadata.json)"
+    if not (run_dir / "spec.yaml").is_file():
+        return "it holds no run (spec.yaml)"
+    if saved != spec_hash:
+        return f"its run is of another spec ({saved}, not {spec_hash})"
+    if not any((run_dir / "checkpoints").glob("*.pt")):
+        return "it has no checkpoint"
+    return None
+
+
+def _open_run(spec: Any, run_dir: Path) -> tuple[Any, Any, dict[str, Any]]:
+    """The trial's run folder and trainer: the run already in ``run_dir`` loaded from its last good
+    checkpoint where it can be, else a new run (the folder cleared first); and what happened."""
+    from semx.errors import CheckpointError
+    from semx.scenes import rendering
+    from semx.training import RunFolder, Trainer
+    from semx.training.run_training import renderer_pin
+    from semx.training.state import prepare_resume
+
+    note: dict[str, Any] = {}
+    if run_dir.exists():
+        why = continuation(run_dir, spec.spec_hash())
+        if why is None:
+            run = RunFolder(run_dir)
+            with rendering.pinned(*renderer_pin(spec, run_dir)):  # the renderer the run started with
+                trainer = Trainer(spec, run_dir=str(run.path))
+            try:
+                found = prepare_resume(run, trainer)
+            except CheckpointError as err:
+                trainer.close()
+                why = f"its checkpoints cannot be read ({err})"
+            else:
+                if found is not None:
+                    return run, trainer, {"resumed_from": found.name, "resumed_step": trainer.global_step}
+                return run, trainer, {"restarted": "it has no readable checkpoint; trained again in the folder"}
+        note["restarted"] = f"{run_dir.name}: {why}; the trial started again"
+        shutil.rmtree(run_dir)
+    run = RunFolder.create(spec, run_dir.name, run_dir.parent)
+    return run, Trainer(spec, run_dir=str(run.path)), note
+
+
 def train_and_evaluate(spec_data: Mapping[str, Any], run_dir: str | Path, threads: int = 1) -> dict[str, Any]:
     """Train ``spec_data`` (a resolved spec as JSON data) into ``run_dir``, evaluate, summarize.
 
-    ``run_dir`` must not hold a run yet. ``threads`` sets torch's and OpenCV's threads unless the
-    spec's ``agent.torch_threads`` says otherwise. Step checkpoints (which hold the replay
-    buffer) are deleted at the end; the phase checkpoints stay for ``semx eval``.
+    ``run_dir`` holds no run yet, or one to continue (see the module's note). ``threads`` sets
+    torch's and OpenCV's threads unless the spec's ``agent.torch_threads`` says otherwise. Step
+    checkpoints (which hold the replay buffer) are deleted at the end; the phase checkpoints stay
+    for ``semx eval``.
     """
     from semx.evaluation.evaluator import evaluate
-    from semx.training import RunFolder, Trainer, health_metadata, run_callbacks, vlm_stats
+    from semx.training import health_metadata, run_callbacks, vlm_stats
     from semx.spec import spec_from_mapping
     from semx.evaluation.tables import write_records
 
@@ -79,11 +134,10 @@ def train_and_evaluate(spec_data: Mapping[str, Any], run_dir: str | Path, thread
     spec = spec_from_mapping(dict(spec_data), source="<grid cell>")
     run_dir = Path(run_dir)
     t0, cpu0 = time.perf_counter(), time.process_time()
-    run = RunFolder.create(spec, run_dir.name, run_dir.parent)
-    trainer = Trainer(spec, run_dir=str(run.path))
+    run, trainer, note = _open_run(spec, run_dir)
     running = False
     try:
-        trainer.callbacks = run_callbacks(run, spec)
+        trainer.callbacks = run_callbacks(run, spec, purge_step=trainer.global_step if "resumed_from" in note else None)
         run.write_metadata(spec, trainer, status="running")
         running = True
         result = trainer.run()
@@ -121,6 +175,7 @@ def train_and_evaluate(spec_data: Mapping[str, Any], run_dir: str | Path, thread
         # set when the run's inputs were broken (metadata.json says degraded): the driver stores
         # the trial as degraded, outside Table 3 unless asked (docs/ablation.md)
         "degraded_reason": result.degraded_reason,
+        **note,
     }
 
 
