@@ -528,12 +528,17 @@ def test_an_option_added_later_keeps_the_hash_at_its_default_and_changes_it_when
     spec = RunSpec()
     assert "state_reduction" in spec.model_dump()["env"]
     assert "state_reduction" not in hash_view(spec)["env"]
-    added = {name for name, f in type(spec.env).model_fields.items()
-             if isinstance(f.json_schema_extra, dict) and f.json_schema_extra.get("added")}
-    assert {"state_reduction", "observe_loop"} <= added
-    before = json.dumps({**spec.model_dump(mode="json"),
-                         "env": {k: v for k, v in spec.model_dump(mode="json")["env"].items() if k not in added}},
-                        sort_keys=True)
+    def added(model):
+        return {name for name, f in type(model).model_fields.items()
+                if isinstance(f.json_schema_extra, dict) and f.json_schema_extra.get("added")}
+
+    assert {"state_reduction", "observe_loop", "mask_query"} <= added(spec.env)
+    assert "n_step" in added(spec.agent) and "acting" in added(spec.eval)
+    dumped = spec.model_dump(mode="json")
+    # every top-level section without its added fields (all of them at their defaults here)
+    before = json.dumps({k: ({f: x for f, x in v.items() if f not in added(getattr(spec, k))}
+                             if isinstance(v, dict) and hasattr(getattr(spec, k), "model_fields") else v)
+                         for k, v in dumped.items()}, sort_keys=True)
     assert spec.spec_hash() == hashlib.sha256(before.encode()).hexdigest()[:16]
     changed = spec_from_mapping({"env": {"state_reduction": "obstacles"}})
     assert changed.spec_hash() != spec.spec_hash()
