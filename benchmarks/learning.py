@@ -17,7 +17,12 @@ P(better)), the seeds a paired t-test would need for +5 coverage points and +10 
     python benchmarks/learning.py --scenes val --set agent.critic_action=onehot --out /tmp/b1
 
 Choose settings with ``--scenes val``; report with ``--scenes test``. ``--json`` writes the
-table and the target results to a file. Evaluations are cached per seed in
+table and the target results to a file. ``--records`` skips training and evaluation and reads
+committed records instead (``results/<config>/episodes.csv``, a baseline's ``episodes.jsonl``),
+so the PASS/FAIL lines of results trained over several sessions can be re-derived::
+
+    python benchmarks/learning.py examples/explore-cpu.yaml --targets planners \
+        --records results/explore-cpu/episodes.csv --records results/baselines/test-4ep/episodes.jsonl Evaluations are cached per seed in
 ``<out>/seed-<s>/bench-eval-<protocol>.jsonl``, so a re-run only evaluates what changed.
 """
 
@@ -38,6 +43,10 @@ from typing import Any
 
 ACTION_NAMES = ("left", "fwd", "right", "query")
 BASELINE_NAMES = ("random", "frontier")
+#: an evaluation episode whose path is shorter than this (metres) loops on the spot
+LOOP_M = 0.5
+#: record units -> the units a target line prints (coverage in points)
+MEASURE_SCALE = {"coverage": 100.0, "unique_instances": 1.0}
 
 
 def _phase_checkpoints(run_dir: Path) -> list[int]:
@@ -162,6 +171,36 @@ def evaluate_all(args: argparse.Namespace, out: Path, seeds: list[int]) -> dict[
     return by_label
 
 
+def read_committed(paths: list[Path]) -> dict[str, dict[int, list[dict]]]:
+    """``{policy label: {seed: [record rows]}}`` (baselines under -1) from committed records: a
+    ``results/<config>/episodes.csv`` (read by ``scripts/results.py``) or an ``episodes.jsonl``.
+    A baseline's rows come from the first file that has them."""
+    import importlib.util
+
+    from semx.evaluation.tables import read_records
+
+    spec = importlib.util.spec_from_file_location("semx_results_script", Path(__file__).resolve().parents[1]
+                                                  / "scripts" / "results.py")
+    assert spec is not None and spec.loader is not None
+    results = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(results)
+    by_label: dict[str, dict[int, list[dict]]] = {}
+    for path in paths:
+        if not path.is_file():
+            raise SystemExit(f"{path}: no such records file")
+        recs = results.to_records(results.read_csv(path)) if path.suffix == ".csv" else read_records(path)
+        mine: dict[str, dict[int, list[dict]]] = {}
+        for r in recs:  # the CSV's policy column is already "Phase k" or "Phase k (sampled)"
+            label = r.label if r.phase is None or path.suffix == ".csv" else \
+                f"Phase {r.phase}{' (sampled)' if r.sampled else ''}"
+            owner = -1 if r.training_seed is None else int(r.training_seed)
+            mine.setdefault(label, {}).setdefault(owner, []).append(r.to_json(with_trace=False))
+        for label, per in mine.items():
+            if label not in by_label:
+                by_label[label] = per
+    return by_label
+
+
 # --------------------------------------------------------------------------------------------
 # Aggregation and targets
 # --------------------------------------------------------------------------------------------
@@ -230,6 +269,10 @@ def summarise(by_label: dict[str, dict[int, list[dict]]]) -> dict[str, dict[str,
             row[col] = v.to_json() if hasattr(v, "to_json") else {"mean": v, "ci95": None, "n": 1, "over": ""}
         acts = [_actions(rows) for rows in per_seed.values()]
         row["actions"] = [sum(a[i] for a in acts) / len(acts) for i in range(4)]
+        paths = [r.get("path_length_m") for rows in per_seed.values() for r in rows]
+        row["episodes"] = len(paths)
+        if paths and None not in paths:  # an episode whose path stays under LOOP_M loops on the spot
+            row["loop_share"] = sum(p < LOOP_M for p in paths) / len(paths)
         out[label] = row
     return out
 
@@ -317,8 +360,63 @@ def comparisons_json(comps: list[Any]) -> list[dict[str, Any]]:
     return out
 
 
-def targets(summary: dict[str, dict[str, Any]], which: str) -> list[tuple[str, bool, str]]:
-    """``(name, passed, measured)`` for the issue's targets (means compared)."""
+def _paired(comps: list[Any], phase: str, baseline: str, key: str) -> Any:
+    """The paired difference ``phase − baseline`` on ``key`` (record units), or None."""
+    for c in comps:
+        if c.label == phase and c.baseline == baseline and key in c.differences:
+            return c.differences[key]
+    return None
+
+
+def _paired_text(d: Any, scale: float, unit: str) -> str:
+    e = d.over_seeds
+    return (f"{scale * e.mean:+.2f}{unit} [{scale * e.low:+.2f}, {scale * e.high:+.2f}] "
+            f"(95 % over {e.n} training seeds)")
+
+
+def planner_targets(summary: dict[str, dict[str, Any]], comps: list[Any], last: str) -> list[tuple[str, bool, str]]:
+    """The learned agent against the planners: the phase ``last`` minus the repaired frontier
+    (+5 coverage points and +10 % unique instances, each with its interval over seeds above 0;
+    where the privileged tour leaves less room than that above frontier, half of that room),
+    minus next-best-view (above 0), collisions, loops and its query rate."""
+    def mean(label: str, key: str) -> float:
+        return float(summary[label][key]["mean"])
+
+    out: list[tuple[str, bool, str]] = []
+    goals: list[tuple[str, str, float, str]] = []  # baseline, measure, goal (record units), its reason
+    if "frontier" in summary:
+        for key, goal, what in (("coverage", 0.05, "+5 points"), ("unique_instances", 0.10 * mean("frontier", "unique_instances"), "+10 %")):
+            reason = what
+            if "privileged-tour" in summary:
+                room = mean("privileged-tour", key) - mean("frontier", key)
+                if room < goal:
+                    goal, reason = room / 2, f"half the privileged tour's room of {room * MEASURE_SCALE[key]:+.2f}"
+            goals.append(("frontier", key, goal, reason))
+    if "nbv" in summary:
+        goals += [("nbv", "coverage", 0.0, "above 0"), ("nbv", "unique_instances", 0.0, "above 0")]
+    for base, key, goal, reason in goals:
+        d = _paired(comps, last, base, key)
+        if d is None:
+            continue
+        k = MEASURE_SCALE[key]
+        unit = " points" if key == "coverage" else ""
+        out.append((f"{last} − {base} {key.replace('_', ' ')} ≥ {k * goal:+.2f}{unit} ({reason}), interval over seeds "
+                    "above 0", d.mean >= goal and d.over_seeds.low > 0, _paired_text(d, k, unit)))
+    if "frontier" in summary:
+        c, fc = mean(last, "collisions"), mean("frontier", "collisions")
+        out.append((f"{last} collisions/episode ≤ 3 × frontier's", c <= 3 * fc, f"{c:.2f} vs 3 × {fc:.2f}"))
+    loops = summary[last].get("loop_share")
+    if loops is not None:
+        out.append((f"{last} loops (path under {LOOP_M} m) in at most 2 % of episodes", loops <= 0.02,
+                    f"{100 * loops:.1f} % of {summary[last]['episodes']} episodes"))
+    q = mean(last, "vlm_query_rate") if "vlm_query_rate" in summary[last] else math.nan
+    out.append((f"{last} queries on 2–30 % of steps", 0.02 <= q <= 0.30, f"{100 * q:.1f} %"))
+    return out
+
+
+def targets(summary: dict[str, dict[str, Any]], which: str, comps: list[Any] | None = None) -> list[tuple[str, bool, str]]:
+    """``(name, passed, measured)`` for the issue's targets (means compared; the paired ones on
+    ``comps``, :func:`compare_all`)."""
     def m(label: str, key: str) -> float:
         return float(summary[label][key]["mean"])
 
@@ -342,6 +440,16 @@ def targets(summary: dict[str, dict[str, Any]], which: str) -> list[tuple[str, b
         out.append((f"{last} unique instances ≥ Phase 1's", ui >= p1i, f"{ui:.2f} vs {p1i:.2f}"))
         q = m(last, "vlm_query_rate")
         out.append((f"{last} queries on 2–30 % of steps", 0.02 <= q <= 0.30, f"{100 * q:.1f} %"))
+    if which == "planners":
+        out += planner_targets(summary, comps or [], last)
+    if which == "paper-cpu" and "random" in summary:
+        p1 = phases[0]
+        pl, rpl = m(p1, "max_pl"), m("random", "max_pl")
+        out.append(("Phase 1 Max PL ≥ random's", pl >= rpl, f"{pl:.2f} m vs {rpl:.2f} m"))
+        d = _paired(comps or [], p1, "random", "coverage")
+        if d is not None:
+            out.append(("Phase 1 coverage ≥ random + 5 points, interval over seeds above 0",
+                        100 * d.mean >= 5 and d.over_seeds.low > 0, _paired_text(d, 100, " points")))
     if which == "explore-cpu" and "frontier" in summary:
         cov, fcov = m(last, "coverage"), m("frontier", "coverage")
         out.append((f"{last} coverage within 5 points of frontier", cov >= fcov - 0.05,
@@ -366,8 +474,12 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=2, help="trainings / evaluations run side by side")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="spec override (repeatable)")
     ap.add_argument("--out", default=None, help="folder for the runs (default: runs/bench-learning-<spec>)")
-    ap.add_argument("--targets", choices=("auto", "quickstart", "explore-cpu", "none"), default="auto",
-                    help="which targets to check (auto: by the spec's file name)")
+    ap.add_argument("--targets", choices=("auto", "quickstart", "explore-cpu", "planners", "paper-cpu", "none"),
+                    default="auto", help="which targets to check (auto: by the spec's file name; planners: "
+                    "the learned agent against frontier and next-best-view)")
+    ap.add_argument("--records", action="append", default=[], type=Path, metavar="FILE",
+                    help="read these records (an episodes.csv of results/, or an episodes.jsonl) instead of "
+                    "training and evaluating (repeatable)")
     ap.add_argument("--no-baselines", action="store_true", help="skip the baseline rows (the spec's eval.baselines)")
     ap.add_argument("--json", default=None, help="also write the summary and targets to this JSON file")
     args = ap.parse_args()
@@ -383,18 +495,23 @@ def main() -> None:
         lines = err.lines() if hasattr(err, "lines") else [str(err)]
         print("\n".join(lines), file=sys.stderr)
         raise SystemExit(2) from None
-    out = Path(args.out or f"runs/bench-learning-{args.spec.stem}")
-    out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     which = args.targets
     if which == "auto":
-        which = "explore-cpu" if "explore" in args.spec.stem else "quickstart"
+        which = "explore-cpu" if "explore" in args.spec.stem else "paper-cpu" if "paper" in args.spec.stem else "quickstart"
 
     t0 = time.perf_counter()
-    print(f"learning benchmark: {args.spec} × seeds {seeds} {' '.join('--set ' + s for s in args.set)}; "
-          f"{platform.machine()}, {os.cpu_count()} cores; runs in {out}", flush=True)
-    train_all(args, out, seeds)
-    by_label = evaluate_all(args, out, seeds)
+    if args.records:
+        by_label = read_committed(args.records)
+        seeds = sorted({s for per in by_label.values() for s in per if s != -1})
+        print(f"learning benchmark: {args.spec}'s records in {', '.join(map(str, args.records))}; seeds {seeds}")
+    else:
+        out = Path(args.out or f"runs/bench-learning-{args.spec.stem}")
+        out.mkdir(parents=True, exist_ok=True)
+        print(f"learning benchmark: {args.spec} × seeds {seeds} {' '.join('--set ' + s for s in args.set)}; "
+              f"{platform.machine()}, {os.cpu_count()} cores; runs in {out}", flush=True)
+        train_all(args, out, seeds)
+        by_label = evaluate_all(args, out, seeds)
     summary = summarise(by_label)
     comps = compare_all(by_label)
     print()
@@ -404,7 +521,7 @@ def main() -> None:
     print_table(summary)
     print()
     print_comparisons(comps)
-    results = targets(summary, which)
+    results = targets(summary, which, comps)
     print()
     for name, ok, measured in results:
         print(f"{'PASS' if ok else 'FAIL'}  {name}: {measured}")

@@ -62,3 +62,43 @@ def test_quickstart_targets_pass_and_fail_where_they_should(bench):
 def test_explore_targets_compare_phase3_with_frontier(bench):
     res = dict((n, ok) for n, ok, _ in bench.targets(_summary(0.6, 3.5, 5.0, 13.0, 0.1), "explore-cpu"))
     assert res == {"Phase 3 coverage within 5 points of frontier": False, "Phase 3 unique instances ≥ frontier's": True}
+
+
+def _paired_by(bench, p3_cov, p3_inst, seeds=(0, 1, 2), paths=(1.0, 2.0)):
+    """Phase 3 on 2 rooms × 2 poses per seed beside frontier, nbv and the privileged tour."""
+    by = {"Phase 3": {}, "frontier": {-1: []}, "nbv": {-1: []}, "privileged-tour": {-1: []}}
+    for s in seeds:
+        rows = []
+        for i, scene in enumerate(("a", "b")):
+            for ep in range(2):
+                rows.append({**rec(scene, cov=p3_cov + 0.01 * s, inst=p3_inst + s % 2, coll=1, q=0.1, phase=3,
+                                   pl=paths[ep]), "episode": ep, "detector_frames": 100})
+        by["Phase 3"][s] = rows
+    for label, cov, inst in (("frontier", 0.60, 10), ("nbv", 0.70, 12), ("privileged-tour", 0.99, 10.5)):
+        by[label][-1] = [{**rec(scene, cov=cov, inst=inst, coll=1), "episode": ep, "detector_frames": 100} for scene in ("a", "b") for ep in range(2)]
+    return by
+
+
+def test_planner_targets_are_paired_and_the_instance_goal_shrinks_to_the_privileged_room(bench):
+    by = _paired_by(bench, p3_cov=0.66, p3_inst=11)
+    lines = {n.split(" (")[0]: (ok, m) for n, ok, m in bench.targets(bench.summarise(by), "planners", bench.compare_all(by))}
+    ok, measured = lines["Phase 3 − frontier coverage ≥ +5.00 points"]
+    assert ok and measured.startswith("+7.00 points [")  # 66, 67, 68 % against 60 %
+    # the privileged tour finds 10.5 instances, 0.5 above frontier (under +10 %): the goal is half that room
+    ok, measured = lines["Phase 3 − frontier unique instances ≥ +0.25"]
+    assert ok is False and measured.startswith("+1.33 [")  # 11, 12, 11 against 10; the interval crosses 0
+    assert lines["Phase 3 − nbv coverage ≥ +0.00 points"][0] is False
+    assert lines["Phase 3 loops"][0] is True and lines["Phase 3 queries on 2–30 % of steps"][0] is True
+    loops = dict((n.split(" (")[0], ok) for n, ok, _ in bench.targets(
+        bench.summarise(_paired_by(bench, 0.66, 11, paths=(0.2, 2.0))), "planners", []))
+    assert loops["Phase 3 loops"] is False  # half the episodes stay under 0.5 m
+
+
+def test_records_mode_reads_committed_csv_and_jsonl(bench, tmp_path):
+    by = bench.read_committed([ROOT / "results" / "explore-cpu" / "episodes.csv",
+                               ROOT / "results" / "baselines" / "test-4ep" / "episodes.jsonl"])
+    assert {"Phase 1", "Phase 2", "Phase 3", "random", "frontier", "nbv", "privileged-tour"} <= set(by)
+    assert set(by["frontier"]) == {-1} and len(by["frontier"][-1]) == 128  # from the CSV, the first file
+    assert -1 not in by["Phase 3"] and all(len(rows) == 128 for rows in by["Phase 3"].values())
+    with pytest.raises(SystemExit, match="nothing.csv: no such records file"):
+        bench.read_committed([tmp_path / "nothing.csv"])
