@@ -76,7 +76,14 @@ _HIDDEN = ("Not stated; two layers of 256 are the usual DDPG/TD3 size for low-di
 class AgentSpec(StrictModel):
     """DDPG hyperparameters."""
 
-    algo: Literal["ddpg"] = Field("ddpg", description="The learning algorithm.", **paper("§3.2"))
+    algo: Literal["ddpg", "dqn"] = Field(
+        "ddpg",
+        description="The learning algorithm: `ddpg`, the paper's (actor and critic; the env executes the "
+        "argmax of the actor's 4-vector), or `dqn`, a double DQN over the four actions (a Q-network of "
+        "`critic_hidden` at `critic_lr`, ε-greedy by `noise.epsilon`; `actor_*`, `action_l2` and "
+        "`critic_action` are not read; beyond the paper, semx/agent/dqn.py).",
+        **paper("§3.2", "`dqn` is semx's option."),
+    )
     actor_hidden: HiddenSizes = Field(
         [256, 256], description="Actor MLP hidden sizes.", **assumed(_HIDDEN, unit="units a layer")
     )

@@ -134,11 +134,11 @@ def run_problems(spec: RunSpec) -> list[FieldProblem]:
     ``--resume``, ``semx eval``) and the cells of an ablation grid.
     """
     problems: list[FieldProblem] = []
-    if spec.env.action_space == "discrete" and spec.agent.algo == "ddpg":
+    if spec.env.action_space == "discrete":
         problems.append(FieldProblem(
             "env.action_space",
-            "'discrete' cannot be trained by agent.algo 'ddpg', whose actor outputs the continuous "
-            "4-vector; use 'continuous' (its argmax is the action)",
+            f"'discrete' cannot be trained by agent.algo '{spec.agent.algo}', which acts through the "
+            "continuous 4-vector; use 'continuous' (its argmax is the action)",
         ))
     return problems
 

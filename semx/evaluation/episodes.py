@@ -67,9 +67,9 @@ PolicyFn = Callable[[Any, Any], Any]
 
 
 def load_phase_agent(run_dir: str | Path, phase: int, env: Any, spec: RunSpec) -> Any:
-    """The DDPG agent of ``<run>/checkpoints/phase-<phase>.pt``, checked against the env."""
+    """The agent (``agent.algo``) of ``<run>/checkpoints/phase-<phase>.pt``, checked against the env."""
     from semx.training import checkpoints as ckpt
-    from semx.agent.ddpg import DDPG
+    from semx.agent.dqn import make_agent
 
     found = ckpt.phase_checkpoints(Path(run_dir) / "checkpoints")
     if phase not in found:
@@ -81,13 +81,13 @@ def load_phase_agent(run_dir: str | Path, phase: int, env: Any, spec: RunSpec) -
     path = found[phase]
     data = ckpt.load(path)
     ckpt.check_fits(data, env.observation_space.shape, env.action_space.shape, source=str(path))
-    agent = DDPG.from_spaces(env.observation_space, env.action_space, spec.agent, device="cpu")
+    agent = make_agent(env.observation_space, env.action_space, spec.agent, device="cpu")
     try:
         agent.load_state_dict(data["agent"], networks_only=True)
     except (KeyError, RuntimeError) as err:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise CheckpointError(
-            f"{path}: network shapes do not fit the spec's agent (agent.actor_hidden / "
+            f"{path}: its networks do not fit the spec's agent (agent.algo, actor_hidden or "
             f"critic_hidden changed?): {first}"
         ) from None
     agent.actor.eval()

@@ -73,9 +73,10 @@ def _spec_pairs(spec: Any) -> list[tuple[str, str]]:
                             f"{e.action_space} actions; query → {e.query_target}"),
         ("reward", f"collision {spec.reward.collision_penalty:g}; layers {layers}"),
         ("detector / VLM", f"{spec.detector.plugin} / {spec.vlm.plugin} (cache {spec.vlm.cache.mode})"),
-        ("agent", f"DDPG, actor {a.actor_hidden}, critic {a.critic_hidden}, lr {a.actor_lr:g}/{a.critic_lr:g}, "
-                  f"batch {a.batch_size}, buffer {a.buffer_size}, γ {a.gamma:g}, τ {a.tau:g}, "
-                  f"noise {a.noise.kind} σ {a.noise.sigma:g}→{a.noise.sigma_final:g}"),
+        ("agent", (f"DDPG, actor {a.actor_hidden}, critic {a.critic_hidden}, lr {a.actor_lr:g}/{a.critic_lr:g}, "
+                   if a.algo == "ddpg" else f"double DQN, Q-network {a.critic_hidden}, lr {a.critic_lr:g}, ")
+                  + f"batch {a.batch_size}, buffer {a.buffer_size}, γ {a.gamma:g}, τ {a.tau:g}, "
+                  f"noise {a.noise.kind} σ {a.noise.sigma:g}→{a.noise.sigma_final:g}, ε {a.noise.epsilon:g}→{a.noise.epsilon_final:g}"),
         ("eval protocol", f"{ev_scenes}, {ev.episodes} episodes, seed {ev.seed}, visibility {ev.visibility_m:g} m, "
                           f"detections {ev.detections}"),
         ("seed / spec hash", f"{spec.seed} / {spec.spec_hash()}"),
@@ -154,7 +155,7 @@ def _summary_blocks(run_dir: Path, spec: Any, meta: dict[str, Any], records: lis
         status = f"{status} ({meta['degraded_reason']})"
     trained = any((run_dir / "checkpoints").glob("phase-*.pt"))
     if trained or meta:
-        blocks.append(Block("p", f"A DDPG agent trained through {len(spec.curriculum)} curriculum phases "
+        blocks.append(Block("p", f"A {'DDPG' if spec.agent.algo == 'ddpg' else 'double-DQN'} agent trained through {len(spec.curriculum)} curriculum phases "
                                  f"({phases}) on {spec.scene.plugin} scenes, {spec.total_steps()} env steps "
                                  f"planned; status: {status}."))
     else:

@@ -26,7 +26,8 @@ import numpy as np
 import torch
 
 from semx.agent.buffer import ReplayBuffer
-from semx.agent.ddpg import DDPG, NonFiniteLoss
+from semx.agent.ddpg import NonFiniteLoss
+from semx.agent.dqn import make_agent
 from semx.agent.noise import LinearSchedule, make_noise
 from semx.env import unwrap_env
 from semx.envpool import resolve_workers
@@ -77,7 +78,7 @@ class Trainer:
         self.layered = names is not None
         self.term_names = list(names) if names is not None else ["reward"]
         try:
-            self.agent = DDPG.from_spaces(self.env.observation_space, self.env.action_space, a)
+            self.agent = make_agent(self.env.observation_space, self.env.action_space, a)
         except BaseException:  # e.g. agent.device: cuda without CUDA
             self.close()
             raise
