@@ -28,7 +28,13 @@ axes:
     obstacles: {env.state_reduction: obstacles, info: "the state is the nearest obstacle per column over the whole frame"}
     gamma-0.9: {agent.gamma: 0.9, info: "gamma 0.9 instead of 0.99"}
     onehot-critic: {agent.critic_action: onehot, info: "the critic scores the executed action's one-hot"}
-    noise-0.6: {agent.noise.sigma: 0.6, info: "initial Gaussian noise 0.6 instead of 0.3"}
+    world-keypoints: {reward.layers.0.params.mode: world, info: "r_geom counts keypoints at new 3-D voxels, not new pixels (beyond the paper)"}
+    combined:
+      reward.collision_penalty: -0.25
+      env.state_reduction: obstacles
+      agent.gamma: 0.9
+      agent.critic_action: onehot
+      info: "R_C -0.25, the obstacles state, gamma 0.9 and the one-hot critic together"
 seeds: 3
 eval:
   scenes: val
