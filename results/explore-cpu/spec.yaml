@@ -1,5 +1,5 @@
 name: null
-seed: 0
+seed: 4
 output_dir: runs
 scene:
   plugin: rooms
@@ -24,6 +24,7 @@ env:
   terminate_on_collision: false
   observe_last_action: true
   observe_map: true
+  mask_query: false
   observe_loop: false
   domain_randomization:
     textures: false
@@ -130,6 +131,7 @@ eval:
   seed: 1000
   visibility_m: 3.0
   detections: every_step
+  acting: greedy
   baselines:
   - name: random
     label: null
