@@ -126,7 +126,10 @@ def ablate(
     ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress display; print only the table."),
 ) -> None:
-    """Run an ablation grid (the paper's Table 3): train every cell and seed, then tabulate and plot."""
+    """Run an ablation grid (the paper's Table 3): train every cell and seed, then tabulate and plot.
+
+    Run it again to resume: finished trials are kept, and a trial cut short continues from its last checkpoint (docs/ablation.md, "Trials, keys and resuming").
+    """
     display = None if quiet or dry_run else GridProgressDisplay()
     result = _run_interruptible(display, grid, overrides=set_ or (), output_dir=output_dir, executor=executor,
                                 workers=workers, threads=threads, gpus_per_trial=gpus_per_trial, address=address,
