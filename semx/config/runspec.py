@@ -140,6 +140,14 @@ def run_problems(spec: RunSpec) -> list[FieldProblem]:
             f"'discrete' cannot be trained by agent.algo '{spec.agent.algo}', which acts through the "
             "continuous 4-vector; use 'continuous' (its argmax is the action)",
         ))
+    workers = spec.train.env_workers
+    if spec.agent.n_step > 1 and (workers == "auto" or int(workers) > 1):
+        problems.append(FieldProblem(
+            "agent.n_step",
+            f"n-step returns ({spec.agent.n_step}) sum the rewards of consecutive transitions of one "
+            f"episode, which {workers} env workers interleave in the buffer; use train.env_workers 0 or "
+            "1, or n_step 1",
+        ))
     return problems
 
 

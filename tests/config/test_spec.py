@@ -489,9 +489,23 @@ def test_a_spec_semx_cannot_train_is_refused_at_its_field(tmp_path):
         load_spec(write(tmp_path, data))
     assert paths_of(info.value) == ["env.action_space"]
     assert "agent.algo 'ddpg'" in info.value.problems[0].message
+    with pytest.raises(SpecError) as info:  # semx's DQN acts through the same vector
+        load_spec(write(tmp_path, {**data, "agent": {"algo": "dqn"}}))
+    assert paths_of(info.value) == ["env.action_space"] and "agent.algo 'dqn'" in info.value.problems[0].message
     with pytest.raises(SpecError) as info:
         spec_from_mapping(data, run=True)
     assert paths_of(info.value) == ["env.action_space"]
+
+
+def test_n_step_returns_with_interleaving_env_workers_are_refused_at_n_step(tmp_path):
+    """With 2 or more env workers the buffer interleaves episodes, so n-step sums would stop at one step."""
+    for workers in (2, "auto"):
+        data = {"agent": {"n_step": 3}, "train": {"env_workers": workers}}
+        with pytest.raises(SpecError) as info:
+            load_spec(write(tmp_path, data))
+        assert paths_of(info.value) == ["agent.n_step"] and "interleave" in info.value.problems[0].message
+    for ok in ({"agent": {"n_step": 3}, "train": {"env_workers": 1}}, {"agent": {"n_step": 1}, "train": {"env_workers": 4}}):
+        assert load_spec(write(tmp_path, ok)).agent.n_step == ok["agent"]["n_step"]
 
 
 def test_validate_and_resume_refuse_what_the_rules_refuse_with_one_line(tmp_path):
