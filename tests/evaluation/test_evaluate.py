@@ -183,7 +183,11 @@ def test_checkpoint_that_does_not_fit_is_refused(run_dir: Path):
     assert "observation shape" in res.output
     res = runner.invoke(app, ["eval", str(run_dir), "--scenes", SCENES, "--set", "agent.actor_hidden=[8]", "--quiet"])
     assert res.exit_code == 2
-    assert "network shapes do not fit" in res.output
+    assert "networks do not fit the spec's agent" in res.output
+    # a DDPG run evaluated as a DQN: the checkpoint holds another learner, one line, exit 2
+    res = runner.invoke(app, ["eval", str(run_dir), "--scenes", SCENES, "--set", "agent.algo=dqn", "--quiet"])
+    assert res.exit_code == 2 and "Traceback" not in res.output
+    assert "networks do not fit" in res.output and "holds no DQN" in res.output
 
 
 def test_baselines_need_no_run(tmp_path: Path, tiny_quickstart):
