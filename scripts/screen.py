@@ -65,6 +65,26 @@ def split(records: Sequence[EpisodeRecord]) -> tuple[list[EpisodeRecord], dict[s
     return cells, base
 
 
+#: the per-cell table's measures (semx.evaluation.measures), each the mean ± 95 % interval over seeds
+CELL_MEASURES = ("coverage", "unique_instances", "path_length_m", "collisions", "vlm_query_rate")
+
+
+def cell_table(records: Sequence[EpisodeRecord]) -> str:
+    """Each cell's measures over its seeds, and the share of its steps that moved forward."""
+    from semx.evaluation.measures import MEASURES
+
+    head = ["cell", "seeds", *(MEASURES[k].header for k in CELL_MEASURES), "forward (% of steps)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for label in dict.fromkeys(r.label for r in records):
+        mine = [r for r in records if r.label == label]
+        cells = [MEASURES[k].format(MEASURES[k].summarize(mine), compact=True) for k in CELL_MEASURES]
+        steps = sum(sum(r.actions) for r in mine) or 1
+        forward = 100 * sum(r.actions[1] for r in mine) / steps
+        seeds = len({r.training_seed for r in mine})
+        lines.append("| " + " | ".join([label, str(seeds), *cells, f"{forward:.0f}"]) + " |")
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("source", type=Path, help="a `semx ablate` output folder, or a --records file")
@@ -106,6 +126,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     for label in dict.fromkeys(r.label for r in records):
         seeds = sorted({r.training_seed for r in records if r.label == label})
         print(f"{label}: training seeds {seeds}")
+    print(cell_table(records))
+    print()
     # the table's rows read "cell minus reference"; the power lines come with it
     print(to_markdown(paired_table(records, comps)))
     for name, recs in baselines.items():

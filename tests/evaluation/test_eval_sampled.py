@@ -129,6 +129,8 @@ def test_the_screen_script_pairs_each_cell_with_the_first(tmp_path, capsys):
     assert screen.main([str(tmp_path), "--records", str(tmp_path / "kept.jsonl")]) == 0
     out = capsys.readouterr().out
     assert "| mask_query=true | mask_query=false | Coverage (%) | 2 | 3 | +10.0 ± 0.0 |" in out
+    # each cell over its seeds: coverage 61 and 62 % for mask_query=true (0.6 + 0.01 (i + seed), i = 0..2)
+    assert "| mask_query=true | 2 | 61.5 ± 6.4 | 5.00 ± 0.00 |" in out
     assert screen.main([str(tmp_path / "kept.jsonl")]) == 0 and "+10.0" in capsys.readouterr().out
     assert screen.main([str(tmp_path / "nothing")]) == 2
     # a baseline evaluated once on the same rooms: every cell minus it, kept in the records file
