@@ -35,6 +35,13 @@ axes:
       agent.gamma: 0.9
       agent.critic_action: onehot
       info: "R_C -0.25, the obstacles state, gamma 0.9 and the one-hot critic together"
+    raw-count-combined:
+      reward.layers.0.params.normalizer: 1
+      reward.collision_penalty: -0.25
+      env.state_reduction: obstacles
+      agent.gamma: 0.9
+      agent.critic_action: onehot
+      info: "the raw keypoint count with the four settings of `combined`"
 seeds: 3
 eval:
   scenes: val

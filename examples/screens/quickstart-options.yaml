@@ -27,6 +27,7 @@ axes:
         - {name: semantic, weights: {floor: 0.25, objects: 0.75, semantic: 2.0}, steps: 3000, collision_penalty: -0.5}
       info: "the geometric term is new floor seen on the agent's own map (1 m² = 1), not new keypoints"
     dqn: {agent.algo: dqn, info: "a double DQN over the four actions instead of DDPG"}
+    dqn-n-step-3: {agent.algo: dqn, agent.n_step: 3, info: "the double DQN with 3-step targets"}
 seeds: 3
 eval:
   scenes: val
