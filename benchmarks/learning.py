@@ -383,25 +383,26 @@ def planner_targets(summary: dict[str, dict[str, Any]], comps: list[Any], last: 
         return float(summary[label][key]["mean"])
 
     out: list[tuple[str, bool, str]] = []
-    goals: list[tuple[str, str, float, str]] = []  # baseline, measure, goal (record units), its reason
+    goals: list[tuple[str, str, float, str]] = []  # baseline, measure, goal (record units), why it shrank
     if "frontier" in summary:
-        for key, goal, what in (("coverage", 0.05, "+5 points"), ("unique_instances", 0.10 * mean("frontier", "unique_instances"), "+10 %")):
-            reason = what
+        for key, goal in (("coverage", 0.05), ("unique_instances", 0.10 * mean("frontier", "unique_instances"))):
+            why = ""
             if "privileged-tour" in summary:
                 room = mean("privileged-tour", key) - mean("frontier", key)
                 if room < goal:
-                    goal, reason = room / 2, f"half the privileged tour's room of {room * MEASURE_SCALE[key]:+.2f}"
-            goals.append(("frontier", key, goal, reason))
+                    goal, why = room / 2, f" (half the privileged tour's room of {room * MEASURE_SCALE[key]:+.2f})"
+            goals.append(("frontier", key, goal, why))
     if "nbv" in summary:
-        goals += [("nbv", "coverage", 0.0, "above 0"), ("nbv", "unique_instances", 0.0, "above 0")]
-    for base, key, goal, reason in goals:
+        goals += [("nbv", "coverage", 0.0, ""), ("nbv", "unique_instances", 0.0, "")]
+    for base, key, goal, why in goals:
         d = _paired(comps, last, base, key)
         if d is None:
             continue
         k = MEASURE_SCALE[key]
         unit = " points" if key == "coverage" else ""
-        out.append((f"{last} − {base} {key.replace('_', ' ')} ≥ {k * goal:+.2f}{unit} ({reason}), interval over seeds "
-                    "above 0", d.mean >= goal and d.over_seeds.low > 0, _paired_text(d, k, unit)))
+        wanted = f" ≥ {k * goal:+.2f}{unit}{why}," if goal > 0 else ":"
+        out.append((f"{last} − {base} {key.replace('_', ' ')}{wanted} interval over seeds above 0",
+                    d.mean >= goal and d.over_seeds.low > 0, _paired_text(d, k, unit)))
     if "frontier" in summary:
         c, fc = mean(last, "collisions"), mean("frontier", "collisions")
         out.append((f"{last} collisions/episode ≤ 3 × frontier's", c <= 3 * fc, f"{c:.2f} vs 3 × {fc:.2f}"))

@@ -39,13 +39,17 @@ from semx.errors import SemxError
 UNGUARDED_EXIT = 86
 
 
+#: what a worker that exited with :data:`UNGUARDED_EXIT` tells the user to do
+UNGUARDED_HINT = ("the script that started it runs semx's workers at import time; spawn imports that script "
+                  "again in every worker, so put the script's work under `if __name__ == \"__main__\":` "
+                  "(docs/training.md, Env workers)")
+
+
 def worker_stopped(what: str, code: int | None, when: str) -> str:
     """The one line for a worker that stopped with exit code ``code``: ``what`` names the worker
     (``env worker 0 stopped``), ``when`` the moment (``before it replied``)."""
     if code == UNGUARDED_EXIT:
-        return (f"{what} {when}: the script that started it runs semx's workers at import time; spawn "
-                f"imports that script again in every worker, so put the script's work under "
-                f"`if __name__ == \"__main__\":` (docs/training.md, Env workers)")
+        return f"{what} {when}: {UNGUARDED_HINT}"
     return f"{what} (exit code {code}) {when}"
 
 

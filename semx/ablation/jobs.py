@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from semx.envpool import UNGUARDED_EXIT
+from semx.envpool import UNGUARDED_EXIT, UNGUARDED_HINT
 
 TrialFn = Callable[[Mapping[str, Any], Path, int], dict[str, Any]]
 StartFn = Callable[["Job"], None]
@@ -44,6 +44,5 @@ def describe_exit(code: int | None) -> str:
         except ValueError:
             return f"killed by signal {-code}"
     if code == UNGUARDED_EXIT:
-        return (f"exit code {code}: the script that started it runs semx's workers at import time; put its "
-                f"work under `if __name__ == \"__main__\":`")
+        return f"exit code {code}: {UNGUARDED_HINT}"
     return f"exit code {code}"

@@ -17,6 +17,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from semx.agent.buffer import Batch
+from semx.protocols import Action
 
 
 #: what the critic sees of an action (see :meth:`DDPG._critic_input`)
@@ -26,8 +27,8 @@ ACTOR_GRADIENTS = ("straight_through", "all_actions")
 #: softmax temperature of the straight-through gradient for ``critic_action: onehot``; the actor's
 #: outputs lie in [-1, 1], so 0.5 keeps the softmax far from flat and far from saturated
 ONEHOT_TEMPERATURE = 0.5
-#: the index of the VLM-Query action (semx.protocols.Action.QUERY), which ``query_masked`` masks
-QUERY = 3
+#: the index of the VLM-Query action, which ``query_masked`` masks
+QUERY = int(Action.QUERY)
 
 
 class NonFiniteLoss(FloatingPointError):
@@ -91,6 +92,19 @@ class Critic(nn.Module):
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         q: torch.Tensor = self.net(torch.cat([obs, action], dim=-1)).squeeze(-1)
         return q
+
+
+def box_action(action: np.ndarray, noise: np.ndarray | None, low: np.ndarray, high: np.ndarray,
+               query_masked: bool) -> np.ndarray:
+    """A learner's action vector as the env gets it: plus ``noise`` in units of the half-range,
+    clipped to the box, and with ``query_masked`` the query held at its low bound (the env then
+    executes the argmax of the first three, ``env.mask_query``)."""
+    if noise is not None:
+        action = action + noise.astype(np.float32) * (high - low) / 2.0
+    clipped: np.ndarray = np.clip(action, low, high).astype(np.float32)
+    if query_masked:
+        clipped[QUERY] = low[QUERY]
+    return clipped
 
 
 def polyak(target: nn.Module, source: nn.Module, tau: float) -> None:
@@ -196,13 +210,11 @@ class DDPG:
     def act(self, obs: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
         """The actor's action for one observation, plus ``noise`` in units of the half-range."""
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1), device=self.device)
-        action = self.actor(x)[0].cpu().numpy()
-        if noise is not None:
-            action = action + noise.astype(np.float32) * (self.high - self.low) / 2.0
-        clipped: np.ndarray = np.clip(action, self.low, self.high).astype(np.float32)
-        if self.query_masked:  # the env executes the argmax of the first three (env.mask_query)
-            clipped[QUERY] = self.low[QUERY]
-        return clipped
+        return box_action(self.actor(x)[0].cpu().numpy(), noise, self.low, self.high, self.query_masked)
+
+    def networks(self) -> tuple[nn.Module, ...]:
+        """The trained networks (their targets aside): what a run counts and evaluation puts in eval mode."""
+        return self.actor, self.critic
 
     def _masked(self, action: torch.Tensor) -> torch.Tensor:
         """A batch of actor outputs as the env executes them while the query is masked: the

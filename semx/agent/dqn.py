@@ -25,7 +25,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from semx.agent.buffer import Batch
-from semx.agent.ddpg import QUERY, _guard_finite, mlp, polyak
+from semx.agent.ddpg import QUERY, _guard_finite, box_action, mlp, polyak
 
 #: the gradient norm each update is clipped to (the usual DQN setting)
 MAX_GRAD_NORM = 10.0
@@ -50,14 +50,9 @@ class DQN:
         #: set by the trainer per phase (``env.mask_query``): the env does not execute a query
         self.query_masked = False
 
-    #: the networks a run folder counts and evaluation puts in eval mode (DDPG's actor and critic)
-    @property
-    def actor(self) -> nn.Module:
-        return self.q
-
-    @property
-    def critic(self) -> nn.Module:
-        return nn.Sequential()  # no second network: counted as 0 parameters
+    def networks(self) -> tuple[nn.Module, ...]:
+        """The trained network (its target aside): what a run counts and evaluation puts in eval mode."""
+        return (self.q,)
 
     @classmethod
     def from_spaces(cls, observation_space: Any, action_space: Any, agent: Any, device: str | None = None) -> DQN:
@@ -87,12 +82,7 @@ class DQN:
         best = int(self._allowed(self.q(x))[0].argmax())
         action = self.low.copy()
         action[best] = self.high[best]
-        if noise is not None:
-            action = action + noise.astype(np.float32) * (self.high - self.low) / 2.0
-        clipped: np.ndarray = np.clip(action, self.low, self.high).astype(np.float32)
-        if self.query_masked:
-            clipped[QUERY] = self.low[QUERY]
-        return clipped
+        return box_action(action, noise, self.low, self.high, self.query_masked)
 
     @torch.no_grad()
     def q_values(self, obs: np.ndarray) -> np.ndarray:

@@ -90,7 +90,8 @@ def load_phase_agent(run_dir: str | Path, phase: int, env: Any, spec: RunSpec) -
             f"{path}: its networks do not fit the spec's agent (agent.algo, actor_hidden or "
             f"critic_hidden changed?): {first}"
         ) from None
-    agent.actor.eval()
+    for net in agent.networks():
+        net.eval()
     return agent
 
 

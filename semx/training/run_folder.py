@@ -295,7 +295,7 @@ def default_run_name(spec_name: str | None, source: str | None) -> str:
 
 def estimate_checkpoint_bytes(trainer: Any, at_end: bool = False) -> int:
     """About how large a step checkpoint of ``trainer`` is now (``at_end``: at the end of the run)."""
-    params = sum(p.numel() for net in (trainer.agent.actor, trainer.agent.critic) for p in net.parameters())
+    params = sum(p.numel() for net in trainer.agent.networks() for p in net.parameters())
     size = 4 * params * 4 + 64 * 1024  # networks, targets and two Adam moments; headers and RNGs
     if trainer.spec.train.save_buffer:
         filled = len(trainer.buffer)

@@ -79,19 +79,24 @@ def _paired_by(bench, p3_cov, p3_inst, seeds=(0, 1, 2), paths=(1.0, 2.0)):
     return by
 
 
+def _line(lines, prefix):
+    """The one target line whose name starts with ``prefix``: ``(passed, measured)``."""
+    (found,) = [(ok, m) for n, ok, m in lines if n.startswith(prefix)]
+    return found
+
+
 def test_planner_targets_are_paired_and_the_instance_goal_shrinks_to_the_privileged_room(bench):
     by = _paired_by(bench, p3_cov=0.66, p3_inst=11)
-    lines = {n.split(" (")[0]: (ok, m) for n, ok, m in bench.targets(bench.summarise(by), "planners", bench.compare_all(by))}
-    ok, measured = lines["Phase 3 − frontier coverage ≥ +5.00 points"]
+    lines = bench.targets(bench.summarise(by), "planners", bench.compare_all(by))
+    ok, measured = _line(lines, "Phase 3 − frontier coverage ≥ +5.00 points, interval over seeds above 0")
     assert ok and measured.startswith("+7.00 points [")  # 66, 67, 68 % against 60 %
     # the privileged tour finds 10.5 instances, 0.5 above frontier (under +10 %): the goal is half that room
-    ok, measured = lines["Phase 3 − frontier unique instances ≥ +0.25"]
+    ok, measured = _line(lines, "Phase 3 − frontier unique instances ≥ +0.25 (half the privileged tour's room of +0.50)")
     assert ok is False and measured.startswith("+1.33 [")  # 11, 12, 11 against 10; the interval crosses 0
-    assert lines["Phase 3 − nbv coverage ≥ +0.00 points"][0] is False
-    assert lines["Phase 3 loops"][0] is True and lines["Phase 3 queries on 2–30 % of steps"][0] is True
-    loops = dict((n.split(" (")[0], ok) for n, ok, _ in bench.targets(
-        bench.summarise(_paired_by(bench, 0.66, 11, paths=(0.2, 2.0))), "planners", []))
-    assert loops["Phase 3 loops"] is False  # half the episodes stay under 0.5 m
+    assert _line(lines, "Phase 3 − nbv coverage: interval over seeds above 0")[0] is False
+    assert _line(lines, "Phase 3 loops")[0] is True and _line(lines, "Phase 3 queries on 2–30 % of steps")[0] is True
+    loops = bench.targets(bench.summarise(_paired_by(bench, 0.66, 11, paths=(0.2, 2.0))), "planners", [])
+    assert _line(loops, "Phase 3 loops")[0] is False  # half the episodes stay under 0.5 m
 
 
 def test_records_mode_reads_committed_csv_and_jsonl(bench, tmp_path):
