@@ -28,7 +28,8 @@ from semx.evaluation.tables import paired_table, read_records, to_markdown
 
 
 def grid_records(grid_out: Path) -> list[EpisodeRecord]:
-    """The completed trials' records, each labelled with its cell (``mask_query=true``), in cell order."""
+    """The completed trials' records, each labelled with its cell (``mask_query=true``; a sampled
+    evaluation's as ``mask_query=true (sampled)``), in cell order."""
     grid = json.loads((grid_out / "grid.json").read_text(encoding="utf-8"))
     out: list[EpisodeRecord] = []
     for cell in grid["cells"]:
@@ -37,7 +38,8 @@ def grid_records(grid_out: Path) -> list[EpisodeRecord]:
             if not path.is_file():
                 continue
             for r in read_records(path):
-                r.label, r.phase = cell["label"], None
+                # a sampled evaluation (eval.acting) is its own row, never pooled with the greedy one
+                r.label, r.phase = cell["label"] + (" (sampled)" if r.sampled else ""), None
                 out.append(r)
     return out
 

@@ -162,6 +162,17 @@ class ReplayBuffer:
         self.final_slot[slot] = j
         self.final_pos = (j + 1) % self.final_capacity
 
+    def last(self) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, bool, bool]:
+        """The newest transition: ``(obs, action, reward, next_obs, terminated, ended)``, where
+        ``ended`` says its episode ended there (terminated, truncated or cut)."""
+        if self.size == 0:
+            raise IndexError("the buffer is empty")
+        i = (self.pos - 1) % self.capacity
+        fs = int(self.final_slot[i])
+        next_obs = self.final_obs[fs] if fs >= 0 else self.obs[self.pos]
+        return (self.obs[i].copy(), self.actions[i].copy(), float(self.rewards[i]), np.array(next_obs),
+                bool(self.terminated[i]), fs != -1)
+
     def truncate_last(self) -> None:
         """End the newest transition's episode here (a phase change, a resume).
 

@@ -42,10 +42,10 @@ class DQN:
         self.high = np.asarray(high, dtype=np.float32).reshape(act_dim)
         self.gamma, self.tau = float(gamma), float(tau)
         self.device = torch.device(device)
-        self.q = mlp([obs_dim, *hidden, act_dim]).to(self.device)
+        self.q: nn.Module = mlp([obs_dim, *hidden, act_dim]).to(self.device)
         self.q_target = mlp([obs_dim, *hidden, act_dim]).to(self.device)
         self.q_target.load_state_dict(self.q.state_dict())
-        self.opt = torch.optim.Adam(self.q.parameters(), lr=lr)
+        self.opt: torch.optim.Optimizer = torch.optim.Adam(self.q.parameters(), lr=lr)
         self.updates = 0
         #: set by the trainer per phase (``env.mask_query``): the env does not execute a query
         self.query_masked = False
@@ -129,11 +129,3 @@ class DQN:
             self.opt.load_state_dict(state["opt"])
         self.updates = int(state.get("updates", 0))
 
-
-def make_agent(observation_space: Any, action_space: Any, agent: Any, device: str | None = None) -> Any:
-    """The learner ``agent.algo`` names: :class:`~semx.agent.ddpg.DDPG` or :class:`DQN`."""
-    if getattr(agent, "algo", "ddpg") == "dqn":
-        return DQN.from_spaces(observation_space, action_space, agent, device)
-    from semx.agent.ddpg import DDPG
-
-    return DDPG.from_spaces(observation_space, action_space, agent, device)

@@ -73,16 +73,45 @@ _HIDDEN = ("Not stated; two layers of 256 are the usual DDPG/TD3 size for low-di
            "(the Pendulum benchmark uses SB3's [400, 300]).")
 
 
-class AgentSpec(StrictModel):
-    """DDPG hyperparameters."""
+class PPOSpec(StrictModel):
+    """PPO's settings (``agent.algo: ppo`` or ``maskable-ppo``): stable-baselines3's defaults,
+    except the entropy bonus."""
 
-    algo: Literal["ddpg", "dqn"] = Field(
+    n_steps: int = Field(
+        1024, ge=8, le=1_000_000, description="Env steps per rollout (one update of `n_epochs` passes after each).",
+        **assumed("Half SB3's 2048: ten updates per 10 000-step quickstart phase rather than five.", unit="steps"),
+    )
+    batch_size: int = Field(64, ge=1, le=65536, description="Minibatch size of the update.",
+                            **assumed("SB3's default.", unit="transitions"))
+    n_epochs: int = Field(10, ge=1, le=100, description="Passes over each rollout.", **assumed("SB3's default."))
+    lr: float = Field(3e-4, gt=0.0, le=1.0, description="Adam learning rate (constant).", **assumed("SB3's default."))
+    gae_lambda: float = Field(0.95, ge=0.0, le=1.0, description="GAE λ.", **assumed("SB3's default."))
+    clip_range: float = Field(0.2, gt=0.0, le=1.0, description="Clip range of the probability ratio.",
+                              **assumed("SB3's default."))
+    ent_coef: float = Field(
+        0.01, ge=0.0, le=1.0, description="Entropy bonus coefficient.",
+        **assumed("SB3's default is 0; 0.01 keeps the four-way policy from collapsing onto turning in the first "
+                  "rollouts, as in the SB3 PPO runs on semx's env (docs/training.md)."),
+    )
+    vf_coef: float = Field(0.5, ge=0.0, le=10.0, description="Value loss coefficient.", **assumed("SB3's default."))
+    max_grad_norm: float = Field(0.5, gt=0.0, le=100.0, description="Gradient norm clip.", **assumed("SB3's default."))
+    hidden: HiddenSizes = Field([64, 64], description="Hidden sizes of the policy and the value MLPs (separate nets).",
+                                **assumed("SB3's MlpPolicy default.", unit="units a layer"))
+
+
+class AgentSpec(StrictModel):
+    """The learner's hyperparameters (DDPG's unless `algo` says otherwise)."""
+
+    algo: Literal["ddpg", "dqn", "ppo", "maskable-ppo", "qrdqn"] = Field(
         "ddpg",
         description="The learning algorithm: `ddpg`, the paper's (actor and critic; the env executes the "
-        "argmax of the actor's 4-vector), or `dqn`, a double DQN over the four actions (a Q-network of "
+        "argmax of the actor's 4-vector); `dqn`, semx's double DQN over the four actions (a Q-network of "
         "`critic_hidden` at `critic_lr`, ε-greedy by `noise.epsilon`; `actor_*`, `action_l2` and "
-        "`critic_action` are not read; beyond the paper, semx/agent/dqn.py).",
-        **paper("§3.2", "`dqn` is semx's option."),
+        "`critic_action` are not read); `qrdqn`, the same with sb3-contrib's quantile network and loss; "
+        "`ppo` or `maskable-ppo`, stable-baselines3's PPO or sb3-contrib's MaskablePPO (settings in "
+        "`agent.ppo`; the replay buffer, `noise`, `learning_starts` and `n_step` are not read). Beyond the "
+        "paper: semx/agent/dqn.py, qrdqn.py, ppo.py; the sb3 ones need `pip install 'semx[sb3]'`.",
+        **paper("§3.2", "`dqn`, `qrdqn`, `ppo` and `maskable-ppo` are semx's options."),
     )
     actor_hidden: HiddenSizes = Field(
         [256, 256], description="Actor MLP hidden sizes.", **assumed(_HIDDEN, unit="units a layer")
@@ -163,6 +192,14 @@ class AgentSpec(StrictModel):
                   "continuous critic on the quickstart's val scenes (measured in docs/training.md)."),
     )
     noise: NoiseSpec = Field(default_factory=NoiseSpec, description="Exploration noise.")
+    ppo: PPOSpec = Field(
+        default_factory=PPOSpec, description="PPO's settings (read by `algo: ppo` and `maskable-ppo` only).",
+        **assumed("Stable-baselines3's PPO defaults, with the entropy bonus 0.01.", added=True),
+    )
+    quantiles: int = Field(
+        50, ge=2, le=1000, description="Quantiles per action of `algo: qrdqn` (sb3-contrib's default).",
+        **assumed("sb3-contrib's QR-DQN default.", added=True),
+    )
     relabel: Literal["relabel", "keep", "clear"] = Field(
         "relabel",
         description="At a phase change: re-weight stored raw reward terms with the new weights "

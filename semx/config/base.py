@@ -85,7 +85,7 @@ def _hash_view(value: Any, dumped: Any) -> Any:
                 continue
             extra = field.json_schema_extra if isinstance(field.json_schema_extra, dict) else {}
             item = getattr(value, name)
-            if extra.get("added") and item == field.default:
+            if extra.get("added") and item == field.get_default(call_default_factory=True):
                 continue
             out[name] = _hash_view(item, dumped[name])
         return out

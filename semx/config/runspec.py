@@ -148,6 +148,12 @@ def run_problems(spec: RunSpec) -> list[FieldProblem]:
             f"episode, which {workers} env workers interleave in the buffer; use train.env_workers 0 or "
             "1, or n_step 1",
         ))
+    if spec.agent.algo in ("ppo", "maskable-ppo") and (workers == "auto" or int(workers) > 1):
+        problems.append(FieldProblem(
+            "agent.algo",
+            f"{spec.agent.algo} learns from rollouts of consecutive steps of one episode, which {workers} env "
+            "workers interleave; use train.env_workers 0 or 1",
+        ))
     return problems
 
 

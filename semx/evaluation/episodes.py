@@ -69,7 +69,7 @@ PolicyFn = Callable[[Any, Any], Any]
 def load_phase_agent(run_dir: str | Path, phase: int, env: Any, spec: RunSpec) -> Any:
     """The agent (``agent.algo``) of ``<run>/checkpoints/phase-<phase>.pt``, checked against the env."""
     from semx.training import checkpoints as ckpt
-    from semx.agent.dqn import make_agent
+    from semx.agent.algos import make_agent
 
     found = ckpt.phase_checkpoints(Path(run_dir) / "checkpoints")
     if phase not in found:
@@ -112,7 +112,8 @@ class AgentPolicy:
 class SampledAgentPolicy(AgentPolicy):
     """The actor plus its own exploration noise at the end of its schedule (``agent.noise``'s
     kind at ``sigma_final``; OU's state reset each episode), drawn from a generator seeded by the
-    episode's start-pose seed: a stochastic policy that gives the same episode every time."""
+    episode's start-pose seed: a stochastic policy that gives the same episode every time. An
+    agent with a policy distribution of its own (``sample``, PPO) draws from it instead."""
 
     sampled = True
 
@@ -127,10 +128,13 @@ class SampledAgentPolicy(AgentPolicy):
         rng = np.random.default_rng(derive(seed, "eval-sampled"))
         self.noise = make_noise(self.noise_spec, len(Action), rng)
         self.noise.reset()
+        self.rng = np.random.default_rng(derive(seed, "eval-sampled-policy"))
 
     def __call__(self, obs: Any, env: Any) -> Any:
         if self.noise is None:
             raise RuntimeError("SampledAgentPolicy: reset(seed) before acting")
+        if hasattr(self.agent, "sample"):  # a stochastic policy (agent.algo: ppo) draws from itself
+            return self.agent.sample(obs, self.rng)
         final = int(self.noise_spec.decay_steps)  # the schedule's end: sigma_final
         return self.agent.act(obs, noise=self.noise(final))
 

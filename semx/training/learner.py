@@ -1,4 +1,6 @@
-"""The learner: it samples the replay buffer and updates the agent after each env step."""
+"""The learners: :class:`Learner` samples the replay buffer and updates an off-policy agent after
+each env step; :class:`OnPolicyLearner` hands each executed step to an on-policy agent's rollout
+(``agent.algo: ppo``), which updates when the rollout is full."""
 
 from __future__ import annotations
 
@@ -36,3 +38,27 @@ class Learner:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.credit = float(state["credit"])
+
+
+class OnPolicyLearner:
+    """Feeds each step the collector stored (the buffer's newest transition, the action as the
+    env executed it) to an on-policy agent (:class:`~semx.agent.ppo.PPOAgent`)."""
+
+    def __init__(self, agent: Any, buffer: ReplayBuffer):
+        self.agent, self.buffer = agent, buffer
+
+    def after_env_step(self, global_step: int) -> dict[str, float] | None:
+        obs, action, reward, next_obs, terminated, ended = self.buffer.last()
+        losses: dict[str, float] | None = self.agent.observe(obs, action, reward, next_obs, terminated, ended)
+        return losses
+
+    def end_phase(self) -> dict[str, float] | None:
+        """A phase ends: train on the rollout so far, so no update mixes two phases' rewards."""
+        out: dict[str, float] | None = self.agent.end_rollout()
+        return out
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}  # the rollout is the agent's (PPOAgent.state_dict)
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        pass

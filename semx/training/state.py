@@ -144,7 +144,9 @@ def check_state_shapes(state: Any, mine: Any, buffer: ReplayBuffer, path: str = 
     if isinstance(mine, torch.Tensor):
         if not isinstance(state, torch.Tensor):
             raise ValueError(f"{path} is {type(state).__name__}, not a tensor")
-        if tuple(state.shape) != tuple(mine.shape) or state.dtype != mine.dtype:
+        # an on-policy rollout (semx.agent.ppo) holds as many rows as it has steps so far
+        rows = 1 if path.startswith("agent.rollout.") else 0
+        if tuple(state.shape[rows:]) != tuple(mine.shape[rows:]) or state.dtype != mine.dtype:
             raise ValueError(f"{path} has shape {tuple(state.shape)} {state.dtype}, this run's is "
                              f"{tuple(mine.shape)} {mine.dtype}")
     elif isinstance(mine, dict):

@@ -27,18 +27,21 @@ import torch
 
 from semx.agent.buffer import ReplayBuffer
 from semx.agent.ddpg import NonFiniteLoss
-from semx.agent.dqn import make_agent
+from semx.agent.algos import is_on_policy, make_agent
 from semx.agent.noise import LinearSchedule, make_noise
 from semx.env import unwrap_env
 from semx.envpool import resolve_workers
 from semx.seeding import generator, seed_everything
 from semx.training.collectors import Collector, PipelinedCollector, start_pool
 from semx.training.events import Callback, StepEvent, TrainResult
-from semx.training.learner import Learner
+from semx.training.learner import Learner, OnPolicyLearner
 from semx.training.state import load_trainer_state, rng_states, set_rng_states, trainer_state
 
 if TYPE_CHECKING:
     from semx.spec import RunSpec
+
+#: the buffer of an on-policy learner: it only hands each stored step on (OnPolicyLearner)
+ON_POLICY_BUFFER = 256
 
 
 def _env_workers(spec: RunSpec) -> int:
@@ -82,15 +85,20 @@ class Trainer:
         except BaseException:  # e.g. agent.device: cuda without CUDA
             self.close()
             raise
+        self.on_policy = is_on_policy(a)
+        if self.on_policy:  # it learns from its rollout; the buffer only hands it each step
+            self.agent.seed_sampling(generator(spec.seed, "policy-sampling"))
         self.buffer = ReplayBuffer(
-            a.buffer_size, self.env.observation_space.shape, self.env.action_space.shape[0], self.term_names,
+            ON_POLICY_BUFFER if self.on_policy else a.buffer_size, self.env.observation_space.shape,
+            self.env.action_space.shape[0], self.term_names,
             final_capacity=self._final_capacity(), obs_dtype=getattr(a, "buffer_obs_dtype", "float32"),
             rng=generator(spec.seed, "buffer"),
         )
         self.collector = self._collector()
-        self.learner = Learner(self.agent, self.buffer, batch_size=a.batch_size,
-                               learning_starts=a.learning_starts, updates_per_step=a.updates_per_step,
-                               n_step=a.n_step)
+        self.learner: Learner | OnPolicyLearner = (
+            OnPolicyLearner(self.agent, self.buffer) if self.on_policy else
+            Learner(self.agent, self.buffer, batch_size=a.batch_size, learning_starts=a.learning_starts,
+                    updates_per_step=a.updates_per_step, n_step=a.n_step))
         self.phase_index = 0  # the phase running now (= phases completed)
         self.phase_step = 0  # env steps done in that phase
         self.global_step = 0
@@ -104,9 +112,10 @@ class Trainer:
         spec, a = self.spec, self.spec.agent
         noise = make_noise(a.noise, self.env.action_space.shape[0], generator(spec.seed, "noise"))
         epsilon = LinearSchedule(a.noise.epsilon, a.noise.epsilon_final, a.noise.decay_steps)
-        collect: dict[str, Any] = dict(
-            seed=spec.seed, learning_starts=a.learning_starts, term_names=self.term_names,
-            epsilon=epsilon if a.noise.epsilon > 0 or a.noise.epsilon_final > 0 else None)
+        randomised = (a.noise.epsilon > 0 or a.noise.epsilon_final > 0) and not self.on_policy
+        collect: dict[str, Any] = dict(  # an on-policy learner explores by sampling its own policy
+            seed=spec.seed, learning_starts=0 if self.on_policy else a.learning_starts, term_names=self.term_names,
+            epsilon=epsilon if randomised else None)
         if self.pool is not None:
             return PipelinedCollector(self.pool, self.env, self.agent, self.buffer, noise, **collect)
         return Collector(self.env, self.agent, self.buffer, noise, **collect)
@@ -169,6 +178,8 @@ class Trainer:
                 break
             self.between_steps = False
             self.collector.end_episode()
+            if isinstance(self.learner, OnPolicyLearner):
+                self.learner.end_phase()  # before the phase's checkpoint (on_phase_end) is written
             self.phase_index, self.phase_step = index + 1, 0
             self.between_steps = True
             for cb in self.callbacks:

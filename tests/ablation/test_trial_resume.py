@@ -130,3 +130,29 @@ def semx_train_cut(spec, out: Path, name: str, at: int) -> Path:
     import semx
 
     return semx.train(spec, name=name, output_dir=out, callbacks=[StopAt(at)], handle_signals=False).path
+
+
+@pytest.mark.parametrize("algo", ["ppo", "maskable-ppo", "qrdqn"])
+def test_sb3_learners_train_the_curriculum_evaluate_and_continue_from_a_checkpoint(tmp_path, algo):
+    """``agent.algo: ppo | maskable-ppo | qrdqn`` through the same trial: the curriculum, losses in
+    the metrics, checkpoints, evaluation, and a stopped run continued to the same records."""
+    pytest.importorskip("sb3_contrib")
+    from semx.ablation.trial import train_and_evaluate
+    from semx.spec import spec_from_mapping
+
+    agent = {**BASE["agent"], "algo": algo, "quantiles": 8, "ppo": {"n_steps": 32, "batch_size": 16, "n_epochs": 2,
+                                                                    "hidden": [16]}}
+    data = {**BASE, "agent": agent, "train": {**BASE["train"], "checkpoint_every": 50},
+            "env": {**BASE.get("env", {}), "mask_query": True},
+            "eval": {"scenes": "test", "episodes": 1, "max_steps": 20}}
+    spec = spec_from_mapping(data)
+    ref = train_and_evaluate(spec.model_dump(mode="json"), tmp_path / "runs" / "whole")
+    assert ref["global_step"] == 200 and ref["summary"]["episodes"] >= 1
+    rows = [json.loads(line) for line in (tmp_path / "runs" / "whole" / "metrics.jsonl").read_text().splitlines()]
+    losses = [r["losses/critic"] for r in rows if "losses/critic" in r]
+    assert losses and all(np.isfinite(losses))
+    # cut where an episode ends (25 steps each): a resumed run starts a new episode, so only
+    # there can it retrace the uninterrupted run step for step
+    cut = semx_train_cut(spec, tmp_path / "runs", "cut", at=125)
+    again = train_and_evaluate(spec.model_dump(mode="json"), cut)
+    assert again["resumed_from"] == "step-000000125.pt" and again["summary"] == ref["summary"]

@@ -7,7 +7,8 @@ import torch.nn.functional as F
 from gymnasium import spaces
 
 from semx.agent.buffer import Batch
-from semx.agent.dqn import DQN, make_agent
+from semx.agent.algos import make_agent
+from semx.agent.dqn import DQN
 from semx.agent.ddpg import DDPG
 from semx.spec import AgentSpec
 
