@@ -22,7 +22,11 @@ committed records instead (``results/<config>/episodes.csv``, a baseline's ``epi
 so the PASS/FAIL lines of results trained over several sessions can be re-derived::
 
     python benchmarks/learning.py examples/explore-cpu.yaml --targets planners \
-        --records results/explore-cpu/episodes.csv --records results/baselines/test-4ep/episodes.jsonl Evaluations are cached per seed in
+        --records results/explore-cpu/episodes.csv --records results/baselines/test-4ep/episodes.jsonl
+
+``--when-to-ask FILE`` adds the query-timing target, read from ``scripts/when_to_ask.py``'s records
+for the same runs (the agent's mean level per query above the "query on entering a new floor
+cell" rule's). Evaluations are cached per seed in
 ``<out>/seed-<s>/bench-eval-<protocol>.jsonl``, so a re-run only evaluates what changed.
 """
 
@@ -415,6 +419,21 @@ def planner_targets(summary: dict[str, dict[str, Any]], comps: list[Any], last: 
     return out
 
 
+def query_timing_target(path: Path) -> tuple[str, bool, str]:
+    """The agent's mean discretised level per query above the rule "query on entering a new floor
+    cell", on the records of ``scripts/when_to_ask.py`` (paired by episode; interval over seeds)."""
+    from semx.evaluation.queries import timing_estimates
+
+    if not path.is_file():
+        raise SystemExit(f"{path}: no such file (--when-to-ask takes scripts/when_to_ask.py's --out)")
+    rows = [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
+    (agent, _), (rule, diff) = timing_estimates(rows, "agent"), timing_estimates(rows, "new-cell")
+    label = rows[0].get("label", "the agent") if rows else "the agent"
+    return (f"{label} mean level per query above the new-cell rule's", diff.mean > 0,
+            f"{agent.mean:+.3f} vs {rule.mean:+.3f}, agent minus rule {diff.mean:+.3f} ± {diff.ci95:.3f} "
+            f"(95 % over {diff.over})")
+
+
 def targets(summary: dict[str, dict[str, Any]], which: str, comps: list[Any] | None = None) -> list[tuple[str, bool, str]]:
     """``(name, passed, measured)`` for the issue's targets (means compared; the paired ones on
     ``comps``, :func:`compare_all`)."""
@@ -481,6 +500,9 @@ def main() -> None:
     ap.add_argument("--records", action="append", default=[], type=Path, metavar="FILE",
                     help="read these records (an episodes.csv of results/, or an episodes.jsonl) instead of "
                     "training and evaluating (repeatable)")
+    ap.add_argument("--when-to-ask", type=Path, default=None, metavar="FILE",
+                    help="with --targets planners: the records of scripts/when_to_ask.py for the same runs; adds "
+                    "the target 'mean level per query above the new-cell rule's'")
     ap.add_argument("--no-baselines", action="store_true", help="skip the baseline rows (the spec's eval.baselines)")
     ap.add_argument("--json", default=None, help="also write the summary and targets to this JSON file")
     args = ap.parse_args()
@@ -523,6 +545,8 @@ def main() -> None:
     print()
     print_comparisons(comps)
     results = targets(summary, which, comps)
+    if args.when_to_ask is not None:
+        results.append(query_timing_target(args.when_to_ask))
     print()
     for name, ok, measured in results:
         print(f"{'PASS' if ok else 'FAIL'}  {name}: {measured}")

@@ -180,25 +180,33 @@ def when_to_ask(spec: Any, env: Any, policy: Any, label: str, plan: Any, *, phas
     return out
 
 
-def summarize_timings(rows: Sequence[Mapping[str, Any]]) -> tuple[str, list[tuple[str, str, str]]]:
-    """Per schedule (rows: :meth:`QueryTiming.to_json`): the mean level per query and the agent
-    minus it, paired by episode, as text; the interval is over training seeds where there are two
-    or more, else over the episodes. Returns (what the intervals are over, rows)."""
+def timing_estimates(rows: Sequence[Mapping[str, Any]], name: str) -> tuple[Any, Any]:
+    """Schedule ``name``'s mean level per query, and the agent's minus it paired by episode, as
+    :class:`~semx.evaluation.stats.Estimate`: over training seeds (each seed's mean over its
+    episodes) where there are two or more, else over the episodes."""
     from semx.evaluation.stats import estimate
 
     seeds = sorted({r["training_seed"] for r in rows})
     over = f"{len(seeds)} training seeds" if len(seeds) > 1 else "the episodes of one training seed"
+    both = [r for r in rows if r["mean_level"][name] is not None and r["mean_level"]["agent"] is not None]
+    if len(seeds) > 1:
+        groups = [g for g in ([r for r in both if r["training_seed"] == s] for s in seeds) if g]
+        return (estimate([np.mean([r["mean_level"][name] for r in g]) for g in groups], over=over),
+                estimate([np.mean([r["mean_level"]["agent"] - r["mean_level"][name] for r in g]) for g in groups],
+                         over=over))
+    return (estimate([r["mean_level"][name] for r in both], over=over),
+            estimate([r["mean_level"]["agent"] - r["mean_level"][name] for r in both], over=over))
+
+
+def summarize_timings(rows: Sequence[Mapping[str, Any]]) -> tuple[str, list[tuple[str, str, str]]]:
+    """Per schedule (rows: :meth:`QueryTiming.to_json`): the mean level per query and the agent
+    minus it, paired by episode, as text (:func:`timing_estimates`). Returns (what the intervals
+    are over, rows)."""
+    seeds = {r["training_seed"] for r in rows}
+    over = f"{len(seeds)} training seeds" if len(seeds) > 1 else "the episodes of one training seed"
     out = []
     for name in SCHEDULES:
-        both = [r for r in rows if r["mean_level"][name] is not None and r["mean_level"]["agent"] is not None]
-        if len(seeds) > 1:
-            groups = [[r for r in both if r["training_seed"] == s] for s in seeds]
-            level = estimate([np.mean([r["mean_level"][name] for r in g]) for g in groups if g], over=over)
-            diff = estimate([np.mean([r["mean_level"]["agent"] - r["mean_level"][name] for r in g])
-                             for g in groups if g], over=over)
-        else:
-            level = estimate([r["mean_level"][name] for r in both], over=over)
-            diff = estimate([r["mean_level"]["agent"] - r["mean_level"][name] for r in both], over=over)
+        level, diff = timing_estimates(rows, name)
         out.append((name, f"{level.mean:+.3f} ± {level.half_width:.3f}",
                     "" if name == "agent" else f"{diff.mean:+.3f} ± {diff.half_width:.3f}"))
     return over, out
