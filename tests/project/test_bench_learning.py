@@ -107,3 +107,21 @@ def test_records_mode_reads_committed_csv_and_jsonl(bench, tmp_path):
     assert -1 not in by["Phase 3"] and all(len(rows) == 128 for rows in by["Phase 3"].values())
     with pytest.raises(SystemExit, match="nothing.csv: no such records file"):
         bench.read_committed([tmp_path / "nothing.csv"])
+
+
+def test_the_query_timing_target_compares_the_agent_with_the_new_cell_rule_over_seeds(bench, tmp_path):
+    import json
+
+    def row(seed, agent, rule):
+        return {"label": "Phase 3 (semantic)", "training_seed": seed,
+                "mean_level": {"agent": agent, "random": 0.0, "new-cell": rule, "hindsight": 1.0, "bound": 1.0}}
+
+    path = tmp_path / "asked.jsonl"
+    path.write_text("\n".join(json.dumps(r) for r in [row(0, 0.6, 0.4), row(0, 0.4, 0.4), row(1, 0.5, 0.5)]))
+    name, ok, measured = bench.query_timing_target(path)
+    # per-seed means of agent − rule: +0.1 and 0.0, so +0.05 over the two seeds
+    assert ok and "new-cell rule" in name and "agent minus rule +0.050" in measured and "2 training seeds" in measured
+    path.write_text("\n".join(json.dumps(r) for r in [row(0, 0.2, 0.4), row(1, 0.3, 0.5)]))
+    assert bench.query_timing_target(path)[1] is False
+    with pytest.raises(SystemExit, match="no such file"):
+        bench.query_timing_target(tmp_path / "missing.jsonl")
