@@ -6,12 +6,15 @@ reference pair on (training seed, room, pose)::
 
     semx ablate examples/screens/mask-query.yaml
     python scripts/screen.py runs/ablations/screen-mask-query [--records results/screens/mask-query.jsonl]
+    python scripts/screen.py results/screens/quickstart-options.jsonl runs/ablations/screen-quickstart-finalists
 
 ``--records`` writes the records it paired (without traces, labelled by cell) to one JSON-lines
 file; given that file instead of a grid folder, the script reads it again. ``--against`` adds a
 baseline's records (``semx eval --policy random --scenes val ...``, same start poses): every
 cell minus that baseline, paired on (room, pose), beside the cell-minus-reference table; with
-``--records`` its records join the file, so one file holds what the tables came from.
+``--records`` its records join the file, so one file holds what the tables came from. Several
+sources join into one screen: a grid that gives an earlier screen's cells more seeds is read
+beside that screen's records (a cell's label and seed may come from one source only).
 """
 
 from __future__ import annotations
@@ -42,6 +45,18 @@ def grid_records(grid_out: Path) -> list[EpisodeRecord]:
                 r.label, r.phase = cell["label"] + (" (sampled)" if r.sampled else ""), None
                 out.append(r)
     return out
+
+
+def read_source(source: Path) -> tuple[list[EpisodeRecord], dict[str, list[EpisodeRecord]], str]:
+    """A grid folder's or a --records file's cell records, its baselines, and a problem ("" if none)."""
+    if source.is_dir():
+        if not (source / "grid.json").is_file():
+            return [], {}, f"{source}/grid.json: missing (run semx ablate first)"
+        return grid_records(source), {}, ""
+    if source.is_file():
+        records, kept = split(read_records(source))
+        return records, kept, ""
+    return [], {}, f"{source}: missing"
 
 
 def comparisons(records: Sequence[EpisodeRecord]) -> list:
@@ -89,7 +104,9 @@ def cell_table(records: Sequence[EpisodeRecord]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("source", type=Path, help="a `semx ablate` output folder, or a --records file")
+    ap.add_argument("source", type=Path, nargs="+",
+                    help="`semx ablate` output folders or --records files; several join into one screen (a "
+                    "grid that adds seeds to an earlier one's cells), each (cell, training seed) from one source")
     ap.add_argument("--records", type=Path, default=None, help="also write the paired records (no traces) here")
     ap.add_argument("--against", type=Path, action="append", default=[], metavar="EPISODES_JSONL",
                     help="a baseline's episode records on the same start poses: each cell minus it (repeatable)")
@@ -105,17 +122,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not baselines:
             print(f"{path}: holds no baseline records", file=sys.stderr)
             return 2
-    if args.source.is_dir():
-        if not (args.source / "grid.json").is_file():
-            print(f"{args.source}/grid.json: missing (run semx ablate first)", file=sys.stderr)
+    records: list[EpisodeRecord] = []
+    seen: dict[tuple[str, int | None], Path] = {}
+    for source in args.source:
+        got, kept, problem = read_source(source)
+        if problem:
+            print(problem, file=sys.stderr)
             return 2
-        records = grid_records(args.source)
-    elif args.source.is_file():
-        records, kept = split(read_records(args.source))
+        for key in dict.fromkeys((r.label, r.training_seed) for r in got):
+            if key in seen:
+                print(f"{source}: {key[0]} seed {key[1]} is in {seen[key]} too", file=sys.stderr)
+                return 2
+            seen[key] = source
+        records += got
         baselines = {**kept, **baselines}
-    else:
-        print(f"{args.source}: missing", file=sys.stderr)
-        return 2
+    order = {label: i for i, label in enumerate(dict.fromkeys(r.label for r in records))}
+    records.sort(key=lambda r: order[r.label])  # each cell's records together, in first-seen order
+    args.source = args.source[0] if len(args.source) == 1 else " + ".join(map(str, args.source))
     if len({r.label for r in records}) < 2:
         print(f"{args.source}: fewer than two cells have evaluated trials", file=sys.stderr)
         return 2

@@ -1,0 +1,64 @@
+"""scripts/screen.py: a screen read from grid folders and record files, joined across sources."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+RECORDS = ROOT / "results" / "screens" / "quickstart-options.jsonl"
+
+
+@pytest.fixture(scope="module")
+def screen():
+    spec = importlib.util.spec_from_file_location("screen_script", ROOT / "scripts" / "screen.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def rows(cells=("option=quickstart", "option=n-step-3"), seeds=(0, 1, 2)):
+    out = []
+    for line in RECORDS.read_text().splitlines():
+        r = json.loads(line)
+        if r["training_seed"] is None or (r["label"] in cells and r["training_seed"] in seeds):
+            out.append(r)
+    return out
+
+
+def write(path: Path, records) -> Path:
+    path.write_text("".join(json.dumps(r) + "\n" for r in records))
+    return path
+
+
+def test_two_sources_join_into_one_screen_and_a_seed_in_both_is_refused(screen, tmp_path, capsys):
+    early = write(tmp_path / "early.jsonl", rows(seeds=(0, 1)))
+    late = write(tmp_path / "late.jsonl", [r for r in rows(seeds=(2,)) if r["training_seed"] is not None])
+    assert screen.main([str(early), str(late), "--records", str(tmp_path / "all.jsonl")]) == 0
+    out = capsys.readouterr().out
+    assert "option=quickstart: training seeds [0, 1, 2]" in out and "option=n-step-3: training seeds [0, 1, 2]" in out
+    assert "each cell minus random" in out  # the baseline of the first source is kept
+    joined = [json.loads(line) for line in (tmp_path / "all.jsonl").read_text().splitlines()]
+    assert len(joined) == len(rows())
+    assert screen.main([str(early), str(early)]) == 2
+    assert "option=quickstart seed 0 is in" in capsys.readouterr().err
+
+
+def test_a_grid_keeps_its_sampled_evaluations_apart(screen, tmp_path):
+    grid = tmp_path / "grid"
+    cells = []
+    for label in ("option=quickstart", "option=n-step-3"):
+        key = label.split("=")[1]
+        cells.append({"label": label, "trials": [{"key": key}]})
+        ev = grid / "runs" / key / "eval"
+        ev.mkdir(parents=True)
+        mine = [r for r in rows(cells=(label,), seeds=(0,)) if r["training_seed"] is not None]
+        write(ev / "episodes.jsonl", mine + [{**r, "sampled": True} for r in mine])
+    (grid / "grid.json").write_text(json.dumps({"cells": cells}))
+    labels = [r.label for r in screen.grid_records(grid)]
+    assert list(dict.fromkeys(labels)) == ["option=quickstart", "option=quickstart (sampled)",
+                                           "option=n-step-3", "option=n-step-3 (sampled)"]
+    assert labels.count("option=quickstart (sampled)") == labels.count("option=quickstart") == 32
