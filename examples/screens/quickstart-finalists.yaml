@@ -1,6 +1,7 @@
 # The finalists of examples/screens/quickstart-options.yaml given 7 more training seeds (3-9), so
 # that with that screen's seeds 0-2 each has 10: the quickstart as it ships, 3-step returns, and
-# the double DQN with and without them. Same cells, labels and evaluation (the 8 val rooms from 4
+# the double DQN with them (plain DQN looped more and found fewer instances there, so it is left
+# out to fit the CPU budget). Same cells, labels and evaluation (the 8 val rooms from 4
 # start poses, Phase 3), so the two screens join:
 #
 #   semx ablate examples/screens/quickstart-finalists.yaml
@@ -16,7 +17,6 @@ axes:
   option:
     quickstart: {info: "the quickstart as it ships"}
     n-step-3: {agent.n_step: 3, info: "3-step critic targets"}
-    dqn: {agent.algo: dqn, info: "a double DQN over the four actions instead of DDPG"}
     dqn-n-step-3: {agent.algo: dqn, agent.n_step: 3, info: "the double DQN with 3-step targets"}
 seeds: [3, 4, 5, 6, 7, 8, 9]
 eval:
