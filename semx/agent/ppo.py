@@ -75,6 +75,7 @@ class PPOAgent:
     """An SB3 PPO (or MaskablePPO) model, acting and learning through semx's loop."""
 
     def __init__(self, observation_space: Any, action_space: Any, agent: Any, device: str | None = None):
+        cls = _import(str(agent.algo))  # first: a missing library is one clear error
         from stable_baselines3.common.logger import configure
 
         self.algo = str(agent.algo)
@@ -85,7 +86,6 @@ class PPOAgent:
         self.obs_dim = int(np.prod(observation_space.shape))
         self.gamma = float(agent.gamma)
         p = agent.ppo
-        cls = _import(self.algo)
         self.model = cls(
             "MlpPolicy", _spaces_env(observation_space, self.n_actions), n_steps=p.n_steps, batch_size=p.batch_size,
             n_epochs=p.n_epochs, learning_rate=p.lr, gamma=self.gamma, gae_lambda=p.gae_lambda,

@@ -17,7 +17,8 @@ def _versions() -> list[tuple[str, str]]:
     from importlib import metadata
 
     out = [("python", platform.python_version())]
-    for dist in ("semx", "torch", "pybullet", "gymnasium", "numpy", "opencv-python-headless", "openai"):
+    for dist in ("semx", "torch", "pybullet", "gymnasium", "numpy", "opencv-python-headless", "openai",
+                 "stable-baselines3", "sb3-contrib"):  # the last two: agent.algo ppo, maskable-ppo, qrdqn
         try:
             out.append((dist, metadata.version(dist)))
         except metadata.PackageNotFoundError:

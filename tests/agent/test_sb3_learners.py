@@ -169,3 +169,17 @@ def test_sampled_evaluation_draws_from_the_ppo_policy_seeded_per_episode():
     assert len(set(episode(3))) > 1  # drawn from the policy, not its most probable action
     greedy = AgentPolicy(agent, "phase-1")
     assert {int(greedy(obs, None).argmax()) for _ in range(5)} == {int(agent.probabilities(obs).argmax())}
+
+
+@pytest.mark.parametrize("algo, package", [("ppo", "stable-baselines3"), ("maskable-ppo", "sb3-contrib"),
+                                           ("qrdqn", "sb3-contrib")])
+def test_a_missing_library_is_one_clear_error(monkeypatch, algo, package):
+    import sys
+
+    from semx.errors import SemxError
+
+    for name in [m for m in sys.modules if m.startswith(package.replace("-", "_"))]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, package.replace("-", "_"), None)  # import raises ImportError
+    with pytest.raises(SemxError, match=rf"agent.algo '{algo}' needs {package}.*pip install 'semx\[sb3\]'"):
+        make_agent(*SPACES, AgentSpec(algo=algo))
