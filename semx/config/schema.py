@@ -199,6 +199,16 @@ class EnvSpec(StrictModel):
         **assumed("Off keeps the paper's state (§3.2). The own map's visit count stops at 5, so turning on "
                   "the spot or querying again becomes a fixed point of a greedy policy.", added=True),
     )
+    observe_advice: Literal["frontier", "nbv"] | None = Field(
+        None,
+        description="Append a classical planner's next action on the agent's own map, one-hot over "
+        "RotateLeft, MoveForward, RotateRight (3 values): `frontier` (the repaired frontier explorer) or "
+        "`nbv` (next-best-view), built as the evaluator builds the baseline and told each executed action; "
+        "the policy may follow or leave it (docs/state.md; beyond the paper).",
+        **assumed("Off keeps the paper's state (§3.2). On, the learner starts from what a planner would do "
+                  "and can learn where to do otherwise (a query, an object); it reads no ground truth.",
+                  added=True),
+    )
     domain_randomization: DomainRandomizationSpec = Field(
         default_factory=DomainRandomizationSpec, description="Domain randomisation switches."
     )

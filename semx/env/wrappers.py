@@ -10,6 +10,8 @@ Each appends its values after those of the env it wraps, so composing them fixes
   map of the episode (:class:`~semx.perception.egomap.EgoMap`).
 * :class:`LoopObservation` (``env.observe_loop``, ``"loop"``): steps since the last move that
   went anywhere, repeats of the last action, and visits to the current cell (3 values).
+* :class:`AdviceObservation` (``env.observe_advice: frontier | nbv``, ``"advice-frontier"``,
+  ``"advice-nbv"``): the planner's next action on the agent's own map, one-hot (3 values).
 
 :func:`observe` applies them by name (``observe(env, ["last_action", "map"])``), and
 :func:`spec_wrappers` names those a spec's ``env.observe_*`` turn on: :func:`semx.env.make`
@@ -165,18 +167,89 @@ class LoopObservation(ObservationExtra):
         return self._values(cell)
 
 
+#: values appended by ``env.observe_advice``: the planner's next action, one-hot over RotateLeft,
+#: MoveForward and RotateRight (a planner never queries)
+ADVICE_SIZE = 3
+
+
+class AdviceObservation(ObservationExtra):
+    """A classical planner's next action on the agent's own map (``env.observe_advice``): the
+    baseline ``planner`` (``frontier`` or ``nbv``, built as the evaluator builds it) reads each
+    frame the env rendered, as it does when it drives, and its choice is appended one-hot. The
+    policy decides what to do with it: follow it, or deviate (to query, say).
+
+    After each step the planner is told the action the env executed (its blocked-move check reads
+    it); where that was not its advice, its plan is dropped and it plans again from the new pose
+    on the next frame. It reads no ground truth (a privileged baseline is refused)."""
+
+    size = ADVICE_SIZE
+    planner_name = ""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        from semx.baselines import baseline_context, make_baseline
+
+        base = env.unwrapped
+        spec = base.run_spec  # type: ignore[attr-defined]
+        ctx = baseline_context(getattr(base, "camera", None), step_size_m=spec.env.step_size_m,
+                               rotation_deg=spec.env.rotation_deg, visibility_m=spec.eval.visibility_m,
+                               max_steps=spec.env.max_steps)
+        self.planner = make_baseline(self.planner_name, None, ctx, source="env.observe_advice", path="env.observe_advice")
+        if getattr(type(self.planner), "privileged", False):
+            raise SemxError(f"env.observe_advice: {self.planner_name!r} reads the scene's ground truth; "
+                            "the state may only carry what the agent could know")
+        self.advice: Action | None = None
+        self._seed = 0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        self._seed = 0 if seed is None else int(seed)
+        return super().reset(seed=seed, options=options)
+
+    def _values(self) -> np.ndarray:
+        self.advice = Action(int(self.planner(None, self.env.unwrapped)))
+        extra = np.zeros(ADVICE_SIZE, dtype=np.float32)
+        if int(self.advice) < ADVICE_SIZE:
+            extra[int(self.advice)] = 1.0
+        return extra
+
+    def _extra_reset(self, info: Mapping[str, Any]) -> np.ndarray:
+        self.planner.reset(self._seed)
+        return self._values()
+
+    def _extra_step(self, info: Mapping[str, Any]) -> np.ndarray:
+        executed = Action(int(info["action"]))
+        self.planner.last_action = executed
+        if executed != self.advice:
+            self.planner.plan = []
+        return self._values()
+
+
+class FrontierAdvice(AdviceObservation):
+    """:class:`AdviceObservation` of the repaired ``frontier`` explorer."""
+
+    planner_name = "frontier"
+
+
+class NbvAdvice(AdviceObservation):
+    """:class:`AdviceObservation` of the ``nbv`` next-best-view planner."""
+
+    planner_name = "nbv"
+
+
 #: the observation wrappers by name, in the order a spec's ``env.observe_*`` stack them
 WRAPPERS: dict[str, type[ObservationExtra]] = {"last_action": LastActionObservation, "map": EgoMapObservation,
-                                               "loop": LoopObservation}
+                                               "loop": LoopObservation, "advice-frontier": FrontierAdvice,
+                                               "advice-nbv": NbvAdvice}
 
 
 def spec_wrappers(settings: Any) -> list[str]:
     """The wrappers a spec's env section turns on (``observe_last_action``, ``observe_map``,
-    ``observe_loop``), in order. ``settings`` is a :class:`~semx.spec.RunSpec` or its
+    ``observe_loop``, ``observe_advice``), in order. ``settings`` is a :class:`~semx.spec.RunSpec` or its
     :class:`~semx.spec.EnvSettings`."""
     e = getattr(settings, "env", settings)
+    advice = getattr(e, "observe_advice", None)
     return [name for name, on in (("last_action", e.observe_last_action), ("map", e.observe_map),
-                                  ("loop", e.observe_loop)) if on]
+                                  ("loop", e.observe_loop), (f"advice-{advice}", advice is not None)) if on]
 
 
 def observe(env: gym.Env, names: Sequence[str]) -> gym.Env:

@@ -199,3 +199,64 @@ def test_the_loop_values_count_standing_still_repeats_and_visits(tiny_spec_dict)
     assert not info["collided"], "no free direction from the start"
     assert obs[n] == 0.0 and obs[n + 1] == pytest.approx(np.log1p(1) / scale)
     env.close()
+
+
+@pytest.mark.parametrize("planner", ["frontier", "nbv"])
+def test_a_policy_that_follows_the_advice_plays_the_planners_episode(tiny_spec_dict, planner):
+    """``env.observe_advice``: following the appended one-hot step for step gives the actions the
+    baseline plays when it drives the same episode itself; leaving it, the planner plans again."""
+    from semx.baselines import baseline_context, make_baseline
+    from semx.env import ADVICE_SIZE, AdviceObservation
+
+    plain = spec_from_mapping(tiny_spec_dict)
+    tiny_spec_dict["env"].update(observe_advice=planner)
+    env = make_env(tiny_spec_dict)
+    assert spec_wrappers(spec_from_mapping(tiny_spec_dict)) == [f"advice-{planner}"]
+    assert isinstance(env, AdviceObservation) and ADVICE_SIZE == 3
+    n = unwrap_env(env).state_size
+    obs, _ = env.reset(seed=4)
+    followed = []
+    for _ in range(30):
+        assert obs[n:].sum() == 1.0  # one action advised, never a query
+        followed.append(int(np.argmax(obs[n:])))
+        obs, *_ = env.step(np.where(np.arange(4) == followed[-1], 1.0, -1.0).astype(np.float32))
+    env.close()
+
+    bare = make_env(plain)
+    base = unwrap_env(bare)
+    ctx = baseline_context(base.camera, step_size_m=plain.env.step_size_m, rotation_deg=plain.env.rotation_deg,
+                           visibility_m=plain.eval.visibility_m, max_steps=plain.env.max_steps)
+    driver = make_baseline(planner, None, ctx)
+    obs, _ = bare.reset(seed=4)
+    driver.reset(4)
+    played = []
+    for _ in range(30):
+        played.append(int(driver(obs, base)))
+        obs, *_ = bare.step(np.where(np.arange(4) == played[-1], 1.0, -1.0).astype(np.float32))
+    bare.close()
+    assert followed == played and len(set(played)) > 1
+
+    env = make_env(tiny_spec_dict)
+    obs, _ = env.reset(seed=4)
+    seen = []
+    decide = env.planner.__call__
+
+    class Spy(type(env.planner)):
+        def __call__(self, o, e):
+            seen.append((self.last_action, list(self.plan)))
+            return decide(o, e)
+
+    env.planner.__class__ = Spy
+    query = np.array([-1, -1, -1, 1], dtype=np.float32)
+    obs, *_ = env.step(query)  # not the advice: the planner is told, its plan dropped, then it advises
+    assert seen == [(3, [])] and obs[n:].sum() == 1.0
+    env.close()
+
+
+def test_a_privileged_planner_cannot_advise(tiny_spec_dict, monkeypatch):
+    from semx.env.wrappers import FrontierAdvice
+
+    monkeypatch.setattr(FrontierAdvice, "planner_name", "privileged-tour")
+    tiny_spec_dict["env"].update(observe_advice="frontier")
+    with pytest.raises(SemxError, match="reads the scene's ground truth"):
+        make_env(tiny_spec_dict)
