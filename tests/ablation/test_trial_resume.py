@@ -108,35 +108,19 @@ def test_ray_on_this_machine_continues_a_trial_cut_short(grid, tmp_path):
     assert rec["summary"] == reference.results[trial.key]["summary"]
 
 
-def test_dqn_trains_the_curriculum_evaluates_and_continues_from_a_checkpoint(tmp_path):
-    """``agent.algo: dqn`` through the same trial: curriculum, checkpoints, evaluation, resume."""
-    from semx.ablation.trial import train_and_evaluate
-    from semx.spec import spec_from_mapping
-
-    data = {**BASE, "agent": {**BASE["agent"], "algo": "dqn"}, "train": {**BASE["train"], "checkpoint_every": 50},
-            "eval": {"scenes": "test", "episodes": 1, "max_steps": 20}}
-    spec = spec_from_mapping(data)
-    ref = train_and_evaluate(spec.model_dump(mode="json"), tmp_path / "runs" / "whole")
-    assert ref["global_step"] == 200 and ref["summary"]["episodes"] >= 1
-    rows = [json.loads(line) for line in (tmp_path / "runs" / "whole" / "metrics.jsonl").read_text().splitlines()]
-    losses = [r["losses/critic"] for r in rows if "losses/critic" in r]
-    assert losses and all(np.isfinite(losses)) and not any("losses/actor" in r for r in rows)
-    cut = semx_train_cut(spec, tmp_path / "runs", "cut", at=130)
-    again = train_and_evaluate(spec.model_dump(mode="json"), cut)
-    assert again["resumed_from"].startswith("step-") and again["summary"] == ref["summary"]
-
-
 def semx_train_cut(spec, out: Path, name: str, at: int) -> Path:
     import semx
 
     return semx.train(spec, name=name, output_dir=out, callbacks=[StopAt(at)], handle_signals=False).path
 
 
-@pytest.mark.parametrize("algo", ["ppo", "maskable-ppo", "qrdqn"])
-def test_sb3_learners_train_the_curriculum_evaluate_and_continue_from_a_checkpoint(tmp_path, algo):
-    """``agent.algo: ppo | maskable-ppo | qrdqn`` through the same trial: the curriculum, losses in
-    the metrics, checkpoints, evaluation, and a stopped run continued to the same records."""
-    pytest.importorskip("sb3_contrib")
+@pytest.mark.parametrize("algo", ["dqn", "ppo", "maskable-ppo", "qrdqn"])
+def test_each_learner_trains_the_curriculum_evaluates_and_continues_from_a_checkpoint(tmp_path, algo):
+    """``agent.algo: dqn | ppo | maskable-ppo | qrdqn`` through the same trial: the curriculum with
+    the query mask, losses in the metrics, checkpoints, evaluation, and a stopped run continued to
+    the same records."""
+    if algo != "dqn":
+        pytest.importorskip("sb3_contrib")
     from semx.ablation.trial import train_and_evaluate
     from semx.spec import spec_from_mapping
 
@@ -151,6 +135,7 @@ def test_sb3_learners_train_the_curriculum_evaluate_and_continue_from_a_checkpoi
     rows = [json.loads(line) for line in (tmp_path / "runs" / "whole" / "metrics.jsonl").read_text().splitlines()]
     losses = [r["losses/critic"] for r in rows if "losses/critic" in r]
     assert losses and all(np.isfinite(losses))
+    assert any("losses/actor" in r for r in rows) == algo.endswith("ppo")  # the DQNs have no actor
     # cut where an episode ends (25 steps each): a resumed run starts a new episode, so only
     # there can it retrace the uninterrupted run step for step
     cut = semx_train_cut(spec, tmp_path / "runs", "cut", at=125)

@@ -8,6 +8,7 @@ from gymnasium import spaces
 
 from semx.agent import DDPG, GaussianNoise, LinearSchedule, OUNoise, ReplayBuffer, make_noise
 from semx.spec import AgentSpec, NoiseSpec
+from tests.helpers.bandit import best, train_bandit
 
 torch.set_num_threads(1)
 
@@ -201,28 +202,6 @@ def test_epsilon_exploration_flips_a_saturated_argmax():
     assert 300 < counts[2] < 380, counts
 
 
-def _bandit_batch(n, rng, best):
-    """States in [0, 1]^3; reward 1 when the action's argmax depends on the state as ``best`` says."""
-    from semx.agent.buffer import Batch
-
-    obs = rng.uniform(0, 1, (n, 3)).astype(np.float32)
-    actions = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
-    rewards = (actions.argmax(1) == best(obs)).astype(np.float32)
-    t = lambda x: torch.as_tensor(x)  # noqa: E731
-    return Batch(t(obs), t(actions), t(rewards), t(obs), torch.ones(n))
-
-
-def _train_bandit(agent, updates=1500):
-    """Train on the bandit whose best action is 2 when obs[0] > 0.5, else 0; return the test
-    states, the actor's choices on them, and the rule."""
-    best = lambda o: np.where(o[:, 0] > 0.5, 2, 0)  # noqa: E731
-    rng = np.random.default_rng(0)
-    for _ in range(updates):
-        agent.update(_bandit_batch(64, rng, best))
-    test_obs = rng.uniform(0, 1, (200, 3)).astype(np.float32)
-    return test_obs, np.array([agent.act(o).argmax() for o in test_obs]), best
-
-
 def test_onehot_critic_sees_only_the_executed_action():
     spaces4 = spaces.Box(0.0, 1.0, (3,), dtype=np.float32), spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
     agent = tiny_agent(*spaces4, critic_action="onehot")
@@ -241,7 +220,7 @@ def test_onehot_critic_learns_a_state_dependent_discrete_choice():
     Trained on uniformly random actions, the actor's argmax must follow the state."""
     spaces4 = spaces.Box(0.0, 1.0, (3,), dtype=np.float32), spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
     agent = tiny_agent(*spaces4, critic_action="onehot", gamma=0.0)
-    test_obs, chosen, best = _train_bandit(agent)
+    test_obs, chosen = train_bandit(agent)
     assert (chosen == best(test_obs)).mean() > 0.8  # measured 0.91; the continuous critic stays at 0.5
 
 
@@ -250,7 +229,7 @@ def test_all_actions_gradient_follows_the_critic_on_the_bandit():
     one for nearly every state, and its argmax agrees with the critic's."""
     spaces4 = spaces.Box(0.0, 1.0, (3,), dtype=np.float32), spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
     agent = tiny_agent(*spaces4, critic_action="onehot", actor_gradient="all_actions", gamma=0.0)
-    test_obs, chosen, best = _train_bandit(agent)
+    test_obs, chosen = train_bandit(agent)
     with torch.no_grad():
         x = torch.as_tensor(test_obs)
         q = torch.stack([agent.critic(x, torch.eye(4)[k].expand(200, -1)) for k in range(4)], -1)

@@ -11,6 +11,7 @@ from semx.agent.algos import make_agent
 from semx.agent.dqn import DQN
 from semx.agent.ddpg import DDPG
 from semx.spec import AgentSpec
+from tests.helpers.bandit import best, train_bandit
 
 torch.set_num_threads(1)
 SPACES = spaces.Box(0.0, 1.0, (3,), dtype=np.float32), spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
@@ -37,16 +38,7 @@ def test_agent_algo_picks_the_learner_and_dqn_acts_with_plus_one_at_its_best_act
 def test_dqn_learns_a_state_dependent_discrete_choice():
     """The contextual bandit of DDPG's tests (best action 2 when obs[0] > 0.5, else 0), trained on
     random actions: DQN's greedy action follows the state (DDPG's continuous critic: 0.5)."""
-    agent = tiny_dqn(gamma=0.0)
-    best = lambda o: np.where(o[:, 0] > 0.5, 2, 0)  # noqa: E731
-    rng = np.random.default_rng(0)
-    for _ in range(1500):
-        obs = rng.uniform(0, 1, (64, 3)).astype(np.float32)
-        actions = rng.uniform(-1, 1, (64, 4)).astype(np.float32)
-        rewards = (actions.argmax(1) == best(obs)).astype(np.float32)
-        agent.update(Batch(*(torch.as_tensor(x) for x in (obs, actions, rewards, obs)), torch.ones(64)))
-    test = rng.uniform(0, 1, (200, 3)).astype(np.float32)
-    chosen = np.array([agent.act(o).argmax() for o in test])
+    test, chosen = train_bandit(tiny_dqn(gamma=0.0))
     assert (chosen == best(test)).mean() > 0.9
 
 

@@ -11,11 +11,11 @@ from semx.agent.buffer import Batch
 from semx.agent.ppo import PPOAgent
 from semx.agent.qrdqn import QRDQN
 from semx.spec import AgentSpec
+from tests.helpers.bandit import best, train_bandit
 
 pytest.importorskip("sb3_contrib")
 torch.set_num_threads(1)
 SPACES = spaces.Box(0.0, 1.0, (3,), dtype=np.float32), spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
-best = lambda o: np.where(o[..., 0] > 0.5, 2, 0)  # noqa: E731  (the contextual bandit of DDPG's tests)
 
 
 def ppo(algo="ppo", **kw):
@@ -119,14 +119,7 @@ def qrdqn(**kw):
 def test_qrdqn_learns_the_bandit_through_semx_batches():
     agent = qrdqn(gamma=0.0)
     assert isinstance(agent, QRDQN)
-    rng = np.random.default_rng(0)
-    for _ in range(1500):
-        obs = rng.uniform(0, 1, (64, 3)).astype(np.float32)
-        actions = rng.uniform(-1, 1, (64, 4)).astype(np.float32)
-        rewards = (actions.argmax(1) == best(obs)).astype(np.float32)
-        agent.update(Batch(*(torch.as_tensor(x) for x in (obs, actions, rewards, obs)), torch.ones(64)))
-    test = rng.uniform(0, 1, (200, 3)).astype(np.float32)
-    chosen = np.array([agent.act(o).argmax() for o in test])
+    test, chosen = train_bandit(agent)
     assert (chosen == best(test)).mean() > 0.9
     q = agent.q_values(test[0])
     with torch.no_grad():

@@ -76,14 +76,9 @@ def test_a_bad_acting_value_is_one_line_naming_the_field(run_dir, tmp_path):
 
 
 def _acting_script():
-    import importlib.util
-    from pathlib import Path
+    from tests.helpers.scripts import load_script
 
-    path = Path(__file__).resolve().parents[2] / "scripts" / "acting.py"
-    spec = importlib.util.spec_from_file_location("semx_acting_script", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("scripts/acting.py")
 
 
 def test_the_acting_script_pairs_sampled_with_greedy(run_dir, tmp_path, capsys):
@@ -103,16 +98,12 @@ def test_the_acting_script_pairs_sampled_with_greedy(run_dir, tmp_path, capsys):
 
 
 def test_the_screen_script_pairs_each_cell_with_the_first(tmp_path, capsys):
-    import importlib.util
     import json
-    from pathlib import Path
 
     from semx.evaluation.tables import write_records
+    from tests.helpers.scripts import load_script
 
-    path = Path(__file__).resolve().parents[2] / "scripts" / "screen.py"
-    spec = importlib.util.spec_from_file_location("semx_screen_script", path)
-    screen = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(screen)
+    screen = load_script("scripts/screen.py")
     cells = []
     for cid, label, cov in ((1, "mask_query=false", 0.5), (2, "mask_query=true", 0.6)):
         trials = []

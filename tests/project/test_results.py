@@ -3,21 +3,16 @@ re-derive it here, so the document cannot drift from its data."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.helpers.scripts import ROOT, load_script
 
 
 def _load():
-    spec = importlib.util.spec_from_file_location("semx_results_script", ROOT / "scripts" / "results.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("scripts/results.py", "semx_results_script")
 
 
 results = _load()
@@ -133,9 +128,7 @@ def test_a_missing_input_is_one_line_naming_the_file(tmp_path, capsys):
 def test_collect_reads_the_records_benchmarks_learning_writes(tmp_path):
     import argparse
 
-    spec = importlib.util.spec_from_file_location("semx_learning_bench", ROOT / "benchmarks" / "learning.py")
-    learning = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(learning)
+    learning = load_script("benchmarks/learning.py", "semx_learning_bench")
     p = results.PROTOCOL
     args = argparse.Namespace(scenes=p.scenes, episodes=p.episodes, steps=p.steps, eval_seed=p.seed)
     key = learning._protocol_key(args)

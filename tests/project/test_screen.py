@@ -2,22 +2,19 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.helpers.scripts import ROOT, load_script
+
 RECORDS = ROOT / "results" / "screens" / "quickstart-options.jsonl"
 
 
 @pytest.fixture(scope="module")
 def screen():
-    spec = importlib.util.spec_from_file_location("screen_script", ROOT / "scripts" / "screen.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("scripts/screen.py")
 
 
 def rows(cells=("option=quickstart", "option=n-step-3"), seeds=(0, 1, 2)):

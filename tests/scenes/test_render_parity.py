@@ -80,15 +80,10 @@ def test_keypoint_counts_agree(frames, record_property):
 
 
 def test_the_parity_benchmark_prints_the_same_measures(capsys):
-    import importlib.util
-    from pathlib import Path
+    from tests.helpers.scripts import load_script
 
     _egl_or_skip()
-    path = Path(__file__).resolve().parents[2] / "benchmarks" / "render_parity.py"
-    spec = importlib.util.spec_from_file_location("render_parity", path)
-    assert spec is not None and spec.loader is not None
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_script("benchmarks/render_parity.py", "render_parity")
     assert bench.main(["--rooms", "kitchen-03", "--poses", "2", "--size", "160x120"]) == 0
     out = capsys.readouterr().out
     assert "2 frames: ORB counts within 15 % on" in out and "reset, median over frames" in out
