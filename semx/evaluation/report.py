@@ -73,14 +73,27 @@ def _spec_pairs(spec: Any) -> list[tuple[str, str]]:
                             f"{e.action_space} actions; query → {e.query_target}"),
         ("reward", f"collision {spec.reward.collision_penalty:g}; layers {layers}"),
         ("detector / VLM", f"{spec.detector.plugin} / {spec.vlm.plugin} (cache {spec.vlm.cache.mode})"),
-        ("agent", (f"DDPG, actor {a.actor_hidden}, critic {a.critic_hidden}, lr {a.actor_lr:g}/{a.critic_lr:g}, "
-                   if a.algo == "ddpg" else f"double DQN, Q-network {a.critic_hidden}, lr {a.critic_lr:g}, ")
-                  + f"batch {a.batch_size}, buffer {a.buffer_size}, γ {a.gamma:g}, τ {a.tau:g}, "
-                  f"noise {a.noise.kind} σ {a.noise.sigma:g}→{a.noise.sigma_final:g}, ε {a.noise.epsilon:g}→{a.noise.epsilon_final:g}"),
+        ("agent", _agent_line(a)),
         ("eval protocol", f"{ev_scenes}, {ev.episodes} episodes, seed {ev.seed}, visibility {ev.visibility_m:g} m, "
                           f"detections {ev.detections}"),
         ("seed / spec hash", f"{spec.seed} / {spec.spec_hash()}"),
     ]
+
+
+def _agent_line(a: Any) -> str:
+    """The learner and its settings, as the report's "agent" row says them."""
+    if a.algo in ("ppo", "maskable-ppo"):
+        p = a.ppo
+        name = "stable-baselines3 PPO" if a.algo == "ppo" else "sb3-contrib MaskablePPO"
+        return (f"{name}, nets {p.hidden}, lr {p.lr:g}, rollout {p.n_steps}, batch {p.batch_size}, "
+                f"{p.n_epochs} epochs, γ {a.gamma:g}, GAE λ {p.gae_lambda:g}, clip {p.clip_range:g}, "
+                f"entropy {p.ent_coef:g}")
+    head = {"ddpg": f"DDPG, actor {a.actor_hidden}, critic {a.critic_hidden}, lr {a.actor_lr:g}/{a.critic_lr:g}, ",
+            "dqn": f"double DQN, Q-network {a.critic_hidden}, lr {a.critic_lr:g}, ",
+            "qrdqn": f"QR-DQN (sb3-contrib), {a.quantiles} quantiles, network {a.critic_hidden}, lr {a.critic_lr:g}, "}
+    return (head[a.algo] + f"batch {a.batch_size}, buffer {a.buffer_size}, γ {a.gamma:g}, τ {a.tau:g}, "
+            f"{a.n_step}-step targets, noise {a.noise.kind} σ {a.noise.sigma:g}→{a.noise.sigma_final:g}, "
+            f"ε {a.noise.epsilon:g}→{a.noise.epsilon_final:g}")
 
 
 def _curriculum_table(spec: Any) -> Table:

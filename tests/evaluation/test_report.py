@@ -67,3 +67,16 @@ def test_an_html_report_leaves_the_markdown_report_whole(run: Path):
     text = (run / "report.md").read_text()
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
     assert images and all((run / img).is_file() for img in images)
+
+
+def test_the_report_names_each_learner_with_its_own_settings():
+    from semx.evaluation.report import _agent_line
+    from semx.spec import AgentSpec
+
+    assert _agent_line(AgentSpec()).startswith("DDPG, actor [256, 256]")
+    assert _agent_line(AgentSpec(algo="dqn", n_step=3)).startswith("double DQN") and "3-step targets" in _agent_line(
+        AgentSpec(algo="dqn", n_step=3))
+    assert _agent_line(AgentSpec(algo="qrdqn", quantiles=8)).startswith("QR-DQN (sb3-contrib), 8 quantiles")
+    ppo = _agent_line(AgentSpec(algo="ppo", ppo={"n_steps": 512}))
+    assert ppo.startswith("stable-baselines3 PPO") and "rollout 512" in ppo and "buffer" not in ppo
+    assert _agent_line(AgentSpec(algo="maskable-ppo")).startswith("sb3-contrib MaskablePPO")
