@@ -1,7 +1,7 @@
 # PPO, the learner that led examples/screens/learners.yaml (sampled from its policy), and the
 # quickstart's DDPG given 7 more training seeds (3-9), so that with that screen's seeds 0-2 each
 # has 10. Same cells, labels and evaluation (the 8 val rooms from 4 start poses, Phase 3, greedy
-# and sampled), so the two screens join:
+# and sampled), so the two screens join (PPO's seeds run first):
 #
 #   semx ablate examples/screens/ppo-finalists.yaml
 #   python scripts/screen.py runs/ablations/screen-learners runs/ablations/screen-ppo-finalists \
@@ -14,8 +14,8 @@ set:
   train.tensorboard: false
 axes:
   learner:
-    ddpg: {info: "the quickstart as it ships (the paper's DDPG)"}
     ppo: {agent.algo: ppo, info: "stable-baselines3's PPO (agent.ppo: SB3's defaults, n_steps 1024, entropy 0.01), gamma 0.9 as the quickstart"}
+    ddpg: {info: "the quickstart as it ships (the paper's DDPG)"}
 seeds: [3, 4, 5, 6, 7, 8, 9]
 eval:
   scenes: val
