@@ -1,5 +1,4 @@
-# A screen of the learners beside the paper's DDPG (QR-DQN, agent.algo: qrdqn, is left out of it
-# to fit the CPU budget), on `val` at the quickstart's size: the
+# A screen of the learners beside the paper's DDPG, on `val` at the quickstart's size: the
 # quickstart's env, observation, reward and curriculum, trained by each learner for the
 # quickstart's 10 000 steps, 3 training seeds each. Every seed's final policy (Phase 3) is
 # evaluated on the 8 val rooms from 4 start poses twice: greedy, and sampled from the policy
@@ -22,6 +21,7 @@ axes:
     ppo: {agent.algo: ppo, info: "stable-baselines3's PPO (agent.ppo: SB3's defaults, n_steps 1024, entropy 0.01), gamma 0.9 as the quickstart"}
     ppo-gamma-0.99: {agent.algo: ppo, agent.gamma: 0.99, info: "PPO with SB3's gamma 0.99"}
     maskable-ppo: {agent.algo: maskable-ppo, env.mask_query: true, info: "sb3-contrib's MaskablePPO, the query masked in phases 1-2"}
+    qrdqn: {agent.algo: qrdqn, info: "QR-DQN: sb3-contrib's quantile network and loss on semx's buffer"}
 seeds: 3
 eval:
   scenes: val
