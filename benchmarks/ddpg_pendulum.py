@@ -11,12 +11,11 @@ evaluated deterministically on 10 episodes with fixed seeds.
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import gymnasium as gym
 import numpy as np
-import torch
+from sb3_compare import compare, evaluate
 
 from semx.agent import DDPG, GaussianNoise, LinearSchedule, ReplayBuffer
 from semx.seeding import generator, seed_everything
@@ -26,20 +25,6 @@ from semx.training.learner import Learner
 
 HIDDEN = [400, 300]
 LR, BATCH, GAMMA, TAU, STARTS, SIGMA = 1e-3, 256, 0.99, 0.005, 100, 0.1
-
-
-def evaluate(policy, episodes: int = 10) -> tuple[float, float]:
-    env = gym.make("Pendulum-v1")
-    returns = []
-    for ep in range(episodes):
-        obs, _ = env.reset(seed=10_000 + ep)
-        done, total = False, 0.0
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(policy(obs))
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    return float(np.mean(returns)), float(np.std(returns))
 
 
 def run_semx(seed: int, steps: int) -> tuple[tuple[float, float], float]:
@@ -56,7 +41,7 @@ def run_semx(seed: int, steps: int) -> tuple[tuple[float, float], float]:
         collector.step(step)
         learner.after_env_step(step + 1)
     rate = steps / (time.perf_counter() - t0)
-    return evaluate(agent.act), rate
+    return evaluate("Pendulum-v1", agent.act), rate
 
 
 def run_sb3(seed: int, steps: int) -> tuple[tuple[float, float], float]:
@@ -71,28 +56,11 @@ def run_sb3(seed: int, steps: int) -> tuple[tuple[float, float], float]:
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
     rate = steps / (time.perf_counter() - t0)
-    return evaluate(lambda o: model.predict(o, deterministic=True)[0]), rate
+    return evaluate("Pendulum-v1", lambda o: model.predict(o, deterministic=True)[0]), rate
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=12_000)
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--threads", type=int, default=1, help="torch threads for both")
-    args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    rows = []
-    for seed in args.seeds:
-        s_ret, s_rate = run_semx(seed, args.steps)
-        b_ret, b_rate = run_sb3(seed, args.steps)
-        rows.append((seed, s_ret[0], s_rate, b_ret[0], b_rate))
-        print(f"seed {seed}: semx {s_ret[0]:8.1f} ± {s_ret[1]:5.1f} ({s_rate:5.1f} steps/s) | "
-              f"sb3 {b_ret[0]:8.1f} ± {b_ret[1]:5.1f} ({b_rate:5.1f} steps/s)   (± over 10 eval episodes)", flush=True)
-    arr = np.array(rows)
-    print(f"\nPendulum-v1, {args.steps} steps, seeds {args.seeds}, torch threads {args.threads}")
-    print(f"{'':8}{'mean eval return (± over seeds)':>32}{'steps/s':>10}")
-    print(f"{'semx':8}{arr[:, 1].mean():>24.1f} ± {arr[:, 1].std():<6.1f}{arr[:, 2].mean():>10.1f}")
-    print(f"{'sb3':8}{arr[:, 3].mean():>24.1f} ± {arr[:, 3].std():<6.1f}{arr[:, 4].mean():>10.1f}")
+    compare(__doc__.splitlines()[0], "Pendulum-v1", run_semx, run_sb3, default_steps=12_000)
 
 
 if __name__ == "__main__":

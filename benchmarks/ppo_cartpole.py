@@ -14,13 +14,12 @@ a Box(2) whose argmax is the action, as semx's env executes a 4-vector's.
 
 from __future__ import annotations
 
-import argparse
 import time
-from typing import Any, Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch
+from sb3_compare import compare, evaluate
 
 from semx.agent import GaussianNoise, LinearSchedule, ReplayBuffer
 from semx.agent.ppo import PPOAgent
@@ -43,20 +42,6 @@ class ArgmaxAction(gym.ActionWrapper):  # type: ignore[type-arg]
         return int(np.argmax(action))
 
 
-def evaluate(policy: Callable[[np.ndarray], int], episodes: int = 10) -> tuple[float, float]:
-    env = gym.make("CartPole-v1")
-    returns = []
-    for ep in range(episodes):
-        obs, _ = env.reset(seed=10_000 + ep)
-        done, total = False, 0.0
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(policy(obs))
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    return float(np.mean(returns)), float(np.std(returns))
-
-
 def run_semx(seed: int, steps: int) -> tuple[tuple[float, float], float]:
     seed_everything(seed)
     env = ArgmaxAction(gym.make("CartPole-v1"))
@@ -71,7 +56,7 @@ def run_semx(seed: int, steps: int) -> tuple[tuple[float, float], float]:
         collector.step(step)
         learner.after_env_step(step + 1)
     rate = steps / (time.perf_counter() - t0)
-    return evaluate(lambda o: int(np.argmax(agent.act(o)))), rate
+    return evaluate("CartPole-v1", lambda o: int(np.argmax(agent.act(o)))), rate
 
 
 def run_sb3(seed: int, steps: int) -> tuple[tuple[float, float], float]:
@@ -85,28 +70,11 @@ def run_sb3(seed: int, steps: int) -> tuple[tuple[float, float], float]:
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
     rate = steps / (time.perf_counter() - t0)
-    return evaluate(lambda o: int(model.predict(o, deterministic=True)[0])), rate
+    return evaluate("CartPole-v1", lambda o: int(model.predict(o, deterministic=True)[0])), rate
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=30_000, help="env steps per seed")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="training seeds")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads for both")
-    args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    rows = []
-    for seed in args.seeds:
-        s_ret, s_rate = run_semx(seed, args.steps)
-        b_ret, b_rate = run_sb3(seed, args.steps)
-        rows.append((seed, s_ret[0], s_rate, b_ret[0], b_rate))
-        print(f"seed {seed}: semx {s_ret[0]:6.1f} ± {s_ret[1]:5.1f} ({s_rate:6.1f} steps/s) | "
-              f"sb3 {b_ret[0]:6.1f} ± {b_ret[1]:5.1f} ({b_rate:6.1f} steps/s)   (± over 10 eval episodes)", flush=True)
-    arr = np.array(rows)
-    print(f"\nCartPole-v1, {args.steps} steps, seeds {args.seeds}, torch threads {args.threads}")
-    print(f"{'':8}{'mean eval return (± sd over seeds)':>36}{'steps/s':>10}")
-    print(f"{'semx':8}{arr[:, 1].mean():>28.1f} ± {arr[:, 1].std():<6.1f}{arr[:, 2].mean():>10.1f}")
-    print(f"{'sb3':8}{arr[:, 3].mean():>28.1f} ± {arr[:, 3].std():<6.1f}{arr[:, 4].mean():>10.1f}")
+    compare(__doc__.splitlines()[0], "CartPole-v1", run_semx, run_sb3, default_steps=30_000)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ from semx.agent.algos import make_agent
 from semx.agent.dqn import DQN
 from semx.agent.ddpg import DDPG
 from semx.spec import AgentSpec
-from tests.helpers.bandit import best, train_bandit
+from tests.helpers.bandit import best, random_transitions, train_bandit
 
 torch.set_num_threads(1)
 SPACES = spaces.Box(0.0, 1.0, (3,), dtype=np.float32), spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
@@ -44,9 +44,7 @@ def test_dqn_learns_a_state_dependent_discrete_choice():
 
 def test_dqn_target_uses_the_batch_discount_and_the_online_nets_choice():
     agent = tiny_dqn(gamma=0.99)
-    g = torch.Generator().manual_seed(1)
-    obs, nxt = torch.rand(16, 3, generator=g), torch.rand(16, 3, generator=g)
-    act, rew = torch.rand(16, 4, generator=g) * 2 - 1, torch.randn(16, generator=g)
+    obs, nxt, act, rew = random_transitions(1)
     with torch.no_grad():
         q = agent.q(obs).gather(-1, act.argmax(-1, keepdim=True)).squeeze(-1)
         pick = agent.q(nxt).argmax(-1, keepdim=True)

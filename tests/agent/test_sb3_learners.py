@@ -11,7 +11,7 @@ from semx.agent.buffer import Batch
 from semx.agent.ppo import PPOAgent
 from semx.agent.qrdqn import QRDQN
 from semx.spec import AgentSpec
-from tests.helpers.bandit import best, train_bandit
+from tests.helpers.bandit import best, random_transitions, train_bandit
 
 pytest.importorskip("sb3_contrib")
 torch.set_num_threads(1)
@@ -131,9 +131,7 @@ def test_qrdqn_target_is_sb3_contribs_quantile_huber_loss_with_the_batch_discoun
     from sb3_contrib.common.utils import quantile_huber_loss
 
     agent = qrdqn(gamma=0.99)
-    g = torch.Generator().manual_seed(2)
-    obs, nxt = torch.rand(16, 3, generator=g), torch.rand(16, 3, generator=g)
-    act, rew = torch.rand(16, 4, generator=g) * 2 - 1, torch.randn(16, generator=g)
+    obs, nxt, act, rew = random_transitions(2)
     with torch.no_grad():
         cur = agent.policy.quantile_net(obs).gather(2, act.argmax(-1).view(16, 1, 1).expand(16, 8, 1)).squeeze(2)
     expected = quantile_huber_loss(cur, rew.view(16, 1).expand(16, 8), sum_over_quantiles=True).item()

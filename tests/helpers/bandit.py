@@ -32,3 +32,10 @@ def train_bandit(agent: Any, updates: int = 1500) -> tuple[np.ndarray, np.ndarra
         agent.update(bandit_batch(64, rng))
     test_obs = rng.uniform(0, 1, (200, 3)).astype(np.float32)
     return test_obs, np.array([agent.act(o).argmax() for o in test_obs])
+
+
+def random_transitions(seed: int, n: int = 16) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(obs, next_obs, actions, rewards)`` of ``n`` random transitions, for checking a learner's target."""
+    g = torch.Generator().manual_seed(seed)
+    obs, nxt = torch.rand(n, 3, generator=g), torch.rand(n, 3, generator=g)
+    return obs, nxt, torch.rand(n, 4, generator=g) * 2 - 1, torch.randn(n, generator=g)
