@@ -33,6 +33,10 @@ class Learner:
             losses = self.agent.update(batch)
         return losses
 
+    def end_phase(self) -> dict[str, float] | None:
+        """A phase ends: nothing to do (the buffer is re-weighted when the next phase starts)."""
+        return None
+
     def state_dict(self) -> dict[str, Any]:
         return {"credit": self.credit}
 
@@ -61,4 +65,4 @@ class OnPolicyLearner:
         return {}  # the rollout is the agent's (PPOAgent.state_dict)
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        pass
+        """Nothing to load: this learner keeps no state of its own (the agent holds the rollout)."""

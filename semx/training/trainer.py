@@ -178,8 +178,7 @@ class Trainer:
                 break
             self.between_steps = False
             self.collector.end_episode()
-            if isinstance(self.learner, OnPolicyLearner):
-                self.learner.end_phase()  # before the phase's checkpoint (on_phase_end) is written
+            self.learner.end_phase()  # before the phase's checkpoint (on_phase_end) is written
             self.phase_index, self.phase_step = index + 1, 0
             self.between_steps = True
             for cb in self.callbacks:
