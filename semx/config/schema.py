@@ -199,6 +199,15 @@ class EnvSpec(StrictModel):
         **assumed("Off keeps the paper's state (§3.2). The own map's visit count stops at 5, so turning on "
                   "the spot or querying again becomes a fixed point of a greedy policy.", added=True),
     )
+    observe_grid: bool = Field(
+        False,
+        description="Append the agent's own map as an egocentric image: seen floor and obstacles on a "
+        "16 × 16 square of 0.5 m cells centred on the agent and turned with it (512 values), built from its "
+        "depth frames and odometry, never ground truth (docs/state.md; beyond the paper).",
+        **assumed("Off keeps the paper's state (§3.2). The 17 map values summarise the map by sector; the "
+                  "planners that beat the learners plan on the whole map, so this hands a learner the map "
+                  "itself (8 m across: the 3 m coverage radius each way and some beyond).", added=True),
+    )
     observe_advice: Literal["frontier", "nbv"] | None = Field(
         None,
         description="Append a classical planner's next action on the agent's own map, one-hot over "

@@ -22,12 +22,12 @@ from semx.env.core import ENV_ID, ExploreEnv, run_spec_of, unwrap_env
 from semx.env.perception import Perception
 from semx.env.state import REDUCTIONS, depth_state, obstacle_state, state_reducer
 from semx.env.wrappers import (ADVICE_SIZE, LAST_ACTION_SIZE, LOOP_SIZE, WRAPPERS, AdviceObservation, EgoMapObservation,
-                               LastActionObservation, LoopObservation, observe, spec_wrappers)
+                               GridObservation, LastActionObservation, LoopObservation, observe, spec_wrappers)
 from semx.errors import SemxError
 from semx.spec import EnvSettings, RunSpec, spec_from_mapping
 
 __all__ = ["ADVICE_SIZE", "ENV_ID", "LAST_ACTION_SIZE", "LOOP_SIZE", "REDUCTIONS", "WRAPPERS", "AdviceObservation", "EgoMapObservation", "ExploreEnv",
-           "LastActionObservation", "LoopObservation", "Perception", "depth_state", "make", "make_env", "observe",
+           "GridObservation", "LastActionObservation", "LoopObservation", "Perception", "depth_state", "make", "make_env", "observe",
            "obstacle_state", "spec_wrappers", "state_reducer", "unwrap_env"]
 
 

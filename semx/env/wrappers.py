@@ -10,6 +10,8 @@ Each appends its values after those of the env it wraps, so composing them fixes
   map of the episode (:class:`~semx.perception.egomap.EgoMap`).
 * :class:`LoopObservation` (``env.observe_loop``, ``"loop"``): steps since the last move that
   went anywhere, repeats of the last action, and visits to the current cell (3 values).
+* :class:`GridObservation` (``env.observe_grid``, ``"grid"``): the agent's own map as a 16 × 16
+  egocentric image of seen floor and obstacles (512 values, :class:`~semx.perception.egogrid.EgoGrid`).
 * :class:`AdviceObservation` (``env.observe_advice: frontier | nbv``, ``"advice-frontier"``,
   ``"advice-nbv"``): the planner's next action on the agent's own map, one-hot (3 values).
 
@@ -32,6 +34,7 @@ import numpy as np
 from gymnasium import spaces
 
 from semx.errors import SemxError, did_you_mean
+from semx.perception.egogrid import EGOGRID_SIZE, EgoGrid
 from semx.perception.egomap import EGOMAP_SIZE, EgoMap
 from semx.protocols import Action
 
@@ -167,6 +170,29 @@ class LoopObservation(ObservationExtra):
         return self._values(cell)
 
 
+class GridObservation(ObservationExtra):
+    """The agent's own map as an egocentric image (``env.observe_grid``): seen floor and
+    obstacles on a 16 × 16 square of 0.5 m cells centred on the agent and turned with it,
+    built from the frames the env rendered and its odometry, never the scene's ground truth.
+    The seen floor reaches as far as the coverage metric counts (``eval.visibility_m``)."""
+
+    size = EGOGRID_SIZE
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        base = env.unwrapped
+        spec = base.run_spec  # type: ignore[attr-defined]
+        self.grid = EgoGrid(base.camera, spec.env.step_size_m, spec.eval.visibility_m)  # type: ignore[attr-defined]
+
+    def _extra_reset(self, info: Mapping[str, Any]) -> np.ndarray:
+        return self.grid.reset(self.env.unwrapped.last_frame)  # type: ignore[attr-defined]
+
+    def _extra_step(self, info: Mapping[str, Any]) -> np.ndarray:
+        frame = self.env.unwrapped.last_frame  # type: ignore[attr-defined]
+        return self.grid.update(frame, moved=int(info["action"]) != int(Action.QUERY),
+                                collided=bool(info["collided"]))
+
+
 #: values appended by ``env.observe_advice``: the planner's next action, one-hot over RotateLeft,
 #: MoveForward and RotateRight (a planner never queries)
 ADVICE_SIZE = 3
@@ -238,18 +264,20 @@ class NbvAdvice(AdviceObservation):
 
 #: the observation wrappers by name, in the order a spec's ``env.observe_*`` stack them
 WRAPPERS: dict[str, type[ObservationExtra]] = {"last_action": LastActionObservation, "map": EgoMapObservation,
-                                               "loop": LoopObservation, "advice-frontier": FrontierAdvice,
+                                               "loop": LoopObservation, "grid": GridObservation,
+                                               "advice-frontier": FrontierAdvice,
                                                "advice-nbv": NbvAdvice}
 
 
 def spec_wrappers(settings: Any) -> list[str]:
     """The wrappers a spec's env section turns on (``observe_last_action``, ``observe_map``,
-    ``observe_loop``, ``observe_advice``), in order. ``settings`` is a :class:`~semx.spec.RunSpec` or its
+    ``observe_loop``, ``observe_grid``, ``observe_advice``), in order. ``settings`` is a :class:`~semx.spec.RunSpec` or its
     :class:`~semx.spec.EnvSettings`."""
     e = getattr(settings, "env", settings)
     advice = getattr(e, "observe_advice", None)
     return [name for name, on in (("last_action", e.observe_last_action), ("map", e.observe_map),
-                                  ("loop", e.observe_loop), (f"advice-{advice}", advice is not None)) if on]
+                                  ("loop", e.observe_loop), ("grid", getattr(e, "observe_grid", False)),
+                                  (f"advice-{advice}", advice is not None)) if on]
 
 
 def observe(env: gym.Env, names: Sequence[str]) -> gym.Env:

@@ -260,3 +260,37 @@ def test_a_privileged_planner_cannot_advise(tiny_spec_dict, monkeypatch):
     tiny_spec_dict["env"].update(observe_advice="frontier")
     with pytest.raises(SemxError, match="reads the scene's ground truth"):
         make_env(tiny_spec_dict)
+
+
+def test_the_grid_is_the_agents_own_map_turned_with_it(tiny_spec_dict):
+    """``env.observe_grid``: 512 values in [0, 1] after the others; a query leaves them as they
+    were; a full turn on the spot brings the same heading back with at least the floor seen before
+    (the map only grows), and the crop at another heading differs (it turns with the agent)."""
+    from semx.env import GridObservation
+    from semx.perception.egogrid import EGOGRID_SIZE
+
+    tiny_spec_dict["env"].update(observe_grid=True, observe_advice="frontier")
+    spec = spec_from_mapping(tiny_spec_dict)
+    assert spec_wrappers(spec) == ["grid", "advice-frontier"]
+    env = make_env(spec)
+    grid_env = env.env
+    assert isinstance(grid_env, GridObservation)
+    n = unwrap_env(env).state_size
+    assert env.observation_space.shape == (n + EGOGRID_SIZE + 3,)
+    obs, _ = env.reset(seed=1)
+    first = obs[n:n + EGOGRID_SIZE]
+    assert 0.0 <= first.min() and first.max() <= 1.0 and first.sum() > 0
+    query = np.array([-1, -1, -1, 1], dtype=np.float32)
+    obs, *_ = env.step(query)
+    assert np.array_equal(obs[n:n + EGOGRID_SIZE], first)
+    turns = int(round(360 / spec.env.rotation_deg))
+    left = np.array([1, -1, -1, -1], dtype=np.float32)
+    crops = []
+    for _ in range(turns):
+        obs, *_ = env.step(left)
+        crops.append(obs[n:n + EGOGRID_SIZE].reshape(2, 16, 16))
+    back = crops[-1]
+    seen0 = first.reshape(2, 16, 16)[0]
+    assert (back[0] >= seen0 - 1e-6).all() and back[0].sum() > seen0.sum()
+    assert not np.array_equal(crops[0], back)
+    env.close()
