@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from semx.perception.mapping import OCCUPIED
+from semx.perception.mapping import OCCUPIED, integrate_step
 from semx.protocols import CameraIntrinsics, Frame, Pose
 
 if TYPE_CHECKING:
@@ -116,11 +116,8 @@ class EgoGrid:
         m = self.map
         assert m is not None, "EgoGrid.reset() first"
         pose = frame.pose
-        if collided:
-            ahead = self.p.body_m + 0.5 * self.step_size_m
-            m.mark_blocked(pose.x + ahead * math.cos(pose.yaw), pose.y + ahead * math.sin(pose.yaw))
-        elif moved:
-            m.integrate(frame, frame.camera or self.camera)
+        integrate_step(m, frame, self.camera, ahead_m=self.p.body_m + 0.5 * self.step_size_m, moved=moved,
+                       collided=collided)
         return self.features(pose)
 
     def features(self, pose: Pose) -> np.ndarray:

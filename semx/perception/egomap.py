@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from semx.perception.mapping import FREE, OCCUPIED, OccupancyMap, dilate
+from semx.perception.mapping import FREE, OCCUPIED, OccupancyMap, dilate, integrate_step
 from semx.protocols import CameraIntrinsics, Frame, Pose
 
 SECTORS = 8
@@ -73,11 +73,8 @@ class EgoMap:
         m = self.map
         assert m is not None and self.visits is not None, "EgoMap.reset() first"
         pose = frame.pose
-        if collided:
-            ahead = self.p.body_m + 0.5 * self.step_size_m
-            m.mark_blocked(pose.x + ahead * math.cos(pose.yaw), pose.y + ahead * math.sin(pose.yaw))
-        elif moved:
-            m.integrate(frame, frame.camera or self.camera)
+        integrate_step(m, frame, self.camera, ahead_m=self.p.body_m + 0.5 * self.step_size_m, moved=moved,
+                       collided=collided)
         r, c = m.cell(pose.x, pose.y)
         if moved and 0 <= r < m.n and 0 <= c < m.n:
             self.visits[r, c] += 1

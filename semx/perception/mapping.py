@@ -170,6 +170,18 @@ def dilate(mask: np.ndarray, eight: bool = True) -> np.ndarray:
     return out
 
 
+def integrate_step(m: OccupancyMap, frame: Frame, camera: CameraIntrinsics, *, ahead_m: float, moved: bool,
+                   collided: bool) -> None:
+    """One step of an agent's own map: a blocked move marks the cell ``ahead_m`` in front of the
+    agent occupied (its frame is the one of the step before); otherwise a frame that moved (not a
+    query's repeat) is integrated."""
+    pose = frame.pose
+    if collided:
+        m.mark_blocked(pose.x + ahead_m * math.cos(pose.yaw), pose.y + ahead_m * math.sin(pose.yaw))
+    elif moved:
+        m.integrate(frame, frame.camera or camera)
+
+
 class OccupancyMap:
     """A square occupancy grid in world coordinates, built from what the agent has seen.
 
