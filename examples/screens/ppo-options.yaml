@@ -23,6 +23,14 @@ axes:
     ppo-lr-1e-3: {agent.ppo.lr: 0.001, info: "learning rate 1e-3 rather than 3e-4"}
     ppo-gamma-0.95: {agent.gamma: 0.95, info: "gamma 0.95 rather than the quickstart's 0.9"}
     ppo-loop: {env.observe_loop: true, info: "the loop values in the state (env.observe_loop)"}
+    ppo-floor-reward:
+      reward.layers.0: {name: floor}
+      # the quickstart's phases with floor in geometric's place (a mapping would merge into the weights)
+      curriculum:
+        - {name: geometric, weights: {floor: 1.0}, steps: 4000}
+        - {name: object-aware, weights: {floor: 0.25, objects: 0.75}, steps: 3000, collision_penalty: -0.5}
+        - {name: semantic, weights: {floor: 0.25, objects: 0.75, semantic: 2.0}, steps: 3000, collision_penalty: -0.5}
+      info: "the geometric term is new floor seen on the agent's own map (1 m² = 1), not new keypoints"
 seeds: 3
 eval:
   scenes: val
