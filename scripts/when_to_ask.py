@@ -1,7 +1,8 @@
 """When to ask: does a trained agent time its VLM queries better than chance?
 
 For each run folder, its last phase's agent is evaluated on the spec's ``eval`` protocol (or
-``--scenes`` / ``--episodes``); along each episode's own path the VLM backend scores four
+``--scenes`` / ``--episodes``), acting greedily, or sampled from its policy where the spec's
+``eval.acting`` is ``sampled`` (or ``--acting``); along each episode's own path the VLM backend scores four
 schedules of queries (``semx/evaluation/queries.py``): the agent's own, random timing at the
 agent's rate, one query on entering each new floor cell, and the best set found in hindsight.
 One JSON line per episode goes to ``--out``; the summary prints the mean level per query of
@@ -27,6 +28,7 @@ from rich.progress import Progress
 def _run(run_dir: Path, args: argparse.Namespace, progress: Progress) -> list[dict]:
     from semx.composition import run_detects_always
     from semx.env import make_env
+    from semx.evaluation.episodes import SampledAgentPolicy
     from semx.evaluation.evaluator import AgentPolicy, load_phase_agent, plan_from, run_phases_present
     from semx.evaluation.queries import when_to_ask
     from semx.spec import load_spec
@@ -41,9 +43,12 @@ def _run(run_dir: Path, args: argparse.Namespace, progress: Progress) -> list[di
         env.set_phase(dict(spec.curriculum[phase - 1].weights))
         plan = plan_from(spec, env, args.scenes, args.episodes, args.steps)
         env.set_phase(dict(spec.curriculum[phase - 1].weights), scenes=plan.scenes, max_steps=plan.max_steps)
-        agent = AgentPolicy(load_phase_agent(run_dir, phase, env, spec), f"phase-{phase}")
+        learner = load_phase_agent(run_dir, phase, env, spec)
+        sampled = (args.acting or ("sampled" if spec.eval.acting == "sampled" else "greedy")) == "sampled"
+        agent = (SampledAgentPolicy(learner, f"phase-{phase}", spec.agent.noise) if sampled
+                 else AgentPolicy(learner, f"phase-{phase}"))
         task = progress.add_task(f"{run_dir.name} (seed {spec.seed})", total=len(plan.scenes) * plan.episodes)
-        label = f"Phase {phase} ({spec.curriculum[phase - 1].name})"
+        label = f"Phase {phase} ({spec.curriculum[phase - 1].name}{', sampled' if sampled else ''})"
         timings = when_to_ask(spec, env, agent, label, plan, phase=phase, draws=args.draws,
                               progress=lambda done, total: progress.update(task, completed=done))
     finally:
@@ -58,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=None, help="Episodes per scene (default: eval.episodes).")
     ap.add_argument("--steps", type=int, default=None, help="Steps per episode (default: eval.max_steps).")
     ap.add_argument("--draws", type=int, default=20, help="Random-timing draws per episode.")
+    ap.add_argument("--acting", choices=("greedy", "sampled"), default=None,
+                    help="How the agent acts (default: sampled where the spec's eval.acting is, else greedy).")
     ap.add_argument("--out", type=Path, required=True, help="JSON-lines file of per-episode schedules (appended).")
     args = ap.parse_args(argv)
     console = Console()

@@ -137,3 +137,26 @@ def test_the_screen_script_pairs_each_cell_with_the_first(tmp_path, capsys):
     assert screen.main([str(tmp_path / "kept.jsonl")]) == 0 and "each cell minus random" in capsys.readouterr().out
     assert screen.main([str(tmp_path), "--against", str(tmp_path / "none.jsonl")]) == 2
     assert "none.jsonl: missing" in capsys.readouterr().err
+
+
+def test_the_when_to_ask_script_acts_as_told(run_dir, tmp_path):
+    """``scripts/when_to_ask.py --acting sampled`` scores the sampled agent's own queries (its rows
+    say so), ``greedy`` the greedy one's; the agent's schedule is the one its evaluation plays."""
+    import json
+
+    from tests.helpers.scripts import load_script
+
+    script = load_script("scripts/when_to_ask.py", "semx_when_to_ask_script")
+    rows = {}
+    for acting in ("greedy", "sampled"):
+        out = tmp_path / f"{acting}.jsonl"
+        assert script.main([str(run_dir), "--scenes", SCENES[0], "--episodes", "2", "--steps", "15", "--draws", "2",
+                            "--acting", acting, "--out", str(out)]) == 0
+        rows[acting] = [json.loads(line) for line in out.read_text(encoding="utf-8").splitlines()]
+    assert {r["label"] for r in rows["greedy"]} == {"Phase 3 (semantic)"}
+    assert {r["label"] for r in rows["sampled"]} == {"Phase 3 (semantic, sampled)"}
+    # the agent's schedule per episode is the one its evaluation plays: the same query levels
+    both = [r for r in _records(run_dir, "both") if r.scene_id == SCENES[0] and r.phase == 3]
+    for acting, label in (("greedy", "Phase 3 (semantic)"), ("sampled", "Phase 3 (semantic, sampled)")):
+        played = {r.episode: list(r.query_levels) for r in both if r.label == label}
+        assert {r["episode"]: r["agent_levels"] for r in rows[acting]} == played, acting
