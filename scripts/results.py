@@ -46,7 +46,9 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
 DOC = ROOT / "docs" / "results.md"
 IMG = ROOT / "docs" / "img" / "results"
-CONFIGS = ("paper-cpu", "explore-cpu")
+CONFIGS = ("paper-cpu", "explore-cpu", "explore-ppo")
+#: configurations whose last phases are compared, paired on (training seed, room, pose)
+CONFIG_PAIRS = (("explore-ppo", "explore-cpu"),)
 BASELINES = ("random", "frontier")
 #: the Table-2 scenes: the first test room of each type, fixed before any result was seen
 TABLE2_SCENES = ("kitchen-23", "living_room-23", "bedroom-23", "bathroom-23")
@@ -163,6 +165,29 @@ def comparisons(rows: Sequence[dict[str, Any]]) -> list[Comparison]:
     phases = [p for p in order if by_policy[p][0].phase]
     bases = [p for p in order if not by_policy[p][0].phase]
     return [compare(p, by_policy[p], b, by_policy[b], fields=fields) for p in phases for b in bases]
+
+
+def last_phase(rows: Sequence[dict[str, Any]], config: str) -> list[EpisodeRecord]:
+    """A configuration's last phase's records (greedy or sampled, as it was evaluated), each
+    labelled ``<config> <phase>``."""
+    last = max(int(r["phase"] or 0) for r in rows)
+    out = [r for r in to_records(rows) if r.phase == last]
+    for r in out:
+        r.label = f"{config} {r.label}"
+    return out
+
+
+def config_comparisons() -> list[Comparison]:
+    """:data:`CONFIG_PAIRS`' last phases, each pair on the same training seeds and start poses."""
+    comps = []
+    for a, b in CONFIG_PAIRS:
+        pa, pb = RESULTS / a / "episodes.csv", RESULTS / b / "episodes.csv"
+        if not (pa.is_file() and pb.is_file()):
+            continue
+        ra, rb = read_csv(pa), read_csv(pb)
+        la, lb = last_phase(ra, a), last_phase(rb, b)
+        comps.append(compare(la[0].label, la, lb[0].label, lb, fields=_fields(ra) & _fields(rb)))
+    return comps
 
 
 def query_curve(training: Sequence[dict[str, Any]], phase: int) -> list[tuple[int, Estimate]]:
@@ -600,6 +625,10 @@ def derive() -> tuple[dict[str, Any], dict[str, str]]:
         summary[config] = _jsonable({"table1": t1, "table2": t2, "paired": _comparisons_json(comps)})
         blocks[f"table1:{config}"] = table1_markdown(t1) + "\n\n" + paired_markdown(comps)
         blocks[f"table2:{config}"] = table2_markdown(t2)
+    comps = config_comparisons()
+    if comps:
+        summary["configurations"] = _jsonable({"paired": _comparisons_json(comps)})
+        blocks["configurations"] = paired_markdown(comps, what="configuration − configuration")
     curriculum = RESULTS / "curriculum" / "episodes.csv"
     if curriculum.is_file():
         table, comps = curriculum_comparisons(read_csv(curriculum))
@@ -692,7 +721,8 @@ def _bars(ax: Any, rows: Sequence[dict[str, Any]], t1: dict[str, dict[str, Any]]
         if p.startswith("Phase"):
             vals = [m.scaled(v) for v in m.per_seed(to_records(by_policy[p])).values()]
             ax.plot([i] * len(vals), vals, "o", ms=3, color="black", zorder=3)
-    ax.set_xticks(range(len(names)), [p.replace("Phase ", "P") for p in names], fontsize=8)
+    ax.set_xticks(range(len(names)), [p.replace("Phase ", "P").replace(" (sampled)", "\nsampled") for p in names],
+                  fontsize=8)
     ax.set_title(title, fontsize=9)
     ax.grid(axis="y", alpha=0.3)
 
@@ -735,8 +765,10 @@ def _query_figure(plt: Any, summary: dict[str, Any]) -> Path:
         (line,) = ax.plot(xs, m, label=f"{config}, training (Phase {last})")
         ax.fill_between(xs, [max(0.0, a - b) for a, b in zip(m, c)], [a + b for a, b in zip(m, c)], alpha=0.2,
                         color=line.get_color())
-        ev = summary[config]["table1"][f"Phase {last}"]["vlm_query_rate"]
-        ax.axhline(ev["mean"], ls="--", color=line.get_color(), label=f"{config}, evaluation (test)")
+        for row in (k for k in summary[config]["table1"] if k.split(" (")[0] == f"Phase {last}"):
+            ev = summary[config]["table1"][row]["vlm_query_rate"]  # greedy, or sampled: the row says
+            ax.axhline(ev["mean"], ls="--", color=line.get_color(),
+                       label=f"{config}, evaluation (test{', sampled' if 'sampled' in row else ''})")
     ax.set_xlabel("env steps into the semantic phase")
     ax.set_ylabel("VLM queries (% of steps)")
     ax.set_title("Phase-3 query rate: training (mean over seeds, 95 % band) and evaluation", fontsize=9)

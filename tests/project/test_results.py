@@ -215,3 +215,24 @@ def test_collect_adds_seeds_to_an_earlier_collection_of_the_same_protocol(tmp_pa
     (out / "runs.json").write_text(json.dumps(info), encoding="utf-8")
     results.collect("explore-cpu", tmp_path / "first", commit="ccc")
     assert {r["train_seed"] for r in results.read_csv(out / "episodes.csv")} == {0, 1, -1}
+
+
+def test_two_configurations_last_phases_pair_on_seed_room_and_pose(tmp_path, monkeypatch):
+    """``config_comparisons``: each pair's last phases (a sampled row as it was evaluated),
+    paired on (training seed, room, pose), the earlier phases and the baselines left out."""
+    def rows(policy, phase, cov0):
+        return [_ep(policy, seed, room, phase=phase, cov=cov0 + 0.1 * seed + 0.05 * i)
+                for seed in (0, 1) for i, room in enumerate(("a", "b"))]
+
+    a = rows("Phase 1", 1, 0.9) + rows("Phase 3 (sampled)", 3, 0.6) + [_ep("random", -1, "a", cov=0.0)]
+    b = rows("Phase 3", 3, 0.4) + [_ep("random", -1, "a", cov=0.0)]
+    for name, data in (("new", a), ("old", b)):
+        results.write_csv(tmp_path / name / "episodes.csv", results.EPISODE_FIELDS, data)
+    monkeypatch.setattr(results, "RESULTS", tmp_path)
+    monkeypatch.setattr(results, "CONFIG_PAIRS", (("new", "old"),))
+    (c,) = results.config_comparisons()
+    assert (c.label, c.baseline) == ("new Phase 3 (sampled)", "old Phase 3")
+    d = c.differences["coverage"]
+    assert d.per_seed == {0: pytest.approx(0.2), 1: pytest.approx(0.2)} and d.pairs == 4
+    assert "| new Phase 3 (sampled) − old Phase 3 | Coverage (%) | 2 × 2 | +20.0" in results.paired_markdown(
+        [c], what="configuration − configuration")
