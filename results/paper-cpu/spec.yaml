@@ -5,6 +5,7 @@ scene:
   plugin: rooms
   params: {}
   scenes: train
+  max_repaired_share: 0.5
 env:
   width: 128
   height: 96
@@ -15,6 +16,7 @@ env:
   max_steps: 100
   state_size: 128
   depth_max_m: 5.0
+  state_reduction: band
   action_space: continuous
   renderer: auto
   query_target: vlm
@@ -22,6 +24,9 @@ env:
   terminate_on_collision: false
   observe_last_action: false
   observe_map: false
+  mask_query: false
+  observe_loop: false
+  observe_advice: null
   domain_randomization:
     textures: false
     lights: false
@@ -51,6 +56,7 @@ vlm:
   cache:
     mode: 'off'
     path: null
+  max_failure_share: 0.5
 agent:
   algo: ddpg
   actor_hidden:
@@ -69,6 +75,7 @@ agent:
   learning_starts: 1000
   action_l2: 0.01
   updates_per_step: 1.0
+  n_step: 1
   critic_action: continuous
   actor_gradient: straight_through
   noise:
@@ -80,6 +87,20 @@ agent:
     epsilon: 0.2
     epsilon_final: 0.05
     schedule: run
+  ppo:
+    n_steps: 1024
+    batch_size: 64
+    n_epochs: 10
+    lr: 0.0003
+    gae_lambda: 0.95
+    clip_range: 0.2
+    ent_coef: 0.01
+    vf_coef: 0.5
+    max_grad_norm: 0.5
+    hidden:
+    - 64
+    - 64
+  quantiles: 50
   relabel: relabel
   device: cpu
   torch_threads: 1
@@ -114,6 +135,11 @@ train:
   save_buffer: true
   log_every: 500
   tensorboard: false
+  env_workers: 0
+  val_every: 0
+  val_episodes: 1
+  val_measure: coverage
+  val_video: true
 eval:
   scenes: test
   episodes: 1
@@ -121,3 +147,12 @@ eval:
   seed: 1000
   visibility_m: 3.0
   detections: every_step
+  acting: greedy
+  baselines:
+  - name: random
+    label: null
+    params: {}
+  - name: frontier
+    label: null
+    params: {}
+  workers: auto
