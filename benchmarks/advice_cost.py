@@ -64,5 +64,6 @@ def main() -> None:
         print(f"with {name}: {ms:.1f} ms/step, {ratio:.2f} × the env without (median of the per-episode "
               f"ratios; +{ms - base:.1f} ms)")
 
+
 if __name__ == "__main__":
     main()

@@ -28,8 +28,8 @@ from rich.progress import Progress
 def _run(run_dir: Path, args: argparse.Namespace, progress: Progress) -> list[dict]:
     from semx.composition import run_detects_always
     from semx.env import make_env
-    from semx.evaluation.episodes import SampledAgentPolicy
-    from semx.evaluation.evaluator import AgentPolicy, load_phase_agent, plan_from, run_phases_present
+    from semx.evaluation.episodes import agent_policy
+    from semx.evaluation.evaluator import load_phase_agent, plan_from, run_phases_present
     from semx.evaluation.queries import when_to_ask
     from semx.spec import load_spec
 
@@ -45,8 +45,7 @@ def _run(run_dir: Path, args: argparse.Namespace, progress: Progress) -> list[di
         env.set_phase(dict(spec.curriculum[phase - 1].weights), scenes=plan.scenes, max_steps=plan.max_steps)
         learner = load_phase_agent(run_dir, phase, env, spec)
         sampled = (args.acting or ("sampled" if spec.eval.acting == "sampled" else "greedy")) == "sampled"
-        agent = (SampledAgentPolicy(learner, f"phase-{phase}", spec.agent.noise) if sampled
-                 else AgentPolicy(learner, f"phase-{phase}"))
+        agent = agent_policy(learner, phase, spec, sampled=sampled)
         task = progress.add_task(f"{run_dir.name} (seed {spec.seed})", total=len(plan.scenes) * plan.episodes)
         label = f"Phase {phase} ({spec.curriculum[phase - 1].name}{', sampled' if sampled else ''})"
         timings = when_to_ask(spec, env, agent, label, plan, phase=phase, draws=args.draws,

@@ -139,11 +139,12 @@ class SampledAgentPolicy(AgentPolicy):
         return self.agent.act(obs, noise=self.noise(final))
 
 
-def agent_policy(agent: Any, job: Any, spec: RunSpec) -> AgentPolicy:
-    """The policy a phase's :class:`~semx.evaluation.parallel.PolicyJob` asks for: greedy, or
-    sampled with the spec's exploration noise (``eval.acting``)."""
-    name = f"phase-{job.phase}"
-    if getattr(job, "sampled", False):
+def agent_policy(agent: Any, phase: int, spec: RunSpec, *, sampled: bool = False) -> AgentPolicy:
+    """Phase ``phase``'s agent as a policy: greedy, or ``sampled`` from its own distribution or with
+    the spec's exploration noise (``eval.acting``; a :class:`~semx.evaluation.parallel.PolicyJob`
+    says which)."""
+    name = f"phase-{phase}"
+    if sampled:
         return SampledAgentPolicy(agent, name, spec.agent.noise)
     return AgentPolicy(agent, name)
 

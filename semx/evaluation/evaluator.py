@@ -192,7 +192,7 @@ def _policies(spec: RunSpec, env: Any, labels: Sequence[PolicyJob], agents: Mapp
     jobs: list[tuple[str, int | None, Any, Mapping[str, float]]] = []
     for job in labels:
         if job.phase is not None:
-            policy: Any = agent_policy(agents[job.phase], job, spec)
+            policy: Any = agent_policy(agents[job.phase], job.phase, spec, sampled=job.sampled)
         else:
             policy = build_baseline(spec, env, job)
         jobs.append((job.label, job.phase, policy, job.weights))

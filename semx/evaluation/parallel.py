@@ -194,7 +194,7 @@ class _Runner:
                 if self.run_dir is None:
                     raise SemxError("evaluating the agent needs a run folder with phase checkpoints")
                 agent = load_phase_agent(self.run_dir, job.phase, self.env, self.spec)
-                self.policies[job.label] = agent_policy(agent, job, self.spec)
+                self.policies[job.label] = agent_policy(agent, job.phase, self.spec, sampled=job.sampled)
             else:
                 self.policies[job.label] = build_baseline(self.spec, self.env, job)
         return self.policies[job.label]

@@ -58,7 +58,7 @@ def play(run: str | Path | None = None, *, policy: str | None = None, phase: int
             if job.phase is not None:
                 assert run_dir is not None  # an agent comes with its run folder (checked above)
                 agent = load_phase_agent(run_dir, job.phase, env, spec)
-                fn: Any = agent_policy(agent, job, spec)
+                fn: Any = agent_policy(agent, job.phase, spec, sampled=job.sampled)
             else:
                 fn = build_baseline(spec, env, job)
             unwrap_env(env).set_phase(dict(job.weights), scenes=plan.scenes, max_steps=plan.max_steps)

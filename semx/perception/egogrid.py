@@ -76,10 +76,11 @@ def crop_offsets(p: EgoGridParams) -> np.ndarray:
     return np.stack([ahead, left], axis=-1)
 
 
-def crop(seen: np.ndarray, occupied: np.ndarray, origin: tuple[float, float], map_cell_m: float, pose: Pose,
+def crop(seen: np.ndarray, state: np.ndarray, origin: tuple[float, float], map_cell_m: float, pose: Pose,
          offsets: np.ndarray) -> np.ndarray:
-    """The two channels (seen, occupied) of the crop at ``pose``, ``(2, cells, cells)``, from
-    boolean maps whose cell (r, c) spans ``origin + (c, r) · map_cell_m``."""
+    """The two channels (seen, occupied) of the crop at ``pose``, ``(2, cells, cells)``, from a
+    map's seen-floor mask and its cell states (``OCCUPIED`` read at the sample points only), whose
+    cell (r, c) spans ``origin + (c, r) · map_cell_m``."""
     cos, sin = math.cos(pose.yaw), math.sin(pose.yaw)
     ahead, left = offsets[..., 0], offsets[..., 1]
     x = pose.x + ahead * cos - left * sin
@@ -89,7 +90,8 @@ def crop(seen: np.ndarray, occupied: np.ndarray, origin: tuple[float, float], ma
     n_r, n_c = seen.shape
     inside = (rows >= 0) & (rows < n_r) & (cols >= 0) & (cols < n_c)
     rows, cols = np.where(inside, rows, 0), np.where(inside, cols, 0)
-    out: np.ndarray = np.stack([seen[rows, cols] & inside, occupied[rows, cols] & inside]).mean(axis=-1)
+    occupied = state[rows, cols] == OCCUPIED
+    out: np.ndarray = np.stack([seen[rows, cols] & inside, occupied & inside]).mean(axis=-1)
     return out.astype(np.float32)
 
 
@@ -123,5 +125,5 @@ class EgoGrid:
     def features(self, pose: Pose) -> np.ndarray:
         m = self.map
         assert m is not None
-        grid = crop(m.seen, m.state == OCCUPIED, m.origin, m.p.cell_m, pose, self.offsets)
+        grid = crop(m.seen, m.state, m.origin, m.p.cell_m, pose, self.offsets)
         return grid.reshape(-1)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from semx.perception.egogrid import EGOGRID_SIZE, EgoGridParams, crop, crop_offsets
+from semx.perception.mapping import FREE, OCCUPIED
 from semx.protocols import Pose
 
 P = EgoGridParams(cells=4, cell_m=1.0, samples=2, map_cell_m=0.5)
@@ -27,7 +28,8 @@ def _maps(n=40):
 
 def _grid(pose):
     seen, occ = _maps()
-    return crop(seen, occ, (-10.0, -10.0), 0.5, pose, crop_offsets(P))
+    state = np.where(occ, OCCUPIED, FREE).astype(np.uint8)
+    return crop(seen, state, (-10.0, -10.0), 0.5, pose, crop_offsets(P))
 
 
 def test_the_default_crop_is_512_values():
