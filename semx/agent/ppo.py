@@ -100,6 +100,11 @@ class PPOAgent:
         #: set by the trainer per phase (``env.mask_query``): the env does not execute a query
         self.query_masked = False
         self._episode_start = True
+        #: ``agent.imitation`` (semx.training.imitation): whether it has run, and the value-only
+        #: rollouts still owed after it
+        self.imitation = getattr(agent, "imitation", None)
+        self.imitated = False
+        self.warmup_rollouts = 0
 
     @property
     def policy(self) -> Any:
@@ -134,7 +139,8 @@ class PPOAgent:
         probs: np.ndarray = self._distribution(obs).distribution.probs[0].cpu().numpy().astype(np.float64)
         return probs
 
-    def _vector(self, index: int) -> np.ndarray:
+    def action_vector(self, index: int) -> np.ndarray:
+        """The action vector the env executes as action ``index``: +1 there, -1 elsewhere."""
         action: np.ndarray = self.low.copy()
         action[index] = self.high[index]
         return action
@@ -143,15 +149,51 @@ class PPOAgent:
         """The action vector: sampled from the policy while training (``noise`` given; its values
         are not read), else the most probable action."""
         if noise is None:
-            return self._vector(int(np.argmax(self.probabilities(obs))))
+            return self.action_vector(int(np.argmax(self.probabilities(obs))))
         return self.sample(obs, self.rng)
 
     def sample(self, obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """An action vector drawn from the policy with ``rng``."""
         probs = self.probabilities(obs)
-        return self._vector(int(rng.choice(self.n_actions, p=probs / probs.sum())))
+        return self.action_vector(int(rng.choice(self.n_actions, p=probs / probs.sum())))
 
     # -- learning -------------------------------------------------------------------------
+
+    def actor_parameters(self) -> list[torch.nn.Parameter]:
+        """The parameters of the action distribution (SB3's policy MLP and action head; the value
+        MLP and head are separate nets in ``MlpPolicy``)."""
+        return [*self.policy.mlp_extractor.policy_net.parameters(), *self.policy.action_net.parameters()]
+
+    def fit_labels(self, obs: np.ndarray, labels: np.ndarray, *, epochs: int, batch_size: int, lr: float,
+                   rng: np.random.Generator) -> dict[str, float]:
+        """Fit the action distribution to ``labels`` (action indices) at ``obs`` by cross-entropy, with
+        an Adam of its own over :meth:`actor_parameters` (PPO's optimiser is left as it was). Returns
+        the last epoch's mean loss and the share of labels the most probable action then matches."""
+        x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(len(labels), self.obs_dim), device=self.device)
+        y = torch.as_tensor(np.asarray(labels, dtype=np.int64), device=self.device)
+        masks = np.tile(self.masks(), (len(labels), 1)) if self.maskable else None
+        optimiser = torch.optim.Adam(self.actor_parameters(), lr=lr)
+        self.policy.set_training_mode(True)
+        loss_sum = 0.0
+        for _ in range(int(epochs)):
+            order = torch.as_tensor(rng.permutation(len(labels)), device=self.device)
+            loss_sum = 0.0
+            for start in range(0, len(labels), int(batch_size)):
+                idx = order[start:start + int(batch_size)]
+                kwargs = {"action_masks": masks[idx.cpu().numpy()]} if masks is not None else {}
+                _, log_prob, _ = self.policy.evaluate_actions(x[idx], y[idx], **kwargs)
+                loss = -log_prob.mean()
+                optimiser.zero_grad()
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(self.actor_parameters(), self.model.max_grad_norm)
+                optimiser.step()
+                loss_sum += float(loss.item()) * len(idx)
+        self.policy.set_training_mode(False)
+        with torch.no_grad():
+            kwargs = {"action_masks": masks} if masks is not None else {}
+            probs = self.policy.get_distribution(x, **kwargs).distribution.probs
+            accuracy = float((probs.argmax(dim=1) == y).float().mean().item())
+        return {"loss": loss_sum / max(len(labels), 1), "accuracy": accuracy}
 
     @torch.no_grad()
     def _value(self, obs: np.ndarray) -> torch.Tensor:
@@ -205,7 +247,16 @@ class PPOAgent:
         buf = self.model.rollout_buffer
         next_obs, done = self._last
         buf.compute_returns_and_advantage(last_values=self._value(next_obs), dones=np.array([done]))
-        self.model.train()
+        frozen = self.actor_parameters() if self.warmup_rollouts > 0 else []
+        for p in frozen:  # a value warm-up: only the value net trains (the policy acts as cloned)
+            p.requires_grad_(False)
+        try:
+            self.model.train()
+        finally:
+            for p in frozen:
+                p.requires_grad_(True)
+        if frozen:
+            self.warmup_rollouts -= 1
         self.rollouts += 1
         buf.reset()
         values = self.model.logger.name_to_value
@@ -222,7 +273,8 @@ class PPOAgent:
                    for name in ("observations", "actions", "rewards", "episode_starts", "values", "log_probs",
                                 *(("action_masks",) if self.maskable else ()))}
         last = getattr(self, "_last", None)
-        return {"algo": self.algo, "policy": self.policy.state_dict(), "opt": self.policy.optimizer.state_dict(),
+        extra = {} if self.imitation is None else {"imitation": {"done": self.imitated, "warmup": self.warmup_rollouts}}
+        return {**extra, "algo": self.algo, "policy": self.policy.state_dict(), "opt": self.policy.optimizer.state_dict(),
                 "n_updates": int(self.model._n_updates), "rollouts": self.rollouts, "rng": self.rng.bit_generator.state,
                 "rollout": rollout, "episode_start": self._episode_start, "obs_dim": self.obs_dim,
                 "last": None if last is None else (torch.as_tensor(last[0]), last[1])}
@@ -244,5 +296,8 @@ class PPOAgent:
             getattr(buf, name)[:len(value)] = value.numpy()
         buf.pos = len(state["rollout"]["rewards"])
         self._episode_start = True  # a resumed run starts a new episode (semx.training.collectors)
+        if "imitation" in state:
+            self.imitated = bool(state["imitation"]["done"])
+            self.warmup_rollouts = int(state["imitation"]["warmup"])
         if state.get("last") is not None:
             self._last = (state["last"][0].numpy(), bool(state["last"][1]))

@@ -38,6 +38,23 @@ class ProgressDisplay(Callback):
         self.ret: float | None = None
         self.collisions, self.queries, self.episodes = 0, 0, 0
 
+    def on_imitation(self, trainer: Any, done: int, total: int) -> None:
+        if done == 0:
+            teacher = trainer.spec.agent.imitation.teacher
+            self.imitation_task = self.progress.add_task(f"Imitation of {teacher}", total=total, rate="",
+                                                         stats="")
+            self.t_imitation = time.perf_counter()
+        now = time.perf_counter()
+        if now - self.t_last > 0.25 or done == total:
+            self.t_last = now
+            rate = done / max(now - self.t_imitation, 1e-9)
+            self.progress.update(self.imitation_task, completed=done, rate=f"{rate:.1f}/s")
+
+    def on_imitation_end(self, trainer: Any, rounds: list[dict[str, Any]]) -> None:
+        last = rounds[-1]
+        self.progress.update(self.imitation_task, stats=f"{last['labels']} labels · fit accuracy {last['accuracy']:.0%}")
+        self.t0 = time.perf_counter()  # the phase's steps/s counts its own steps
+
     def on_step(self, trainer: Any, event: StepEvent) -> bool:
         res = event.result
         self.collisions += int(res.collided)

@@ -99,6 +99,50 @@ class PPOSpec(StrictModel):
                                 **assumed("SB3's MlpPolicy default.", unit="units a layer"))
 
 
+class ImitationSpec(StrictModel):
+    """Learning from a classical planner before the curriculum (``agent.imitation``, PPO only):
+    DAgger (Ross et al. 2011) with the planner as the teacher, then a value warm-up, then PPO.
+
+    The teacher is built as ``env.observe_advice`` builds its planner: it reads the frames the env
+    renders, on its own map (never ground truth), and labels every state the episodes visit with
+    its next action. Round ``r`` of ``rounds`` lets the teacher drive with probability
+    ``1 - r / rounds`` (the first round is plain behaviour cloning) and the learner, sampling its
+    policy, drive otherwise; after each round the policy is fitted to every label so far by
+    cross-entropy. Beyond the paper (docs/training.md)."""
+
+    teacher: Literal["frontier", "nbv"] = Field(
+        "nbv", description="The planner that labels the states: `nbv` (next-best-view) or `frontier` "
+        "(the repaired frontier explorer), on the agent's own map.",
+        **assumed("nbv is the strongest planner that reads no ground truth (docs/benchmarks.md).", added=True),
+    )
+    steps: int = Field(
+        5000, ge=1, le=MAX_STEPS,
+        description="Env steps of the imitation, over all rounds; extra to the curriculum's steps, in the first "
+        "phase's scenes and episode length.",
+        **assumed("Half the quickstart's curriculum: a few dozen episodes per round.", unit="steps", added=True),
+    )
+    rounds: int = Field(
+        4, ge=1, le=100, description="DAgger rounds (1: behaviour cloning on the teacher's own episodes only).",
+        **assumed("A few rounds move the labels onto the learner's own states, where plain cloning drifts.",
+                  added=True),
+    )
+    epochs: int = Field(
+        10, ge=1, le=1000, description="Passes over the labels gathered so far, after each round.",
+        **assumed("Enough passes for a few thousand labels to be fitted.", added=True),
+    )
+    batch_size: int = Field(256, ge=1, le=65536, description="Minibatch size of the cross-entropy fit.",
+                            **assumed("A common cloning batch; cheap on a CPU.", unit="labels", added=True))
+    lr: float = Field(1e-3, gt=0.0, le=1.0, description="Adam learning rate of the fit (its own optimiser).",
+                      **assumed("A usual rate for supervised fitting of a small MLP.", added=True))
+    critic_warmup: int = Field(
+        1, ge=0, le=10_000,
+        description="PPO rollouts after the imitation that train only the value net (the cloned policy acts "
+        "unchanged), so the first policy updates do not follow an untrained value's advantages.",
+        **assumed("PIRLNav (Ramrakhya et al. 2023) found a value warm-up needed after cloning.", unit="rollouts",
+                  added=True),
+    )
+
+
 class AgentSpec(StrictModel):
     """The learner's hyperparameters (DDPG's unless `algo` says otherwise)."""
 
@@ -200,6 +244,11 @@ class AgentSpec(StrictModel):
         50, ge=2, le=1000, description="Quantiles per action of `algo: qrdqn` (sb3-contrib's default).",
         **assumed("sb3-contrib's QR-DQN default.", added=True),
     )
+    imitation: ImitationSpec | None = Field(
+        None, description="Learn from a planner before the curriculum (DAgger, then PPO; needs `algo: ppo` or "
+        "`maskable-ppo`); null: off.",
+        **assumed("Off keeps the paper's learning (§3.2): the agent learns from the reward alone.", added=True),
+    )
     relabel: Literal["relabel", "keep", "clear"] = Field(
         "relabel",
         description="At a phase change: re-weight stored raw reward terms with the new weights "
@@ -223,6 +272,13 @@ class AgentSpec(StrictModel):
         if self.actor_gradient == "all_actions" and self.critic_action != "onehot":
             raise ValueError("actor_gradient 'all_actions' needs critic_action 'onehot' (the critic must "
                              "score each discrete action)")
+        return self
+
+    @model_validator(mode="after")
+    def _imitation_needs_ppo(self) -> AgentSpec:
+        if self.imitation is not None and self.algo not in ("ppo", "maskable-ppo"):
+            raise ValueError(f"imitation needs algo 'ppo' or 'maskable-ppo' (it fits a policy's action "
+                             f"distribution), not {self.algo!r}")
         return self
 
 

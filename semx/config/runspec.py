@@ -154,6 +154,12 @@ def run_problems(spec: RunSpec) -> list[FieldProblem]:
             f"{spec.agent.algo} learns from rollouts of consecutive steps of one episode, which {workers} env "
             "workers interleave; use train.env_workers 0 or 1",
         ))
+    if spec.agent.imitation is not None and (workers == "auto" or int(workers) > 0):
+        problems.append(FieldProblem(
+            "agent.imitation",
+            f"the imitation steps the training process's own env beside its teacher, which {workers} env "
+            "workers would hold elsewhere; use train.env_workers 0, or imitation null",
+        ))
     return problems
 
 

@@ -17,7 +17,7 @@ from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
-from semx.config.agentspec import AgentSpec, NoiseSpec, PhaseSpec, TrainSpec, _paper_curriculum
+from semx.config.agentspec import AgentSpec, ImitationSpec, NoiseSpec, PhaseSpec, TrainSpec, _paper_curriculum
 from semx.config.base import (
     MAX_LIST,
     MAX_NAME,
@@ -34,8 +34,8 @@ from semx.config.evalspec import PROTOCOL, BaselineSpec, EvalSpec, Protocol, _de
 
 __all__ = [
     "PROTOCOL", "AgentSpec", "BaselineSpec", "CacheSpec", "DetectorSpec", "DomainRandomizationSpec", "EnvSettings",
-    "EnvSpec", "EvalSpec", "LayerSpec", "NoiseSpec", "PhaseSpec", "Protocol", "RewardSpec", "SceneSpec", "TrainSpec",
-    "VlmSpec", "_default_baselines", "_default_layers", "_paper_curriculum", "worker_count",
+    "EnvSpec", "EvalSpec", "ImitationSpec", "LayerSpec", "NoiseSpec", "PhaseSpec", "Protocol", "RewardSpec",
+    "SceneSpec", "TrainSpec", "VlmSpec", "_default_baselines", "_default_layers", "_paper_curriculum", "worker_count",
 ]
 
 _PLUGIN_DEFAULTS = "The plugin's own defaults (docs/defaults.md)."

@@ -198,6 +198,32 @@ class GridObservation(ObservationExtra):
 ADVICE_SIZE = 3
 
 
+def own_map_planner(env: gym.Env, name: str, field: str) -> Any:
+    """Baseline ``name`` built for ``env`` as the evaluator builds it (the env's camera, motion,
+    coverage radius and episode length), for use inside training: a privileged one (it reads the
+    scene's ground truth) is refused, naming the spec ``field`` that asked for it."""
+    from semx.baselines import baseline_context, make_baseline
+
+    base = env.unwrapped
+    spec = base.run_spec  # type: ignore[attr-defined]
+    ctx = baseline_context(getattr(base, "camera", None), step_size_m=spec.env.step_size_m,
+                           rotation_deg=spec.env.rotation_deg, visibility_m=spec.eval.visibility_m,
+                           max_steps=spec.env.max_steps)
+    planner = make_baseline(name, None, ctx, source=field, path=field)
+    if getattr(type(planner), "privileged", False):
+        raise SemxError(f"{field}: {name!r} reads the scene's ground truth; "
+                        "the agent may only learn from what it could know")
+    return planner
+
+
+def tell_planner(planner: Any, advice: Any, executed: Any) -> None:
+    """After a step: the planner learns the action the env executed (its blocked-move check reads
+    it); where that was not its ``advice``, its plan is dropped and it plans again from the new pose."""
+    planner.last_action = executed
+    if executed != advice:
+        planner.plan = []
+
+
 class AdviceObservation(ObservationExtra):
     """A classical planner's next action on the agent's own map (``env.observe_advice``): the
     baseline ``planner`` (``frontier`` or ``nbv``, built as the evaluator builds it) reads each
@@ -213,17 +239,7 @@ class AdviceObservation(ObservationExtra):
 
     def __init__(self, env: gym.Env):
         super().__init__(env)
-        from semx.baselines import baseline_context, make_baseline
-
-        base = env.unwrapped
-        spec = base.run_spec  # type: ignore[attr-defined]
-        ctx = baseline_context(getattr(base, "camera", None), step_size_m=spec.env.step_size_m,
-                               rotation_deg=spec.env.rotation_deg, visibility_m=spec.eval.visibility_m,
-                               max_steps=spec.env.max_steps)
-        self.planner = make_baseline(self.planner_name, None, ctx, source="env.observe_advice", path="env.observe_advice")
-        if getattr(type(self.planner), "privileged", False):
-            raise SemxError(f"env.observe_advice: {self.planner_name!r} reads the scene's ground truth; "
-                            "the state may only carry what the agent could know")
+        self.planner = own_map_planner(env, self.planner_name, "env.observe_advice")
         self.advice: Action | None = None
         self._seed = 0
 
@@ -243,10 +259,7 @@ class AdviceObservation(ObservationExtra):
         return self._values()
 
     def _extra_step(self, info: Mapping[str, Any]) -> np.ndarray:
-        executed = Action(int(info["action"]))
-        self.planner.last_action = executed
-        if executed != self.advice:
-            self.planner.plan = []
+        tell_planner(self.planner, self.advice, Action(int(info["action"])))
         return self._values()
 
 

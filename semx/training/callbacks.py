@@ -243,6 +243,13 @@ class MetricsLogger(Callback):
             self._window_reset(now, step)
         return True
 
+    def on_imitation_end(self, trainer: Trainer, rounds: list[dict[str, Any]]) -> None:
+        for r in rounds:
+            self._record({"type": "imitation", "step": trainer.global_step, **r})
+            self._scalars(int(r["round"]), {f"imitation/{k}": float(r[k])
+                                            for k in ("teacher_share", "agreement", "loss", "accuracy")})
+        self._window_reset(time.perf_counter(), trainer.global_step)  # steps/s counts the curriculum's steps
+
     def on_phase_end(self, trainer: Trainer, phase_index: int) -> None:
         self._record({"type": "phase_end", "step": trainer.global_step, "phase": phase_index,
                       "name": trainer.spec.curriculum[phase_index].name})

@@ -5,7 +5,7 @@ torch. The callbacks themselves are in :mod:`semx.training.callbacks`."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from semx.training.trainer import Trainer
@@ -105,5 +105,11 @@ class Callback:
         return True
 
     def on_phase_end(self, trainer: Trainer, phase_index: int) -> None: ...
+
+    def on_imitation(self, trainer: Trainer, done: int, total: int) -> None:
+        """``agent.imitation`` has run ``done`` of its ``total`` env steps (before the first phase)."""
+
+    def on_imitation_end(self, trainer: Trainer, rounds: list[dict[str, Any]]) -> None:
+        """``agent.imitation`` is done: one stats dict per DAgger round."""
 
     def on_train_end(self, trainer: Trainer, result: TrainResult) -> None: ...

@@ -195,6 +195,9 @@ class Trainer:
         budget = self.spec.curriculum[index].steps
         self.between_steps = False  # set_phase and the buffer's relabelling are under way
         self._start_phase(index, fresh=self.phase_step == 0)
+        if index == 0 and self.phase_step == 0 and getattr(self.agent, "imitation", None) is not None \
+                and not self.agent.imitated:
+            self._imitate()
         self.between_steps = True
         self.collector.phase_end = self.global_step + budget - self.phase_step  # no prefetch past it
         while self.phase_step < budget:
@@ -219,6 +222,17 @@ class Trainer:
             if not keep_going:
                 return True, None
         return False, None
+
+    def _imitate(self) -> None:
+        """``agent.imitation`` (:mod:`semx.training.imitation`), before the first phase's first step."""
+        from semx.training.imitation import imitate
+
+        total = int(self.spec.agent.imitation.steps)
+        for cb in self.callbacks:
+            cb.on_imitation(self, 0, total)
+        stats = imitate(self, lambda done, total: [cb.on_imitation(self, done, total) for cb in self.callbacks])
+        for cb in self.callbacks:
+            cb.on_imitation_end(self, stats)
 
     def close(self) -> None:
         close = getattr(self.env, "close", None)
