@@ -22,6 +22,7 @@ env:
   observe_last_action: true
   # beyond the paper: the agent's own map of the episode, from its depth and odometry only
   observe_map: true
+  # beyond the paper: that map as a 16 x 16 egocentric image of seen floor and obstacles (512 values)
   observe_grid: true
 reward:
   collision_penalty: -1.0
@@ -39,6 +40,8 @@ agent:
   algo: ppo
   # beyond the paper (gamma unstated): 0.9, as explore-cpu; SB3's 0.99 was worse on val
   gamma: 0.9
+  # beyond the paper: 5 000 steps of DAgger from nbv (on the agent's own map) before the curriculum
+  imitation: {teacher: nbv, steps: 5000}
   torch_threads: 1
 curriculum:
   - name: geometric
