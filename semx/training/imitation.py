@@ -51,6 +51,8 @@ def imitate(trainer: Trainer, progress: ImitationProgress | None = None) -> list
     fitted on them, and the fit's loss and accuracy on all labels so far)."""
     spec, agent = trainer.spec, trainer.agent
     im = spec.agent.imitation
+    if im is None:
+        raise ValueError("imitate() needs a spec with agent.imitation set")
     env = trainer.env
     base = env.unwrapped
     teacher = own_map_planner(env, im.teacher, "agent.imitation.teacher")

@@ -227,10 +227,13 @@ class Trainer:
         """``agent.imitation`` (:mod:`semx.training.imitation`), before the first phase's first step."""
         from semx.training.imitation import imitate
 
-        total = int(self.spec.agent.imitation.steps)
-        for cb in self.callbacks:
-            cb.on_imitation(self, 0, total)
-        stats = imitate(self, lambda done, total: [cb.on_imitation(self, done, total) for cb in self.callbacks])
+        def progress(done: int, total: int) -> None:
+            for cb in self.callbacks:
+                cb.on_imitation(self, done, total)
+
+        imitation = self.spec.agent.imitation
+        progress(0, int(imitation.steps) if imitation is not None else 0)
+        stats = imitate(self, progress)
         for cb in self.callbacks:
             cb.on_imitation_end(self, stats)
 
