@@ -172,9 +172,9 @@ class PPOAgent:
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(len(labels), self.obs_dim), device=self.device)
         y = torch.as_tensor(np.asarray(labels, dtype=np.int64), device=self.device)
         masks = np.tile(self.masks(), (len(labels), 1)) if self.maskable else None
-        optimiser = torch.optim.Adam(self.actor_parameters(), lr=lr)
+        params = self.actor_parameters()
+        optimiser = torch.optim.Adam(params, lr=lr)
         self.policy.set_training_mode(True)
-        loss_sum = 0.0
         for _ in range(int(epochs)):
             order = torch.as_tensor(rng.permutation(len(labels)), device=self.device)
             loss_sum = 0.0
@@ -185,7 +185,7 @@ class PPOAgent:
                 loss = -log_prob.mean()
                 optimiser.zero_grad()
                 loss.backward()
-                torch.nn.utils.clip_grad_norm_(self.actor_parameters(), self.model.max_grad_norm)
+                torch.nn.utils.clip_grad_norm_(params, self.model.max_grad_norm)
                 optimiser.step()
                 loss_sum += float(loss.item()) * len(idx)
         self.policy.set_training_mode(False)
