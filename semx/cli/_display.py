@@ -31,8 +31,8 @@ class ProgressDisplay(Callback):
 
     def on_phase_start(self, trainer: Any, phase_index: int) -> None:
         phase = trainer.spec.curriculum[phase_index]
-        label = f"Phase {phase_index + 1}/{len(trainer.spec.curriculum)} {phase.name}"
-        self.task = self.progress.add_task(label, total=phase.steps, completed=trainer.phase_step,
+        self.phase_label = f"Phase {phase_index + 1}/{len(trainer.spec.curriculum)} {phase.name}"
+        self.task = self.progress.add_task(self.phase_label, total=phase.steps, completed=trainer.phase_step,
                                            rate="", stats="")
         self.t0, self.s0 = time.perf_counter(), trainer.phase_step
         self.ret: float | None = None
@@ -40,6 +40,8 @@ class ProgressDisplay(Callback):
 
     def on_imitation(self, trainer: Any, done: int, total: int) -> None:
         if done == 0:
+            # the imitation runs before the first phase's first step: its bar goes above that phase's
+            self.progress.remove_task(self.task)
             teacher = trainer.spec.agent.imitation.teacher
             self.imitation_task = self.progress.add_task(f"Imitation of {teacher}", total=total, rate="",
                                                          stats="")
@@ -53,6 +55,8 @@ class ProgressDisplay(Callback):
     def on_imitation_end(self, trainer: Any, rounds: list[dict[str, Any]]) -> None:
         last = rounds[-1]
         self.progress.update(self.imitation_task, stats=f"{last['labels']} labels · fit accuracy {last['accuracy']:.0%}")
+        self.task = self.progress.add_task(self.phase_label, total=trainer.spec.curriculum[0].steps,
+                                           completed=trainer.phase_step, rate="", stats="")
         self.t0 = time.perf_counter()  # the phase's steps/s counts its own steps
 
     def on_step(self, trainer: Any, event: StepEvent) -> bool:

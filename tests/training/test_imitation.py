@@ -113,6 +113,17 @@ def test_a_run_imitates_once_before_its_curriculum_and_a_resume_does_not_again(t
     assert again.rounds == [] and again.calls == []
 
 
+def test_the_progress_shows_the_imitation_above_the_first_phase_it_runs_before(tiny_spec_dict):
+    from semx.cli._display import ProgressDisplay
+
+    display = ProgressDisplay()
+    run_trainer(imitating_spec(tiny_spec_dict), display)
+    tasks = display.progress.tasks
+    assert [t.description for t in tasks] == ["Imitation of frontier", "Phase 1/1 only"]
+    assert [(t.completed, t.total) for t in tasks] == [(60, 60), (40, 40)]
+    assert "60 labels" in tasks[0].fields["stats"] and "ep 2" in tasks[1].fields["stats"]
+
+
 def test_the_teacher_labels_are_the_planners_own_actions_on_its_episodes(tiny_spec_dict):
     """Round 1 (β = 1) drives with the teacher: its actions are what the planner plays when it
     drives the same episodes itself, so the labels are the planner's."""
