@@ -15,11 +15,18 @@ cell minus that baseline, paired on (room, pose), beside the cell-minus-referenc
 ``--records`` its records join the file, so one file holds what the tables came from. Several
 sources join into one screen: a grid that gives an earlier screen's cells more seeds is read
 beside that screen's records (a cell's label and seed may come from one source only).
+``--cells`` keeps only the cells whose label matches one of its patterns (``fnmatch``, e.g.
+``'* (sampled)'``), and ``--reference`` names the cell the others are compared with, for a screen
+built on an earlier screen's leader::
+
+    python scripts/screen.py results/screens/imitation.jsonl runs/ablations/screen-imitate-options \
+        --cells '* (sampled)' --reference 'learner=ppo-grid-imitate-nbv (sampled)'
 """
 
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import json
 import sys
 from collections.abc import Sequence
@@ -57,6 +64,22 @@ def read_source(source: Path) -> tuple[list[EpisodeRecord], dict[str, list[Episo
         records, kept = split(read_records(source))
         return records, kept, ""
     return [], {}, f"{source}: missing"
+
+
+def select(records: Sequence[EpisodeRecord], patterns: Sequence[str],
+           reference: str | None) -> tuple[list[EpisodeRecord], str]:
+    """The records of the cells that match ``patterns`` (all if none), ``reference``'s first; and
+    a problem ("" if none)."""
+    labels = list(dict.fromkeys(r.label for r in records))
+    kept = [lb for lb in labels if not patterns or any(fnmatch.fnmatchcase(lb, p) for p in patterns)]
+    if not kept:
+        return [], f"--cells: no cell matches {', '.join(patterns)} (cells: {', '.join(labels)})"
+    if reference is not None:
+        if reference not in kept:
+            return [], f"--reference: no cell {reference!r} among {', '.join(kept)}"
+        kept = [reference, *(lb for lb in kept if lb != reference)]
+    rank = {lb: i for i, lb in enumerate(kept)}
+    return sorted((r for r in records if r.label in rank), key=lambda r: rank[r.label]), ""
 
 
 def comparisons(records: Sequence[EpisodeRecord]) -> list:
@@ -110,6 +133,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--records", type=Path, default=None, help="also write the paired records (no traces) here")
     ap.add_argument("--against", type=Path, action="append", default=[], metavar="EPISODES_JSONL",
                     help="a baseline's episode records on the same start poses: each cell minus it (repeatable)")
+    ap.add_argument("--cells", action="append", default=[], metavar="PATTERN",
+                    help="keep only the cells whose label matches this fnmatch pattern (repeatable; default: all)")
+    ap.add_argument("--reference", default=None, metavar="LABEL",
+                    help="the cell every other is compared with (default: the first cell read)")
     args = ap.parse_args(argv)
     baselines: dict[str, list[EpisodeRecord]] = {}
     for path in args.against:
@@ -136,6 +163,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             seen[key] = source
         records += got
         baselines = {**kept, **baselines}
+    records, problem = select(records, args.cells, args.reference)
+    if problem:
+        print(problem, file=sys.stderr)
+        return 2
     order = {label: i for i, label in enumerate(dict.fromkeys(r.label for r in records))}
     records.sort(key=lambda r: order[r.label])  # each cell's records together, in first-seen order
     args.source = args.source[0] if len(args.source) == 1 else " + ".join(map(str, args.source))

@@ -59,3 +59,17 @@ def test_a_grid_keeps_its_sampled_evaluations_apart(screen, tmp_path):
     assert list(dict.fromkeys(labels)) == ["option=quickstart", "option=quickstart (sampled)",
                                            "option=n-step-3", "option=n-step-3 (sampled)"]
     assert labels.count("option=quickstart (sampled)") == labels.count("option=quickstart") == 32
+
+
+def test_cells_and_reference_pick_what_is_compared_with_what(screen, tmp_path, capsys):
+    both = write(tmp_path / "both.jsonl", rows(cells=("option=quickstart", "option=n-step-3", "option=floor-reward")))
+    assert screen.main([str(both), "--cells", "option=n-step-3", "--cells", "option=f*",
+                        "--reference", "option=floor-reward"]) == 0
+    out = capsys.readouterr().out
+    assert "option=quickstart: training seeds" not in out
+    assert out.index("option=floor-reward: training seeds") < out.index("option=n-step-3: training seeds")
+    assert "| option=n-step-3 | option=floor-reward | Coverage (%) | 3 | 32 |" in out
+    assert screen.main([str(both), "--reference", "option=nope"]) == 2
+    assert "--reference: no cell 'option=nope' among option=quickstart" in capsys.readouterr().err
+    assert screen.main([str(both), "--cells", "*sampled*"]) == 2
+    assert "--cells: no cell matches *sampled*" in capsys.readouterr().err
