@@ -163,12 +163,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             seen[key] = source
         records += got
         baselines = {**kept, **baselines}
+    # each cell's records together, the reference's first, then in first-seen order
     records, problem = select(records, args.cells, args.reference)
     if problem:
         print(problem, file=sys.stderr)
         return 2
-    order = {label: i for i, label in enumerate(dict.fromkeys(r.label for r in records))}
-    records.sort(key=lambda r: order[r.label])  # each cell's records together, in first-seen order
     args.source = args.source[0] if len(args.source) == 1 else " + ".join(map(str, args.source))
     if len({r.label for r in records}) < 2:
         print(f"{args.source}: fewer than two cells have evaluated trials", file=sys.stderr)
