@@ -24,6 +24,10 @@ so the PASS/FAIL lines of results trained over several sessions can be re-derive
     python benchmarks/learning.py examples/explore-cpu.yaml --targets planners \
         --records results/explore-cpu/episodes.csv --records results/baselines/test-4ep/episodes.jsonl
 
+``--phase K`` judges phase K against the planners instead of the last, a phase picked on val
+(``--scenes val``) before test is read; the query-rate line stays the last phase's, the one that
+queries.
+
 ``--when-to-ask FILE`` adds the query-timing target, read from ``scripts/when_to_ask.py``'s records
 for the same runs (the agent's mean level per query above the "query on entering a new floor
 cell" rule's). Evaluations are cached per seed in
@@ -378,11 +382,13 @@ def _paired_text(d: Any, scale: float, unit: str) -> str:
             f"(95 % over {e.n} training seeds)")
 
 
-def planner_targets(summary: dict[str, dict[str, Any]], comps: list[Any], last: str) -> list[tuple[str, bool, str]]:
-    """The learned agent against the planners: the phase ``last`` minus the repaired frontier
-    (+5 coverage points and +10 % unique instances, each with its interval over seeds above 0;
-    where the privileged tour leaves less room than that above frontier, half of that room),
-    minus next-best-view (above 0), collisions, loops and its query rate."""
+def planner_targets(summary: dict[str, dict[str, Any]], comps: list[Any], judged: str,
+                    last: str) -> list[tuple[str, bool, str]]:
+    """The learned agent against the planners: the phase ``judged`` (the last, or one picked on
+    val) minus the repaired frontier (+5 coverage points and +10 % unique instances, each with its
+    interval over seeds above 0; where the privileged tour leaves less room than that above
+    frontier, half of that room), minus next-best-view (above 0), its collisions and loops; and
+    the query rate of the ``last`` phase, the one that queries."""
     def mean(label: str, key: str) -> float:
         return float(summary[label][key]["mean"])
 
@@ -399,21 +405,21 @@ def planner_targets(summary: dict[str, dict[str, Any]], comps: list[Any], last: 
     if "nbv" in summary:
         goals += [("nbv", "coverage", 0.0, ""), ("nbv", "unique_instances", 0.0, "")]
     for base, key, goal, why in goals:
-        d = _paired(comps, last, base, key)
+        d = _paired(comps, judged, base, key)
         if d is None:
             continue
         k = MEASURE_SCALE[key]
         unit = " points" if key == "coverage" else ""
         wanted = f" ≥ {k * goal:+.2f}{unit}{why}," if goal > 0 else ":"
-        out.append((f"{last} − {base} {key.replace('_', ' ')}{wanted} interval over seeds above 0",
+        out.append((f"{judged} − {base} {key.replace('_', ' ')}{wanted} interval over seeds above 0",
                     d.mean >= goal and d.over_seeds.low > 0, _paired_text(d, k, unit)))
     if "frontier" in summary:
-        c, fc = mean(last, "collisions"), mean("frontier", "collisions")
-        out.append((f"{last} collisions/episode ≤ 3 × frontier's", c <= 3 * fc, f"{c:.2f} vs 3 × {fc:.2f}"))
-    loops = summary[last].get("loop_share")
+        c, fc = mean(judged, "collisions"), mean("frontier", "collisions")
+        out.append((f"{judged} collisions/episode ≤ 3 × frontier's", c <= 3 * fc, f"{c:.2f} vs 3 × {fc:.2f}"))
+    loops = summary[judged].get("loop_share")
     if loops is not None:
-        out.append((f"{last} loops (path under {LOOP_M} m) in at most 2 % of episodes", loops <= 0.02,
-                    f"{100 * loops:.1f} % of {summary[last]['episodes']} episodes"))
+        out.append((f"{judged} loops (path under {LOOP_M} m) in at most 2 % of episodes", loops <= 0.02,
+                    f"{100 * loops:.1f} % of {summary[judged]['episodes']} episodes"))
     q = mean(last, "vlm_query_rate") if "vlm_query_rate" in summary[last] else math.nan
     out.append((f"{last} queries on 2–30 % of steps", 0.02 <= q <= 0.30, f"{100 * q:.1f} %"))
     return out
@@ -434,14 +440,25 @@ def query_timing_target(path: Path) -> tuple[str, bool, str]:
             f"(95 % over {diff.over})")
 
 
-def targets(summary: dict[str, dict[str, Any]], which: str, comps: list[Any] | None = None) -> list[tuple[str, bool, str]]:
-    """``(name, passed, measured)`` for the issue's targets (means compared; the paired ones on
-    ``comps``, :func:`compare_all`)."""
+def _phase_label(phases: list[str], phase: int) -> str:
+    """The label of phase ``phase`` among ``phases`` (as the last phase's is chosen: the last of them)."""
+    found = [p for p in phases if int(p.split()[1]) == phase]
+    if not found:
+        raise SystemExit(f"--phase {phase}: the records hold {', '.join(phases) or 'no phase'}")
+    return found[-1]
+
+
+def targets(summary: dict[str, dict[str, Any]], which: str, comps: list[Any] | None = None,
+            phase: int | None = None) -> list[tuple[str, bool, str]]:
+    """``(name, passed, measured)`` for the targets (means compared; the paired ones on
+    ``comps``, :func:`compare_all`). ``phase``: the phase the planner targets judge, picked on val
+    before test is read (default: the last)."""
     def m(label: str, key: str) -> float:
         return float(summary[label][key]["mean"])
 
     phases = sorted((k for k in summary if k.startswith("Phase")), key=lambda k: int(k.split()[1]))
     last = phases[-1]
+    judged = last if phase is None else _phase_label(phases, phase)
     out: list[tuple[str, bool, str]] = []
     if which == "quickstart" and "random" in summary:
         p1 = phases[0]
@@ -461,7 +478,7 @@ def targets(summary: dict[str, dict[str, Any]], which: str, comps: list[Any] | N
         q = m(last, "vlm_query_rate")
         out.append((f"{last} queries on 2–30 % of steps", 0.02 <= q <= 0.30, f"{100 * q:.1f} %"))
     if which == "planners":
-        out += planner_targets(summary, comps or [], last)
+        out += planner_targets(summary, comps or [], judged, last)
     if which == "paper-cpu" and "random" in summary:
         p1 = phases[0]
         pl, rpl = m(p1, "max_pl"), m("random", "max_pl")
@@ -503,6 +520,9 @@ def main() -> None:
     ap.add_argument("--when-to-ask", type=Path, default=None, metavar="FILE",
                     help="with --targets planners: the records of scripts/when_to_ask.py for the same runs; adds "
                     "the target 'mean level per query above the new-cell rule's'")
+    ap.add_argument("--phase", type=int, default=None, metavar="K",
+                    help="with --targets planners: the phase judged against the planners, picked on val "
+                    "before test is read (default: the last); the query-rate line stays the last phase's")
     ap.add_argument("--no-baselines", action="store_true", help="skip the baseline rows (the spec's eval.baselines)")
     ap.add_argument("--json", default=None, help="also write the summary and targets to this JSON file")
     args = ap.parse_args()
@@ -544,7 +564,7 @@ def main() -> None:
     print_table(summary)
     print()
     print_comparisons(comps)
-    results = targets(summary, which, comps)
+    results = targets(summary, which, comps, phase=args.phase)
     if args.when_to_ask is not None:
         results.append(query_timing_target(args.when_to_ask))
     print()

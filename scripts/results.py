@@ -270,7 +270,8 @@ def _training_rows(run_dir: Path, seed: int) -> list[dict[str, Any]]:
 
 
 def _run_info(run_dir: Path) -> dict[str, Any]:
-    """What a run folder says of how it was made, and its training time from learning.py's log."""
+    """What a run folder says of how it was made, and its training time (from learning.py's log, or
+    a grid trial's result.json)."""
     meta = json.loads((run_dir / "metadata.json").read_text(encoding="utf-8"))
     keep = ("created", "versions", "python", "renderer", "seed", "spec_hash", "git_revision", "status",
             "global_step", "episodes", "buffer_bytes_per_transition", "vlm_stats")
@@ -280,6 +281,9 @@ def _run_info(run_dir: Path) -> dict[str, Any]:
         m = re.findall(r"trained (\d+) steps in (\d+) s", log.read_text(encoding="utf-8"))
         if m:
             info["train_s"] = sum(int(t) for _, t in m)  # a resumed run logs one line per session
+    result = run_dir / "result.json"  # a `semx ablate` trial's
+    if result.is_file():
+        info["train_s"] = round(json.loads(result.read_text(encoding="utf-8")).get("train_s", 0))
     return info
 
 
@@ -296,21 +300,56 @@ def _previous(out: Path) -> tuple[dict[str, Any], list[dict[str, Any]], list[dic
     return info, [_csv_row(r) for r in read_csv(out / "episodes.csv")], training
 
 
+def _learning_runs(runs: Path, key: str) -> dict[int, tuple[Path, Path]]:
+    """benchmarks/learning.py's evaluated seeds in ``runs``: seed → (run folder, its records)."""
+    found = sorted(int(p.name.split("-")[1]) for p in runs.glob("seed-*") if p.is_dir())
+    done = {s: (runs / f"seed-{s}", runs / f"seed-{s}" / f"bench-eval-{key}.jsonl") for s in found}
+    done = {s: v for s, v in done.items() if v[1].is_file()}
+    if len(done) < len(found):
+        print(f"not evaluated yet, left out: seeds {sorted(set(found) - set(done))}", file=sys.stderr)
+    return done
+
+
+def _grid_runs(grid_out: Path) -> dict[int, tuple[Path, Path]]:
+    """A one-cell ``semx ablate`` grid's completed trials: seed → (run folder, its records), each
+    trial's evaluation checked to be the protocol's (its last phase only, as a grid trial evaluates)."""
+    grid = json.loads((grid_out / "grid.json").read_text(encoding="utf-8"))
+    if len(grid["cells"]) != 1:
+        raise SystemExit(f"{grid_out}: a grid of {len(grid['cells'])} cells; collect takes one configuration "
+                         "(collect-grid takes a grid of several)")
+    done, waiting = {}, []
+    for trial in grid["cells"][0]["trials"]:
+        run = grid_out / "runs" / trial["key"]
+        result = json.loads((run / "result.json").read_text(encoding="utf-8")) if (run / "result.json").is_file() else {}
+        if result.get("status") != "completed":
+            waiting.append(trial["seed"])
+            continue
+        plan = json.loads((run / "eval" / "protocol.json").read_text(encoding="utf-8"))
+        got = {"episodes": plan["episodes"], "steps": plan["max_steps"], "seed": plan["seed"]}
+        if got != {k: EVAL_PROTOCOL[k] for k in got}:
+            raise SystemExit(f"{run}/eval/protocol.json: {got}, not the protocol's {EVAL_PROTOCOL} "
+                             "(set the grid's eval section to it)")
+        done[int(trial["seed"])] = (run, run / "eval" / "episodes.jsonl")
+    if waiting:
+        print(f"not completed yet, left out: seeds {sorted(waiting)}", file=sys.stderr)
+    return done
+
+
 def collect(config: str, runs: Path, commit: str | None = None) -> Path:
-    """Copy benchmarks/learning.py's per-episode records and training logs into results/<config>/.
+    """Copy the per-episode records and training logs of a configuration's seeds into
+    results/<config>/: benchmarks/learning.py's ``seed-<n>`` folders (every phase evaluated), or
+    a one-cell ``semx ablate`` grid of the configuration's seeds (its last phase evaluated).
 
     Seeds are added to what an earlier collection of the same protocol holds: a seed collected
     before whose run folder is not here (run folders are not committed; another machine, another
     session) is kept as it was, a seed evaluated here replaces its rows, and the baselines' rows
-    are kept where their records are not here. A seed folder without its evaluation (still
-    training) is left out and named."""
+    are kept where their records are not here. A seed without its evaluation (still training) is
+    left out and named. A grid's scenes must be those of the baselines' rows."""
     key = PROTOCOL.key()
     out = RESULTS / config
     info, old_rows, old_training = _previous(out)
-    found = sorted(int(p.name.split("-")[1]) for p in runs.glob("seed-*") if p.is_dir())
-    seeds = [s for s in found if (runs / f"seed-{s}" / f"bench-eval-{key}.jsonl").is_file()]
-    if found != seeds:
-        print(f"not evaluated yet, left out: seeds {sorted(set(found) - set(seeds))}", file=sys.stderr)
+    sources = _grid_runs(runs) if (runs / "grid.json").is_file() else _learning_runs(runs, key)
+    seeds = sorted(sources)
     kept = sorted(int(s) for s in info.get("seeds", {}) if int(s) not in seeds)
     base = _baseline_records(runs, key)
     if not seeds and not kept:
@@ -319,24 +358,35 @@ def collect(config: str, runs: Path, commit: str | None = None) -> Path:
         raise SystemExit(f"{base}: missing; evaluate with benchmarks/learning.py's default protocol "
                          f"({EVAL_PROTOCOL})")
     episodes = [r for r in old_rows if r["train_seed"] in kept]
-    episodes += [_episode_row(r, s) for s in seeds for r in _jsonl(runs / f"seed-{s}" / f"bench-eval-{key}.jsonl")]
+    episodes += [_episode_row(r, s) for s in seeds for r in _jsonl(sources[s][1])]
     episodes += ([_episode_row(r, -1) for r in _jsonl(base)] if base.is_file()
                  else [r for r in old_rows if r["train_seed"] == -1])
+    _check_scenes(episodes, runs)
     training = [r for r in old_training if r["train_seed"] in kept]
-    training += [row for s in seeds for row in _training_rows(runs / f"seed-{s}", s)]
+    training += [row for s in seeds for row in _training_rows(sources[s][0], s)]
     order = {s: i for i, s in enumerate(sorted([*kept, *seeds]))}
     episodes.sort(key=lambda r: (r["train_seed"] == -1, order.get(r["train_seed"], 0)))  # stable within a seed
     training.sort(key=lambda r: order[r["train_seed"]])
     write_csv(out / "episodes.csv", EPISODE_FIELDS, episodes)
     write_csv(out / "training.csv", TRAINING_FIELDS, training)
-    if seeds:
-        shutil.copyfile(runs / f"seed-{seeds[0]}" / "spec.yaml", out / "spec.yaml")
+    if seeds and (not kept or seeds[0] < kept[0]):  # the spec of the configuration's first seed
+        shutil.copyfile(sources[seeds[0]][0] / "spec.yaml", out / "spec.yaml")
     by_seed = {int(s): v for s, v in info.get("seeds", {}).items() if int(s) in kept}
-    by_seed.update({s: {**_run_info(runs / f"seed-{s}"), "commit": commit} for s in seeds})
+    by_seed.update({s: {**_run_info(sources[s][0]), "commit": commit} for s in seeds})
     runs_info = {"protocol": EVAL_PROTOCOL, "commit": commit if seeds else info.get("commit"),
                  "seeds": {s: by_seed[s] for s in sorted(by_seed)}}
     (out / "runs.json").write_text(json.dumps(runs_info, indent=2) + "\n", encoding="utf-8")
     return out
+
+
+def _check_scenes(episodes: Sequence[dict[str, Any]], runs: Path) -> None:
+    """Every seed's episodes on the baselines' scenes: paired comparisons need the same rooms."""
+    base = {r["scene_id"] for r in episodes if r["train_seed"] == -1}
+    for seed in sorted({r["train_seed"] for r in episodes} - {-1}):
+        mine = {r["scene_id"] for r in episodes if r["train_seed"] == seed}
+        if base and mine != base:
+            raise SystemExit(f"{runs}: seed {seed} was evaluated on {len(mine)} scenes, not the baselines' "
+                             f"{len(base)} ({', '.join(sorted(mine ^ base)[:3])} differ)")
 
 
 def collect_ablation(grid_out: Path) -> Path:

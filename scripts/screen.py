@@ -31,6 +31,7 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from semx.evaluation.measures import compare
 from semx.evaluation.metrics import EpisodeRecord
@@ -82,13 +83,13 @@ def select(records: Sequence[EpisodeRecord], patterns: Sequence[str],
     return sorted((r for r in records if r.label in rank), key=lambda r: rank[r.label]), ""
 
 
-def comparisons(records: Sequence[EpisodeRecord]) -> list:
+def comparisons(records: Sequence[EpisodeRecord]) -> list[Any]:
     labels = list(dict.fromkeys(r.label for r in records))
     ref = [r for r in records if r.label == labels[0]]
     return [compare(lb, [r for r in records if r.label == lb], labels[0], ref) for lb in labels[1:]]
 
 
-def against(records: Sequence[EpisodeRecord], baseline: Sequence[EpisodeRecord]) -> list:
+def against(records: Sequence[EpisodeRecord], baseline: Sequence[EpisodeRecord]) -> list[Any]:
     """Every cell of ``records`` minus the ``baseline`` records (one policy, evaluated once)."""
     name = baseline[0].label
     return [compare(lb, [r for r in records if r.label == lb], name, baseline)
@@ -179,7 +180,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                 encoding="utf-8")
     comps = comparisons(records)
     for label in dict.fromkeys(r.label for r in records):
-        seeds = sorted({r.training_seed for r in records if r.label == label})
+        seeds = sorted({r.training_seed for r in records if r.label == label}, key=lambda s: -1 if s is None else s)
         print(f"{label}: training seeds {seeds}")
     print(cell_table(records))
     print()

@@ -234,6 +234,24 @@ def test_the_mask_query_screen_varies_only_the_mask_and_evaluates_on_val():
     assert {k for k in off["env"] if off["env"][k] != on["env"][k]} == {"mask_query"}
 
 
+def test_the_seed_grid_trains_its_configuration_unchanged_on_the_evidence_protocol():
+    """examples/explore-imitate-10k-seeds.yaml: one cell, the protocol's 10 seeds, each trial the
+    configuration's own spec and seed (tensorboard off) evaluated on the protocol benchmarks/learning.py uses."""
+    from semx.spec import PROTOCOL, load_spec
+
+    (cell,) = expand(load_grid(ROOT / "examples" / "explore-imitate-10k-seeds.yaml"))
+    assert [t.seed for t in cell.trials] == list(range(PROTOCOL.min_seeds))
+    for trial in cell.trials:
+        own = load_spec(ROOT / "examples" / "explore-imitate-10k.yaml", [f"seed={trial.seed}"]).model_dump(mode="json")
+        got = trial.spec.model_dump(mode="json")
+        assert {k for k in own if own[k] != got[k]} == {"train", "eval"}
+        assert {k for k in own["train"] if own["train"][k] != got["train"][k]} == {"tensorboard"}
+        e = trial.spec.eval
+        assert (e.scenes, e.episodes, e.max_steps, e.seed) == (PROTOCOL.scenes, PROTOCOL.episodes, PROTOCOL.steps,
+                                                              PROTOCOL.seed)
+        assert e.acting == "sampled" and e.detections == "every_step"
+
+
 def test_table3_and_fig5_from_stored_results(tmp_path):
     cells = expand(grid_from_mapping({**GRID, "base": BASE, "seeds": 2}, "g.yaml"))
     results = {}

@@ -93,6 +93,24 @@ def test_planner_targets_are_paired_and_the_instance_goal_shrinks_to_the_privile
     assert _line(loops, "Phase 3 loops")[0] is False  # half the episodes stay under 0.5 m
 
 
+def test_the_phase_picked_on_val_is_the_one_judged_and_the_query_line_stays_the_last_phase(bench):
+    by = _paired_by(bench, p3_cov=0.62, p3_inst=11)
+    by["Phase 1"] = {s: [{**r, "coverage": r["coverage"] + 0.06, "vlm_query_rate": 0.0, "phase": 1}
+                         for r in rows] for s, rows in by["Phase 3"].items()}
+    summary, comps = bench.summarise(by), bench.compare_all(by)
+    last = bench.targets(summary, "planners", comps)
+    ok, measured = _line(last, "Phase 3 − frontier coverage")
+    assert ok is False and measured.startswith("+3.00 points [")  # 62, 63, 64 % against 60 %
+    picked = bench.targets(summary, "planners", comps, phase=1)
+    ok, measured = _line(picked, "Phase 1 − frontier coverage")
+    assert ok and measured.startswith("+9.00 points [")
+    assert not [n for n, _, _ in picked if n.startswith("Phase 3 −")]
+    assert _line(picked, "Phase 1 collisions/episode")[0] is True and _line(picked, "Phase 1 loops")[0] is True
+    assert _line(picked, "Phase 3 queries on 2–30 % of steps")[0] is True  # the phase that queries
+    with pytest.raises(SystemExit, match="--phase 2: the records hold Phase 1, Phase 3"):
+        bench.targets(summary, "planners", comps, phase=2)
+
+
 def test_records_mode_reads_committed_csv_and_jsonl(bench, tmp_path):
     by = bench.read_committed([ROOT / "results" / "explore-cpu" / "episodes.csv",
                                ROOT / "results" / "baselines" / "test-4ep" / "episodes.jsonl"])

@@ -217,6 +217,71 @@ def test_collect_adds_seeds_to_an_earlier_collection_of_the_same_protocol(tmp_pa
     assert {r["train_seed"] for r in results.read_csv(out / "episodes.csv")} == {0, 1, -1}
 
 
+def _seed_grid(path, seeds, *, completed, episodes=4, scene="kitchen-23"):
+    """A one-cell `semx ablate` grid of a configuration's seeds: its trials' folders as a trial
+    leaves them (last phase evaluated, sampled), ``completed`` of them finished."""
+    cell = {"id": 1, "choices": {}, "info": "", "label": "base", "trials": [{"seed": s, "key": f"k{s}"} for s in seeds]}
+    path.mkdir(parents=True)
+    (path / "grid.json").write_text(json.dumps({"source": "g.yaml", "cells": [cell]}), encoding="utf-8")
+    for s in seeds:
+        run = path / "runs" / f"k{s}"
+        (run / "eval").mkdir(parents=True)
+        (run / "spec.yaml").write_text(f"seed: {s}\n", encoding="utf-8")
+        (run / "metadata.json").write_text(json.dumps({"seed": s, "status": "completed"}), encoding="utf-8")
+        (run / "metrics.jsonl").write_text(json.dumps({"type": "scalars", "step": 100, "phase": 1,
+                                                       "charts/steps_per_second": 5.0}) + "\n", encoding="utf-8")
+        if s not in completed:
+            continue
+        (run / "result.json").write_text(json.dumps({"status": "completed", "train_s": 812.4}), encoding="utf-8")
+        plan = {"scenes": [scene], "episodes": episodes, "max_steps": 100, "seed": 1000}
+        (run / "eval" / "protocol.json").write_text(json.dumps(plan), encoding="utf-8")
+        rec = {**_ep("x", s, scene, cov=0.5 + s / 100), "phase": 2, "sampled": True, "label": "Phase 2 (b, sampled)"}
+        (run / "eval" / "episodes.jsonl").write_text(json.dumps(rec) + "\n", encoding="utf-8")
+
+
+def test_collect_adds_the_seeds_of_a_one_cell_grid_to_a_configuration(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(results, "RESULTS", tmp_path / "results")
+    _bench_out(tmp_path / "bench", [0])
+    results.collect("explore-cpu", tmp_path / "bench", commit="aaa")
+    _seed_grid(tmp_path / "grid", [1, 2, 3], completed={1, 2})
+    out = results.collect("explore-cpu", tmp_path / "grid", commit="bbb")
+    assert "not completed yet, left out: seeds [3]" in capsys.readouterr().err
+    rows = results.read_csv(out / "episodes.csv")
+    assert [(r["policy"], r["train_seed"]) for r in rows] == [
+        ("Phase 1", 0), ("Phase 2", 0), ("Phase 2 (sampled)", 1), ("Phase 2 (sampled)", 2), ("random", -1)]
+    assert [r["coverage"] for r in rows if r["train_seed"] in (1, 2)] == [0.51, 0.52]
+    info = json.loads((out / "runs.json").read_text(encoding="utf-8"))
+    assert {s: (v["commit"], v.get("train_s")) for s, v in info["seeds"].items()} == {
+        "0": ("aaa", None), "1": ("bbb", 812), "2": ("bbb", 812)}
+    assert (out / "spec.yaml").read_text(encoding="utf-8") == "seed: 0\n"  # the first seed's spec stays
+    assert [r["train_seed"] for r in results.read_csv(out / "training.csv")] == [0, 1, 2]
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"episodes": 2}, r"protocol.json: \{'episodes': 2, 'steps': 100, 'seed': 1000\}, not the protocol's"),
+    ({"scene": "bedroom-23"}, "seed 1 was evaluated on 1 scenes, not the baselines' 1 .bedroom-23, kitchen-23 differ"),
+])
+def test_collect_refuses_a_grid_evaluated_off_the_protocol(tmp_path, monkeypatch, change, message):
+    monkeypatch.setattr(results, "RESULTS", tmp_path / "results")
+    _bench_out(tmp_path / "bench", [0])
+    results.collect("explore-cpu", tmp_path / "bench", commit="aaa")
+    before = (tmp_path / "results" / "explore-cpu" / "episodes.csv").read_text(encoding="utf-8")
+    _seed_grid(tmp_path / "grid", [1], completed={1}, **change)
+    with pytest.raises(SystemExit, match=message):
+        results.collect("explore-cpu", tmp_path / "grid", commit="bbb")
+    assert (tmp_path / "results" / "explore-cpu" / "episodes.csv").read_text(encoding="utf-8") == before
+
+
+def test_collect_takes_a_grid_of_one_cell_only(tmp_path, monkeypatch):
+    monkeypatch.setattr(results, "RESULTS", tmp_path / "results")
+    _grid_out(tmp_path / "two", [(0, "k0")], completed={"k0"})
+    grid = json.loads((tmp_path / "two" / "grid.json").read_text(encoding="utf-8"))
+    grid["cells"].append({**grid["cells"][0], "id": 2})
+    (tmp_path / "two" / "grid.json").write_text(json.dumps(grid), encoding="utf-8")
+    with pytest.raises(SystemExit, match="a grid of 2 cells; collect takes one configuration"):
+        results.collect("explore-cpu", tmp_path / "two")
+
+
 def test_two_configurations_last_phases_pair_on_seed_room_and_pose(tmp_path, monkeypatch):
     """``config_comparisons``: each pair's last phases (a sampled row as it was evaluated),
     paired on (training seed, room, pose), the earlier phases and the baselines left out."""

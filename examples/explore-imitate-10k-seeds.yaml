@@ -1,0 +1,20 @@
+# explore-imitate-10k's training seeds as a `semx ablate` grid: one cell, the protocol's 10 seeds,
+# each trained and its last phase (acting sampled, as the spec says) evaluated on the evidence
+# protocol: the 32 test rooms x 4 start poses x 100 steps, eval seed 1000, detections on every
+# step. A stopped grid resumes, each unfinished trial from its last checkpoint; it runs on local
+# workers (the default: one per core) or on a Ray cluster (--executor ray).
+#
+#   semx ablate examples/explore-imitate-10k-seeds.yaml --dry-run     # the 10 trials
+#   semx ablate examples/explore-imitate-10k-seeds.yaml               # run it again to continue
+#   python scripts/results.py collect-grid explore-imitate-10k runs/ablations/explore-imitate-10k
+name: explore-imitate-10k
+base: explore-imitate-10k.yaml
+set:
+  train.tensorboard: false
+seeds: 10
+eval:
+  scenes: test
+  episodes: 4
+  max_steps: 100
+  seed: 1000
+  detections: every_step
