@@ -9,6 +9,7 @@ document cannot drift from its data::
     # 2. copy the per-episode records and training curves into results/paper-cpu/ (added to the
     #    seeds already there for the same protocol, so seeds can be trained in several sessions)
     python scripts/results.py collect paper-cpu runs/results/paper-cpu
+    python scripts/results.py collect explore-imitate-10k runs/ablations/explore-imitate-10k   # a seed grid
     # 3. the trajectory figure: seed 0's phases and the baselines on the four Table-2 scenes
     python scripts/results.py trajectories paper-cpu runs/results/paper-cpu
     # 4. the ablation grid's trials and Table 3
@@ -46,9 +47,10 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
 DOC = ROOT / "docs" / "results.md"
 IMG = ROOT / "docs" / "img" / "results"
-CONFIGS = ("paper-cpu", "explore-cpu", "explore-ppo", "explore-imitate")
+CONFIGS = ("paper-cpu", "explore-cpu", "explore-ppo", "explore-imitate", "explore-imitate-10k")
 #: configurations whose last phases are compared, paired on (training seed, room, pose)
-CONFIG_PAIRS = (("explore-ppo", "explore-cpu"), ("explore-imitate", "explore-ppo"))
+CONFIG_PAIRS = (("explore-ppo", "explore-cpu"), ("explore-imitate", "explore-ppo"),
+                ("explore-imitate-10k", "explore-imitate"))
 BASELINES = ("random", "frontier")
 #: the Table-2 scenes: the first test room of each type, fixed before any result was seen
 TABLE2_SCENES = ("kitchen-23", "living_room-23", "bedroom-23", "bathroom-23")
@@ -684,13 +686,15 @@ def derive() -> tuple[dict[str, Any], dict[str, str]]:
         table, comps = curriculum_comparisons(read_csv(curriculum))
         summary["curriculum"] = _jsonable({"arms": table, "paired": _comparisons_json(comps)})
         blocks["curriculum"] = curriculum_markdown(table, comps)
-    asked = RESULTS / "when-to-ask" / "episodes.jsonl"
-    if asked.is_file():
+    for asked in sorted((RESULTS / "when-to-ask").glob("*.jsonl")):
+        # episodes.jsonl: the curriculum arm's; <config>.jsonl: a configuration's seeds
         from semx.evaluation.queries import summarize_timings
 
+        which = "" if asked.stem == "episodes" else asked.stem
         over, lines = summarize_timings(_jsonl(asked))
-        summary["when_to_ask"] = {"over": over, "schedules": [list(line) for line in lines]}
-        blocks["when-to-ask"] = "\n".join(
+        summary["when_to_ask" + (f":{which}" if which else "")] = {"over": over,
+                                                                   "schedules": [list(line) for line in lines]}
+        blocks["when-to-ask" + (f":{which}" if which else "")] = "\n".join(
             _md_table(["schedule", f"mean level per query (± over {over})", "agent minus it"],
                       ([name, level, diff or "—"] for name, level, diff in lines)))
     baselines = RESULTS / "baselines" / "test-4ep" / "episodes.jsonl"
@@ -834,9 +838,11 @@ def _query_figure(plt: Any, summary: dict[str, Any]) -> Path:
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
-    c = sub.add_parser("collect", help="copy a benchmarks/learning.py folder's records into results/<config>/")
+    c = sub.add_parser("collect", help="copy a configuration's records (a benchmarks/learning.py folder, or a "
+                       "one-cell `semx ablate` grid of its seeds) into results/<config>/")
     c.add_argument("config", choices=CONFIGS)
-    c.add_argument("runs", type=Path, help="the --out folder of benchmarks/learning.py")
+    c.add_argument("runs", type=Path, help="the --out folder of benchmarks/learning.py, or the output folder of "
+                   "a one-cell `semx ablate` grid")
     c.add_argument("--commit", default=None, help="the semx commit the runs were trained with (recorded)")
     t = sub.add_parser("trajectories", help="the trajectory figure of one seed on the Table-2 scenes")
     t.add_argument("config", choices=CONFIGS)

@@ -21,6 +21,11 @@ built on an earlier screen's leader::
 
     python scripts/screen.py results/screens/imitation.jsonl runs/ablations/screen-imitate-options \
         --cells '* (sampled)' --reference 'learner=ppo-grid-imitate-nbv (sampled)'
+
+A configuration's ``episodes.csv`` (``scripts/results.py``; a policy per phase) is a source too:
+its phases are the cells, e.g. every phase against the last on ``val``::
+
+    python scripts/screen.py results/explore-imitate/val-episodes.csv --reference 'Phase 3 (sampled)'
 """
 
 from __future__ import annotations
@@ -55,6 +60,18 @@ def grid_records(grid_out: Path) -> list[EpisodeRecord]:
     return out
 
 
+def csv_records(path: Path) -> list[EpisodeRecord]:
+    """A configuration's ``episodes.csv`` as records, read by ``scripts/results.py`` (a phase's
+    label is its ``policy``, e.g. ``Phase 1 (sampled)``)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("semx_results_script", Path(__file__).with_name("results.py"))
+    assert spec is not None and spec.loader is not None
+    results = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(results)
+    return list(results.to_records(results.read_csv(path)))
+
+
 def read_source(source: Path) -> tuple[list[EpisodeRecord], dict[str, list[EpisodeRecord]], str]:
     """A grid folder's or a --records file's cell records, its baselines, and a problem ("" if none)."""
     if source.is_dir():
@@ -62,7 +79,7 @@ def read_source(source: Path) -> tuple[list[EpisodeRecord], dict[str, list[Episo
             return [], {}, f"{source}/grid.json: missing (run semx ablate first)"
         return grid_records(source), {}, ""
     if source.is_file():
-        records, kept = split(read_records(source))
+        records, kept = split(csv_records(source) if source.suffix == ".csv" else read_records(source))
         return records, kept, ""
     return [], {}, f"{source}: missing"
 

@@ -73,3 +73,20 @@ def test_cells_and_reference_pick_what_is_compared_with_what(screen, tmp_path, c
     assert "--reference: no cell 'option=nope' among option=quickstart" in capsys.readouterr().err
     assert screen.main([str(both), "--cells", "*sampled*"]) == 2
     assert "--cells: no cell matches *sampled*" in capsys.readouterr().err
+
+
+def test_a_configurations_csv_is_a_source_with_a_cell_per_phase(screen, tmp_path, capsys):
+    results = load_script("scripts/results.py", "semx_results_script")
+    base = {"steps": 100, "path_length_m": 5.0, "tdo": 10, "tcs": 5.0, "tdc": 0, "detector_frames": 100,
+            "unique_instances": 10, "unique_classes": 9, "collisions": 1, "vlm_queries": 0, "vlm_query_rate": 0.0,
+            "a_left": 25, "a_forward": 50, "a_right": 25, "a_query": 0}
+    rows = [{**base, "policy": f"Phase {k} (sampled)", "phase": k, "train_seed": s, "scene_id": room, "episode": 0,
+             "coverage": 0.5 + 0.1 * (k == 1) + 0.01 * s + 0.02 * i}
+            for k in (1, 3) for s in (0, 1, 2) for i, room in enumerate(("a", "b"))]
+    rows.append({**base, "policy": "random", "phase": 0, "train_seed": -1, "scene_id": "a", "episode": 0, "coverage": 0.1})
+    path = tmp_path / "val-episodes.csv"
+    results.write_csv(path, results.EPISODE_FIELDS, rows)
+    assert screen.main([str(path), "--reference", "Phase 3 (sampled)"]) == 0
+    out = capsys.readouterr().out
+    assert "| Phase 1 (sampled) | Phase 3 (sampled) | Coverage (%) | 3 | 2 | +10.0" in out
+    assert "random" not in out.split("Phase 1 (sampled) | Phase 3")[0]  # the baseline row is no cell
