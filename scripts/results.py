@@ -355,7 +355,8 @@ def collect(config: str, runs: Path, commit: str | None = None) -> Path:
     kept = sorted(int(s) for s in info.get("seeds", {}) if int(s) not in seeds)
     base = _baseline_records(runs, key)
     if not seeds and not kept:
-        raise SystemExit(f"{runs}: no evaluated seed-<n> run folders (run benchmarks/learning.py first)")
+        raise SystemExit(f"{runs}: no evaluated seed-<n> run folders and no completed grid trials "
+                         "(run benchmarks/learning.py or semx ablate first)")
     if not base.is_file() and not any(r["train_seed"] == -1 for r in old_rows):
         raise SystemExit(f"{base}: missing; evaluate with benchmarks/learning.py's default protocol "
                          f"({EVAL_PROTOCOL})")
