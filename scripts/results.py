@@ -778,7 +778,7 @@ def _bars(ax: Any, rows: Sequence[dict[str, Any]], t1: dict[str, dict[str, Any]]
             ax.plot([i] * len(vals), vals, "o", ms=3, color="black", zorder=3)
     ax.set_xticks(range(len(names)), [p.replace("Phase ", "P").replace(" (sampled)", "\nsampled") for p in names],
                   fontsize=8)
-    ax.set_title(title, fontsize=9)
+    ax.set_title(title, fontsize=9 if len(title) <= 48 else 8)
     ax.grid(axis="y", alpha=0.3)
 
 
