@@ -326,6 +326,8 @@ def _grid_runs(grid_out: Path) -> dict[int, tuple[Path, Path]]:
         if result.get("status") != "completed":
             waiting.append(trial["seed"])
             continue
+        if not (run / "eval" / "protocol.json").is_file():
+            raise SystemExit(f"{run}/eval/protocol.json: missing, though the trial is completed (run the grid again)")
         plan = json.loads((run / "eval" / "protocol.json").read_text(encoding="utf-8"))
         got = {"episodes": plan["episodes"], "steps": plan["max_steps"], "seed": plan["seed"]}
         if got != {k: EVAL_PROTOCOL[k] for k in got}:
