@@ -38,7 +38,7 @@ def grid(steps: int) -> dict:
     acc_phases = [dict(phases[0]), {**phases[1], "weights": {**phases[1]["weights"], "accuracy": 0.75}}]
     return {
         "name": "ablate-scaling",
-        "base": str(ROOT / "examples" / "quickstart.yaml"),
+        "base": str(ROOT / "examples" / "quickstart-ddpg.yaml"),
         "set": {"env.query_target": "detector", "env.detector_runs": "on_query", "train.tensorboard": False,
                 "scene.scenes": "*-0[1-2]"},
         "axes": {

@@ -11,7 +11,7 @@
 # (steps, seeds, the accuracy weight, which scenes are "few") are assumptions, listed with their
 # reasons in docs/defaults.md. The output goes to runs/ablations/paper-table3/ (docs/ablation.md).
 name: paper-table3
-base: quickstart.yaml            # the quickstart: rooms at 128x96, its agent and noise
+base: quickstart-ddpg.yaml       # the quickstart's DDPG: rooms at 128x96, its agent and noise
 set:
   env.query_target: detector
   env.detector_runs: on_query

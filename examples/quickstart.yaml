@@ -2,10 +2,12 @@
 #
 # `semx train` with no spec runs this file (a copy ships inside the package). It trains on the
 # built-in pybullet `rooms` at a low resolution, with the oracle detector and the scene-oracle
-# VLM (no network, no API key), for 10 000 env steps in all: a few minutes on 2 CPU cores.
-# examples/paper.yaml is the same method at the paper's size, and examples/explore-cpu.yaml this
-# one trained longer. The settings marked "beyond the paper" differ from the paper's so that the
-# trained agent explores; docs/training.md gives the measured before/after row of each.
+# VLM (no network, no API key): 5 000 steps of learning from the nbv planner, then the
+# curriculum's 10 000 env steps, then its closing summary, in under 5 minutes on 2 CPU cores.
+# The settings marked "beyond the paper" differ from the paper's so that the trained agent
+# explores; docs/training.md gives the measured rows that chose each. The paper's own learner
+# (DDPG) at this size is examples/quickstart-ddpg.yaml; examples/paper.yaml is the paper's
+# configuration at full size.
 seed: 0
 scene:
   plugin: rooms
@@ -21,8 +23,11 @@ env:
   observe_last_action: true
   # beyond the paper: the agent's own map of the episode, built from its depth and odometry
   # only (frontier and remembered obstacles per 45° sector, visits; docs/state.md); without it
-  # the deterministic policy cannot tell where it has been and loops
+  # the policy cannot tell where it has been and loops
   observe_map: true
+  # beyond the paper: that map as a 16 x 16 egocentric image of seen floor and obstacles (512
+  # values); it is what lets the policy follow the planner it imitates
+  observe_grid: true
 reward:
   collision_penalty: -1.0
   layers:
@@ -37,19 +42,14 @@ detector:
 vlm:
   plugin: scene-oracle
 agent:
-  actor_hidden: [128, 128]
-  critic_hidden: [128, 128]
-  actor_lr: 0.0003
-  critic_lr: 0.001
-  batch_size: 64
-  buffer_size: 20000
-  learning_starts: 300
-  action_l2: 0.01            # keeps the actor's tanh out of saturation (docs/training.md)
-  # beyond the paper (gamma unstated): 0.9 rather than 0.99, so that waiting costs something; with
-  # 0.99 and time-limit bootstrapping a no-op (a query in phases 1-2) is nearly free (docs/training.md)
+  # beyond the paper: stable-baselines3's PPO (agent.ppo: SB3's defaults, entropy bonus 0.01);
+  # it beat the paper's DDPG at this size on val by 10 points of coverage (examples/quickstart-ddpg.yaml)
+  algo: ppo
+  # beyond the paper (gamma unstated): 0.9 rather than 0.99, so that waiting costs something
   gamma: 0.9
-  updates_per_step: 1.0
-  noise: {kind: gaussian, sigma: 0.3, sigma_final: 0.1, decay_steps: 3000}
+  # beyond the paper: 5 000 steps of DAgger from the nbv planner (on the agent's own map, never
+  # ground truth) before the curriculum; its steps are extra to the curriculum's
+  imitation: {teacher: nbv, steps: 5000}
   torch_threads: 1
 curriculum:
   - name: geometric
@@ -73,3 +73,6 @@ train:
 eval:
   scenes: test
   episodes: 2
+  # beyond the paper: act by sampling from the policy (seeded per episode); PPO's most probable
+  # action turns on the spot where its distribution moves on (docs/training.md)
+  acting: sampled

@@ -7,7 +7,7 @@
 #
 # A screen picks what deserves more seeds; it is not a result on `test` (docs/training.md).
 name: screen-mask-query
-base: ../../semx/examples/quickstart.yaml
+base: ../quickstart-ddpg.yaml
 set:
   train.tensorboard: false
 axes:

@@ -11,7 +11,7 @@
 #
 # A screen picks what deserves more seeds; it is not a result on `test` (docs/training.md).
 name: screen-ppo-options
-base: ../../semx/examples/quickstart.yaml
+base: ../quickstart-ddpg.yaml
 set:
   train.tensorboard: false
   agent.algo: ppo

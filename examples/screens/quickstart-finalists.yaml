@@ -12,7 +12,7 @@
 # (the first label, learner=ddpg, is the reference; read its greedy rows). A screen picks what
 # deserves more seeds; it is not a result on `test` (docs/training.md).
 name: screen-quickstart-finalists
-base: ../../semx/examples/quickstart.yaml
+base: ../quickstart-ddpg.yaml
 set:
   train.tensorboard: false
 axes:
