@@ -440,6 +440,16 @@ def query_timing_target(path: Path) -> tuple[str, bool, str]:
             f"(95 % over {diff.over})")
 
 
+def _paired_note(comps: list[Any] | None, label: str, base: str, key: str) -> str:
+    """``"; paired: <difference and its interval over seeds>"`` where ``comps`` pair ``label`` with
+    ``base`` on ``key``, else nothing."""
+    d = _paired(comps or [], label, base, key)
+    if d is None:
+        return ""
+    k = MEASURE_SCALE[key]
+    return "; paired: " + _paired_text(d, k, " points" if key == "coverage" else "")
+
+
 def _phase_label(phases: list[str], phase: int) -> str:
     """The label of phase ``phase`` among ``phases`` (as the last phase's is chosen: the last of them)."""
     found = [p for p in phases if int(p.split()[1]) == phase]
@@ -470,8 +480,15 @@ def targets(summary: dict[str, dict[str, Any]], which: str, comps: list[Any] | N
         rc = m("random", "collisions")
         for p in phases:
             c = m(p, "collisions")
-            out.append((f"{p} collisions/ep ≤ random's", c <= rc, f"{c:.1f} vs {rc:.1f}"))
+            out.append((f"{p} collisions/ep < random's", c < rc, f"{c:.1f} vs {rc:.1f}"))
+        lcov = m(last, "coverage")
+        out.append((f"{last} coverage ≥ random + 10 points", lcov >= rcov + 0.10,
+                    f"{100 * lcov:.1f} % vs {100 * rcov:.1f} % + 10" + _paired_note(comps, last, "random", "coverage")))
         ui, ri, p1i = m(last, "unique_instances"), m("random", "unique_instances"), m(p1, "unique_instances")
+        if "frontier" in summary:
+            fi = m("frontier", "unique_instances")
+            out.append((f"{last} unique instances ≥ the repaired frontier's", ui >= fi,
+                        f"{ui:.2f} vs {fi:.2f}" + _paired_note(comps, last, "frontier", "unique_instances")))
         out.append((f"{last} unique instances ≥ 1.15 × random's", ui >= 1.15 * ri,
                     f"{ui:.2f} vs 1.15 × {ri:.2f} = {1.15 * ri:.2f}"))
         out.append((f"{last} unique instances ≥ Phase 1's", ui >= p1i, f"{ui:.2f} vs {p1i:.2f}"))

@@ -2,8 +2,8 @@
 # reward, DDPG, VLM-Query as an action) with the changes that made the trained agent explore,
 # at a size that trains in under 30 minutes on 2 CPU cores (30 000 env steps).
 #
-# It is the quickstart (examples/quickstart.yaml) trained three times as long, with a larger
-# replay buffer. Every departure from the paper is marked; docs/training.md gives the
+# It is the quickstart's DDPG (examples/quickstart-ddpg.yaml) trained three times as long, with a
+# larger replay buffer. Every departure from the paper is marked; docs/training.md gives the
 # measured before/after row of each, chosen on the val scenes.
 #
 #   semx train examples/explore-cpu.yaml

@@ -4,7 +4,6 @@
 # over 5 000 there, every seed up). Everything else is explore-imitate.yaml. The imitation's steps
 # are extra to the curriculum's 30 000; the whole run trains in about 20 minutes on one core.
 #
-#   pip install 'semx[sb3]'
 #   semx train examples/explore-imitate-10k.yaml
 #   python benchmarks/learning.py examples/explore-imitate-10k.yaml --no-baselines --targets none
 seed: 0

@@ -5,7 +5,6 @@
 # own map and never reads ground truth; docs/training.md). The imitation's steps are extra to the
 # curriculum's 30 000; the whole run trains in about 15 minutes on one core.
 #
-#   pip install 'semx[sb3]'
 #   semx train examples/explore-imitate.yaml
 #   python benchmarks/learning.py examples/explore-imitate.yaml --no-baselines --targets none
 seed: 0

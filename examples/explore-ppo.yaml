@@ -5,7 +5,6 @@
 # learner and the acting mode is explore-cpu.yaml's; 30 000 env steps train in about 7 minutes on
 # one core.
 #
-#   pip install 'semx[sb3]'
 #   semx train examples/explore-ppo.yaml
 #   python benchmarks/learning.py examples/explore-ppo.yaml --no-baselines --targets none
 seed: 0

@@ -3,7 +3,7 @@
 # It is examples/paper.yaml with the paper's settings (640x480 -> 128x96 frames aside), changed
 # only in size and in its perception: the oracle detector and the scene-oracle VLM replace
 # YOLO-World and GPT-4o, so it runs with no network and no weights. Each size change and its
-# reason is in docs/results.md ("Configurations"). It keeps everything the quickstart changes
+# reason is in docs/results.md ("Configurations"). It keeps everything the quickstarts change
 # "beyond the paper": no map in the state, no last action, class (not instance) novelty, R_C = -1
 # in every phase, gamma 0.99 and queries paid on repeated views.
 #

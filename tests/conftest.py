@@ -21,8 +21,9 @@ if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
 
 
 def _tiny_quickstart(tmp: Path, steps: int = 40, max_steps: int = 20, buffer_size: int = 500) -> Path:
-    """The built-in quickstart, shrunk: test-boxes at 64×48, three short phases, tiny networks."""
-    data = yaml.safe_load((ROOT / "semx" / "examples" / "quickstart.yaml").read_text())
+    """The quickstart's DDPG (examples/quickstart-ddpg.yaml, the paper's learner), shrunk: test-boxes
+    at 64×48, three short phases, tiny networks."""
+    data = yaml.safe_load((ROOT / "examples" / "quickstart-ddpg.yaml").read_text())
     data["scene"] = specs.boxes_scene()
     data["env"].update(width=64, height=48, state_size=16, max_steps=max_steps)
     data["agent"].update(actor_hidden=[16], critic_hidden=[16], batch_size=8, buffer_size=buffer_size,

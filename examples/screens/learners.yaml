@@ -4,7 +4,7 @@
 # evaluated on the 8 val rooms from 4 start poses twice: greedy, and sampled from the policy
 # (`eval.acting: both`; scripts/screen.py keeps the sampled rows apart).
 #
-#   semx ablate examples/screens/learners.yaml          # needs pip install 'semx[sb3]'
+#   semx ablate examples/screens/learners.yaml          # MaskablePPO and QR-DQN need pip install 'semx[sb3]'
 #   semx eval --policy random --scenes val --episodes 4 --steps 100 \
 #       --set eval.detections=every_step --out runs/ablations/screen-learners/random
 #   python scripts/screen.py runs/ablations/screen-learners \

@@ -21,7 +21,8 @@ that is never stepped.
 * With ``maskable-ppo`` the query is masked in phases that mask it (``env.mask_query``); the
   rollout keeps each step's mask for the update, as MaskablePPO's own loop does.
 
-Needs stable-baselines3 (and sb3-contrib for ``maskable-ppo``): ``pip install 'semx[sb3]'``.
+Needs stable-baselines3, which semx installs, and sb3-contrib for ``maskable-ppo``:
+``pip install 'semx[sb3]'``.
 """
 
 from __future__ import annotations
@@ -47,8 +48,8 @@ def _import(algo: str) -> Any:
         return getattr(importlib.import_module(module), name)
     except ImportError:
         package = module.replace("_", "-")
-        raise SemxError(f"agent.algo {algo!r} needs {package}, which is not installed: "
-                        "pip install 'semx[sb3]'") from None
+        fix = "pip install 'semx[sb3]'" if package == "sb3-contrib" else f"pip install {package} (semx needs it)"
+        raise SemxError(f"agent.algo {algo!r} needs {package}, which is not installed: {fix}") from None
 
 
 def _spaces_env(observation_space: Any, n_actions: int) -> Any:

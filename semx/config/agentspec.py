@@ -154,7 +154,7 @@ class AgentSpec(StrictModel):
         "`critic_action` are not read); `qrdqn`, the same with sb3-contrib's quantile network and loss; "
         "`ppo` or `maskable-ppo`, stable-baselines3's PPO or sb3-contrib's MaskablePPO (settings in "
         "`agent.ppo`; the replay buffer, `noise`, `learning_starts` and `n_step` are not read). Beyond the "
-        "paper: semx/agent/dqn.py, qrdqn.py, ppo.py; the sb3 ones need `pip install 'semx[sb3]'`.",
+        "paper: semx/agent/dqn.py, qrdqn.py, ppo.py; `maskable-ppo` and `qrdqn` need `pip install 'semx[sb3]'`.",
         **paper("§3.2", "`dqn`, `qrdqn`, `ppo` and `maskable-ppo` are semx's options."),
     )
     actor_hidden: HiddenSizes = Field(

@@ -172,5 +172,7 @@ def test_a_missing_library_is_one_clear_error(monkeypatch, algo, package):
     for name in [m for m in sys.modules if m.startswith(package.replace("-", "_"))]:
         monkeypatch.delitem(sys.modules, name)
     monkeypatch.setitem(sys.modules, package.replace("-", "_"), None)  # import raises ImportError
-    with pytest.raises(SemxError, match=rf"agent.algo '{algo}' needs {package}.*pip install 'semx\[sb3\]'"):
+    # stable-baselines3 is one of semx's own requirements; sb3-contrib is the `sb3` extra
+    fix = "pip install stable-baselines3 \\(semx needs it\\)" if package == "stable-baselines3" else r"pip install 'semx\[sb3\]'"
+    with pytest.raises(SemxError, match=rf"agent.algo '{algo}' needs {package}, which is not installed: {fix}$"):
         make_agent(*SPACES, AgentSpec(algo=algo))

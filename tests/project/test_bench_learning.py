@@ -42,15 +42,21 @@ def _summary(p1_cov, p1_pl, p1_coll, p3_inst, p3_q, r_cov=0.5, r_pl=3.0, r_coll=
 
 
 def test_quickstart_targets_pass_and_fail_where_they_should(bench):
-    good = bench.targets(_summary(0.61, 3.5, 5.0, 11.6, 0.10), "quickstart")
-    assert len(good) == 8 and all(ok for _, ok, _ in good)
-    bad = dict((n, ok) for n, ok, _ in bench.targets(_summary(0.59, 2.0, 12.0, 11.4, 0.40), "quickstart"))
+    good = bench.targets(_summary(0.61, 3.5, 5.0, 13.0, 0.10), "quickstart")
+    assert len(good) == 10 and all(ok for _, ok, _ in good)
+    bad = dict((n, ok) for n, ok, _ in bench.targets(_summary(0.59, 2.0, 10.0, 11.4, 0.40), "quickstart"))
     assert not bad["Phase 1 coverage ≥ random + 10 points"]
     assert not bad["Phase 1 Max PL ≥ random's"]
-    assert not bad["Phase 1 collisions/ep ≤ random's"]
+    assert not bad["Phase 1 collisions/ep < random's"]  # as many as random is not fewer
     assert not bad["Phase 3 unique instances ≥ 1.15 × random's"]
+    assert not bad["Phase 3 unique instances ≥ the repaired frontier's"]
     assert not bad["Phase 3 queries on 2–30 % of steps"]
-    assert bad["Phase 3 unique instances ≥ Phase 1's"]
+    assert bad["Phase 3 unique instances ≥ Phase 1's"] and bad["Phase 3 coverage ≥ random + 10 points"]
+    low = dict((n, ok) for n, ok, _ in bench.targets(_summary(0.61, 3.5, 5.0, 13.0, 0.10, r_cov=0.505), "quickstart"))
+    assert not low["Phase 3 coverage ≥ random + 10 points"] and low["Phase 1 coverage ≥ random + 10 points"]
+    no_frontier = {k: v for k, v in _summary(0.61, 3.5, 5.0, 13.0, 0.10).items() if k != "frontier"}
+    assert "Phase 3 unique instances ≥ the repaired frontier's" not in dict(
+        (n, ok) for n, ok, _ in bench.targets(no_frontier, "quickstart"))
 
 
 def test_explore_targets_compare_phase3_with_frontier(bench):

@@ -166,6 +166,11 @@ def test_packaged_quickstart_is_the_example_with_the_papers_three_phases():
     assert [p.name for p in spec.curriculum] == ["geometric", "object-aware", "semantic"]
     assert spec.scene.plugin == "rooms" and spec.vlm.plugin == "scene-oracle" and spec.detector.plugin == "oracle-seg"
     assert 1000 <= spec.total_steps() <= 10_000
+    assert spec.agent.algo == "ppo" and spec.agent.imitation is not None and spec.agent.imitation.teacher == "nbv"
+    assert spec.eval.acting == "sampled" and spec.env.observe_grid
+    ddpg = load_spec(root / "examples" / "quickstart-ddpg.yaml")  # the base of the val screens
+    assert ddpg.agent.algo == "ddpg" and ddpg.agent.imitation is None
+    assert [p.model_dump() for p in ddpg.curriculum] == [p.model_dump() for p in spec.curriculum]
     paper = load_spec(root / "examples" / "paper.yaml")
     assert [dict(p.weights) for p in paper.curriculum] == [
         {"geometric": 1.0}, {"geometric": 0.25, "objects": 0.75},
@@ -180,7 +185,7 @@ def test_packaged_quickstart_trains_its_three_phases_at_a_tiny_budget(tmp_path):
 
     tiny = ["env.width=32", "env.height=24", "env.state_size=16", "env.max_steps=5", "env.renderer=tiny",
             "curriculum.0.steps=4", "curriculum.1.steps=4", "curriculum.2.steps=4",
-            "agent.learning_starts=2", "agent.batch_size=2", "agent.buffer_size=64",
+            "agent.imitation.steps=8", "agent.ppo.n_steps=8", "agent.ppo.batch_size=4",
             "train.checkpoint_every=4", "train.tensorboard=false"]
     run = train(None, name="quickstart", output_dir=tmp_path, overrides=tiny, handle_signals=False)
     assert run.result is not None and not run.result.error and not run.result.interrupted
@@ -189,6 +194,8 @@ def test_packaged_quickstart_trains_its_three_phases_at_a_tiny_budget(tmp_path):
     checkpoints = run.path / "checkpoints"
     assert all((checkpoints / f"phase-{k}.pt").is_file() for k in (1, 2, 3))
     assert json.loads((run.path / "metadata.json").read_text(encoding="utf-8"))["status"] == "completed"
+    metrics = [json.loads(line) for line in (run.path / "metrics.jsonl").read_text(encoding="utf-8").splitlines()]
+    assert sum(m["steps"] for m in metrics if m.get("type") == "imitation") == 8  # the planner first
 
 
 def test_trainer_puts_process_wide_settings_back_on_close():

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-QUICKSTART = ROOT / "semx" / "examples" / "quickstart.yaml"
+QUICKSTART = ROOT / "examples" / "quickstart-ddpg.yaml"  # DDPG: env workers (the imitation refuses them)
 
 SCRIPTS = {
     "train": """
