@@ -122,6 +122,11 @@ class CheckpointCallback(Callback):
             self.save(trainer)
         return True
 
+    def on_imitation_end(self, trainer: Trainer, rounds: list[dict[str, Any]]) -> None:
+        # a step-0 checkpoint that records the imitation done: a run stopped before its first
+        # step checkpoint resumes from here instead of imitating again
+        self.save(trainer)
+
     def on_phase_end(self, trainer: Trainer, phase_index: int) -> None:
         payload = self._payload(trainer, include_buffer=False)
         payload["phase"] = {"number": phase_index + 1, "name": trainer.spec.curriculum[phase_index].name}

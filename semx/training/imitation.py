@@ -14,7 +14,8 @@ The imitation runs once, at the start of the first phase, in that phase's scenes
 length, with its own episode seeds (``derive(seed, "imitation-episode", k)``) and its own
 generator (``"imitation"``): the curriculum's episodes, counters and seeds are those of the same
 run without it. Its steps are extra to the curriculum's. A run stopped during it does it again
-on ``--resume`` (it writes no checkpoint of its own); once done, the agent's checkpoint says so.
+on ``--resume``; when it ends the checkpoint callback writes a step-0 checkpoint, and that one and
+every later one say it is done, so a resume never repeats it.
 """
 
 from __future__ import annotations

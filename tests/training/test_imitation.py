@@ -197,3 +197,46 @@ def _privileged(env, name, field):
     from semx.env.wrappers import own_map_planner
 
     return own_map_planner(env, "privileged-tour", field)
+
+
+def test_a_run_stopped_after_its_imitation_resumes_from_it_and_ends_as_the_uninterrupted_run(tmp_path, tiny_spec_dict):
+    """The checkpoint written when the imitation ends (step 0) is a resume point: the run continued
+    from it does not imitate again, and it ends on the same policy, value and counters as the run
+    that never stopped."""
+    import json
+    import shutil
+
+    import yaml
+
+    from semx.training import checkpoints as ckpt
+    from semx.training.run_training import train
+
+    data = imitating_spec(tiny_spec_dict).model_dump(mode="json")
+    data["train"].update(checkpoint_every=1000, keep_checkpoints=10, tensorboard=False)
+    path = tmp_path / "imitate.yaml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    whole = train(path, name="whole", output_dir=tmp_path, handle_signals=False)
+    assert whole.result is not None and whole.result.completed
+    checkpoints = whole.path / "checkpoints"
+    first = ckpt.load(checkpoints / "step-000000000.pt")
+    assert first["counters"]["global_step"] == 0 and first["agent"]["imitation"]["done"]
+
+    # the same run as it stood had it been stopped before its first curriculum step checkpoint
+    stopped = tmp_path / "stopped"
+    shutil.copytree(whole.path, stopped)
+    for kept in (stopped / "checkpoints").iterdir():
+        if kept.name != "step-000000000.pt":
+            kept.unlink()
+    meta = json.loads((stopped / "metadata.json").read_text(encoding="utf-8"))
+    (stopped / "metadata.json").write_text(json.dumps({**meta, "status": "interrupted"}), encoding="utf-8")
+    warned: list[str] = []
+    resumed = train(resume=stopped, handle_signals=False, warn=warned.append)
+    assert resumed.result is not None and resumed.result.completed
+    assert any("from step-000000000.pt" in w for w in warned), warned
+    records = [json.loads(line) for line in (stopped / "metrics.jsonl").read_text(encoding="utf-8").splitlines()]
+    assert [r["round"] for r in records if r["type"] == "imitation"] == [1, 2, 3]  # once, before the stop
+
+    a, b = ckpt.load(checkpoints / "phase-1.pt"), ckpt.load(stopped / "checkpoints" / "phase-1.pt")
+    assert a["counters"] == b["counters"]
+    policy_a, policy_b = a["agent"]["policy"], b["agent"]["policy"]
+    assert policy_a.keys() == policy_b.keys() and all(torch.equal(policy_a[k], policy_b[k]) for k in policy_a)
