@@ -181,22 +181,16 @@ def evaluate_all(args: argparse.Namespace, out: Path, seeds: list[int]) -> dict[
 
 def read_committed(paths: list[Path]) -> dict[str, dict[int, list[dict]]]:
     """``{policy label: {seed: [record rows]}}`` (baselines under -1) from committed records: a
-    ``results/<config>/episodes.csv`` (read by ``scripts/results.py``) or an ``episodes.jsonl``.
+    ``results/<config>/episodes.csv`` (:mod:`semx.evaluation.episodes_csv`) or an ``episodes.jsonl``.
     A baseline's rows come from the first file that has them."""
-    import importlib.util
-
+    from semx.evaluation.episodes_csv import read_csv, to_records
     from semx.evaluation.tables import read_records
 
-    spec = importlib.util.spec_from_file_location("semx_results_script", Path(__file__).resolve().parents[1]
-                                                  / "scripts" / "results.py")
-    assert spec is not None and spec.loader is not None
-    results = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(results)
     by_label: dict[str, dict[int, list[dict]]] = {}
     for path in paths:
         if not path.is_file():
             raise SystemExit(f"{path}: no such records file")
-        recs = results.to_records(results.read_csv(path)) if path.suffix == ".csv" else read_records(path)
+        recs = to_records(read_csv(path)) if path.suffix == ".csv" else read_records(path)
         mine: dict[str, dict[int, list[dict]]] = {}
         for r in recs:  # the CSV's policy column is already "Phase k" or "Phase k (sampled)"
             label = r.label if r.phase is None or path.suffix == ".csv" else \

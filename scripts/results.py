@@ -39,6 +39,7 @@ from typing import Any
 from semx.evaluation import stats
 from semx.evaluation import tables as evaluation_tables
 from semx.evaluation.measures import MEASURES, Comparison, compare, interval_text, seed_groups
+from semx.evaluation.episodes_csv import EPISODE_FIELDS, read_csv, to_records
 from semx.evaluation.metrics import EpisodeRecord
 from semx.evaluation.stats import Estimate
 from semx.spec import PROTOCOL
@@ -57,16 +58,7 @@ TABLE2_SCENES = ("kitchen-23", "living_room-23", "bedroom-23", "bathroom-23")
 #: the protocol the records of ``collect`` come from: benchmarks/learning.py's defaults
 EVAL_PROTOCOL = {"scenes": PROTOCOL.scenes, "episodes": PROTOCOL.episodes, "steps": PROTOCOL.steps, "seed": PROTOCOL.seed}
 
-EPISODE_FIELDS = (
-    "policy", "phase", "train_seed", "scene_id", "episode", "steps", "path_length_m", "tdo", "tcs", "tdc",
-    "detector_frames", "unique_instances", "unique_classes", "instance_confidence", "coverage", "coverage_auc",
-    "collisions", "stuck_steps", "vlm_queries", "vlm_query_rate", "query_levels", "a_left", "a_forward", "a_right",
-    "a_query",
-)
 TRAINING_FIELDS = ("train_seed", "step", "phase", "query_rate", "collision_rate", "steps_per_second")
-INT_FIELDS = {"cell", "phase", "train_seed", "episode", "steps", "tdo", "tdc", "detector_frames", "unique_instances",
-              "unique_classes", "collisions", "stuck_steps", "vlm_queries", "a_left", "a_forward", "a_right", "a_query",
-              "step"}
 
 #: Table 1's measures (semx.evaluation.measures), each shown where the records hold its fields
 TABLE1 = ("max_pl", "tdo_total", "tcs_total", "mc", "coverage", "coverage_auc", "unique_instances", "unique_classes",
@@ -78,20 +70,6 @@ TABLE2 = (("pl", "path_length_m"), ("tdo", "tdo"), ("tcs", "tcs"), ("mc", "mc"))
 # --------------------------------------------------------------------------------------------
 # Records and their statistics (semx.evaluation.stats, on the measures' declarations)
 # --------------------------------------------------------------------------------------------
-
-
-def to_records(rows: Iterable[dict[str, Any]]) -> list[EpisodeRecord]:
-    """episodes.csv rows as evaluation records: a policy's name is its label, a baseline's
-    training seed (−1 in the file) is None, so that it pairs with every seed's episodes."""
-    known = set(EpisodeRecord.__dataclass_fields__)
-    out = []
-    for r in rows:
-        data = {k: v for k, v in r.items() if k in known and v is not None}
-        data.update(label=r["policy"], seed=EVAL_PROTOCOL["seed"], phase=r["phase"] or None,
-                    training_seed=None if r["train_seed"] == -1 else r["train_seed"],
-                    actions=[r.get(f"a_{a}") or 0 for a in ("left", "forward", "right", "query")])
-        out.append(EpisodeRecord(**data))
-    return out
 
 
 def _fields(rows: Sequence[dict[str, Any]]) -> set[str]:
@@ -204,27 +182,6 @@ def query_curve(training: Sequence[dict[str, Any]], phase: int) -> list[tuple[in
 # --------------------------------------------------------------------------------------------
 # Records on disk
 # --------------------------------------------------------------------------------------------
-
-
-def _coerce(row: dict[str, str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in row.items():
-        if v == "":
-            out[k] = None
-        elif k in INT_FIELDS:
-            out[k] = int(v)
-        elif k in ("policy", "scene_id"):
-            out[k] = v
-        elif k == "query_levels":
-            out[k] = [int(x) for x in v.split()]
-        else:
-            out[k] = float(v)
-    return out
-
-
-def read_csv(path: Path) -> list[dict[str, Any]]:
-    with path.open(encoding="utf-8", newline="") as f:
-        return [_coerce(r) for r in csv.DictReader(f)]
 
 
 def write_csv(path: Path, fields: Sequence[str], rows: Iterable[dict[str, Any]]) -> None:

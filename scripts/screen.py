@@ -63,13 +63,9 @@ def grid_records(grid_out: Path) -> list[EpisodeRecord]:
 def csv_records(path: Path) -> list[EpisodeRecord]:
     """A configuration's ``episodes.csv`` as records, read by ``scripts/results.py`` (a phase's
     label is its ``policy``, e.g. ``Phase 1 (sampled)``)."""
-    import importlib.util
+    from semx.evaluation.episodes_csv import read_csv, to_records
 
-    spec = importlib.util.spec_from_file_location("semx_results_script", Path(__file__).with_name("results.py"))
-    assert spec is not None and spec.loader is not None
-    results = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(results)
-    return list(results.to_records(results.read_csv(path)))
+    return list(to_records(read_csv(path)))
 
 
 def read_source(source: Path) -> tuple[list[EpisodeRecord], dict[str, list[EpisodeRecord]], str]:
