@@ -467,10 +467,10 @@ def targets(summary: dict[str, dict[str, Any]], which: str, comps: list[Any] | N
     if which == "quickstart" and "random" in summary:
         p1 = phases[0]
         cov, rcov = m(p1, "coverage"), m("random", "coverage")
-        out.append(("Phase 1 coverage ≥ random + 10 points", cov >= rcov + 0.10,
+        out.append((f"{p1} coverage ≥ random + 10 points", cov >= rcov + 0.10,
                     f"{100 * cov:.1f} % vs {100 * rcov:.1f} % + 10"))
         pl, rpl = m(p1, "max_pl"), m("random", "max_pl")
-        out.append(("Phase 1 Max PL ≥ random's", pl >= rpl, f"{pl:.2f} m vs {rpl:.2f} m"))
+        out.append((f"{p1} Max PL ≥ random's", pl >= rpl, f"{pl:.2f} m vs {rpl:.2f} m"))
         rc = m("random", "collisions")
         for p in phases:
             c = m(p, "collisions")
@@ -485,7 +485,7 @@ def targets(summary: dict[str, dict[str, Any]], which: str, comps: list[Any] | N
                         f"{ui:.2f} vs {fi:.2f}" + _paired_note(comps, last, "frontier", "unique_instances")))
         out.append((f"{last} unique instances ≥ 1.15 × random's", ui >= 1.15 * ri,
                     f"{ui:.2f} vs 1.15 × {ri:.2f} = {1.15 * ri:.2f}"))
-        out.append((f"{last} unique instances ≥ Phase 1's", ui >= p1i, f"{ui:.2f} vs {p1i:.2f}"))
+        out.append((f"{last} unique instances ≥ {p1}'s", ui >= p1i, f"{ui:.3f} vs {p1i:.3f}"))
         q = m(last, "vlm_query_rate")
         out.append((f"{last} queries on 2–30 % of steps", 0.02 <= q <= 0.30, f"{100 * q:.1f} %"))
     if which == "planners":

@@ -48,10 +48,10 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
 DOC = ROOT / "docs" / "results.md"
 IMG = ROOT / "docs" / "img" / "results"
-CONFIGS = ("paper-cpu", "explore-cpu", "explore-ppo", "explore-imitate", "explore-imitate-10k")
+CONFIGS = ("paper-cpu", "explore-cpu", "explore-ppo", "explore-imitate", "explore-imitate-10k", "quickstart")
 #: configurations whose last phases are compared, paired on (training seed, room, pose)
 CONFIG_PAIRS = (("explore-ppo", "explore-cpu"), ("explore-imitate", "explore-ppo"),
-                ("explore-imitate-10k", "explore-imitate"))
+                ("explore-imitate-10k", "explore-imitate"), ("quickstart", "explore-imitate"))
 BASELINES = ("random", "frontier")
 #: the Table-2 scenes: the first test room of each type, fixed before any result was seen
 TABLE2_SCENES = ("kitchen-23", "living_room-23", "bedroom-23", "bathroom-23")
