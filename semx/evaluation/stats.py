@@ -393,6 +393,10 @@ def probability_of_improvement_interval(x: Mapping[Any, Sequence[float]], y: Map
     tasks = [t for t in x if t in y and len(x[t]) and len(y[t])]
     if not tasks:
         return Interval(math.nan, math.nan, math.nan, 0, "tasks", "bootstrap")
+    if all(len(x[t]) == 1 and len(y[t]) == 1 for t in tasks):
+        # one run a side (one training seed): every resample is the sample, so there is no interval
+        return Interval(probability_of_improvement(x, y), math.nan, math.nan, len(tasks), "tasks",
+                        "none: one run per task")
     rng = np.random.default_rng(seed)
     total = np.zeros(resamples)
     for t in tasks:

@@ -405,21 +405,24 @@ def to_rich(table: Table, transpose: bool = False) -> RichTable:
     ``transpose`` puts the columns down the side (one column per row), which reads better in a
     narrow terminal when there are many measures and few rows.
     """
+    from rich.markup import escape
     from rich.table import Table as RichTable
 
-    t = RichTable(title=table.title, caption=table.note or None, caption_justify="left")
+    # the text is the table's own, never rich markup: "[bootstrap]" in a header stays on screen
+    t = RichTable(title=escape(table.title), caption=escape(table.note) if table.note else None,
+                  caption_justify="left")
     if transpose:
         first, rest = table.columns[0], table.columns[1:]
         t.add_column("")
         for r in table.rows:
-            t.add_column(format_value(r.get(first.key)), justify="right")
+            t.add_column(escape(format_value(r.get(first.key))), justify="right")
         for c in rest:
-            t.add_row(c.header, *(table.cell(r, c) for r in table.rows))
+            t.add_row(escape(c.header), *(escape(str(table.cell(r, c))) for r in table.rows))
         return t
     for i, c in enumerate(table.columns):
-        t.add_column(c.header, justify="left" if i == 0 else "right", overflow="fold", no_wrap=i == 0)
+        t.add_column(escape(c.header), justify="left" if i == 0 else "right", overflow="fold", no_wrap=i == 0)
     for r in table.rows:
-        t.add_row(*(table.cell(r, c) for c in table.columns))
+        t.add_row(*(escape(str(table.cell(r, c))) for c in table.columns))
     return t
 
 

@@ -221,3 +221,19 @@ def test_declared_aggregations_on_hand_made_records():
     assert MEASURES["tdo_total"].summarize(recs) == pytest.approx(45.0)  # one evaluation: a bare total
     assert MEASURES["max_pl"].summarize(recs).over == "rooms"
     assert MEASURES["collisions"].higher_is_better is False
+
+
+def test_a_table_on_the_terminal_shows_its_brackets_as_text():
+    # rich would read "[bootstrap]" as a style tag and drop it from the header and the note
+    from rich.console import Console
+
+    from semx.evaluation.tables import Column, Table, to_rich
+
+    t = Table("t", "Title [x]", [Column("a", "P(better) [bootstrap]"), Column("b", "B")],
+              [{"a": "0.50 [0.40, 0.60]", "b": "[red]"}], note="P(better) [bootstrap]: see [docs].")
+    for transpose in (False, True):
+        con = Console(width=200, record=True)
+        con.print(to_rich(t, transpose=transpose))
+        text = " ".join(con.export_text().split())  # the caption wraps at the table's width
+        assert "P(better) [bootstrap]" in text and "[red]" in text and "see [docs]." in text
+        assert "Title [x]" in text

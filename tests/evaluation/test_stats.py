@@ -113,6 +113,12 @@ def test_probability_of_improvement_is_the_mann_whitney_statistic_over_nm():
     assert iv.value == pytest.approx(expected) and 0.0 <= iv.low <= iv.value <= iv.high <= 1.0
     assert iv.label == "over 4 tasks"
     assert math.isnan(stats.probability_of_improvement({"a": [1.0]}, {"b": [0.0]}))
+    # one run a side (one training seed): the point stands, and there is no interval to resample
+    one = stats.probability_of_improvement_interval({t: x[t][:1] for t in x}, {t: y[t][:1] for t in y})
+    assert one.value == pytest.approx(stats.probability_of_improvement({t: x[t][:1] for t in x},
+                                                                       {t: y[t][:1] for t in y}))
+    assert math.isnan(one.low) and math.isnan(one.high)
+    assert stats.format_interval(one) == f"{one.value:.2f}"
 
 
 def test_power_of_the_paired_t_test_matches_textbook_sample_sizes():
