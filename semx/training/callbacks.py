@@ -8,6 +8,7 @@ on the run's health); :func:`semx.training.run_training.train` adds :class:`Heal
 from __future__ import annotations
 
 import json
+import math
 import signal
 import time
 from pathlib import Path
@@ -235,7 +236,7 @@ class MetricsLogger(Callback):
             n = max(step - self.step0, 1)
             values = {
                 "charts/steps_per_second": n / max(now - self.t0, 1e-9),
-                "charts/noise_sigma": event.noise_scale,
+                **({} if math.isnan(event.noise_scale) else {"charts/noise_sigma": event.noise_scale}),
                 "charts/buffer_size": len(trainer.buffer),
                 "charts/collision_rate": self.collisions / n,
                 "vlm/query_rate": self.queries / n,

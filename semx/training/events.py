@@ -65,7 +65,7 @@ class StepEvent:
     phase_steps: int
     result: StepResult
     losses: dict[str, float] | None  # the last update's losses, None if no update ran
-    noise_scale: float
+    noise_scale: float  # the exploration noise's sigma; NaN for a learner without one (PPO samples)
 
 
 @dataclass

@@ -19,6 +19,7 @@ stopping on a signal. ``on_step`` returning ``False`` stops the run after that s
 
 from __future__ import annotations
 
+import math
 import time
 from typing import TYPE_CHECKING, Any, Callable, Iterable
 
@@ -215,7 +216,7 @@ class Trainer:
                 return True, f"{err} at step {self.global_step}"
             self.between_steps = True
             event = StepEvent(self.global_step, index, self.phase_step, budget, result, losses,
-                              self.collector.noise.sigma(self.schedule_step))
+                              math.nan if self.on_policy else self.collector.noise.sigma(self.schedule_step))
             keep_going = True
             for cb in self.callbacks:
                 keep_going = (cb.on_step(self, event) is not False) and keep_going

@@ -186,7 +186,7 @@ def test_packaged_quickstart_trains_its_three_phases_at_a_tiny_budget(tmp_path):
     tiny = ["env.width=32", "env.height=24", "env.state_size=16", "env.max_steps=5", "env.renderer=tiny",
             "curriculum.0.steps=4", "curriculum.1.steps=4", "curriculum.2.steps=4",
             "agent.imitation.steps=8", "agent.ppo.n_steps=8", "agent.ppo.batch_size=4",
-            "train.checkpoint_every=4", "train.tensorboard=false"]
+            "train.checkpoint_every=4", "train.tensorboard=false", "train.log_every=4"]
     run = train(None, name="quickstart", output_dir=tmp_path, overrides=tiny, handle_signals=False)
     assert run.result is not None and not run.result.error and not run.result.interrupted
     assert run.result.global_step == 12
@@ -196,6 +196,9 @@ def test_packaged_quickstart_trains_its_three_phases_at_a_tiny_budget(tmp_path):
     assert json.loads((run.path / "metadata.json").read_text(encoding="utf-8"))["status"] == "completed"
     metrics = [json.loads(line) for line in (run.path / "metrics.jsonl").read_text(encoding="utf-8").splitlines()]
     assert sum(m["steps"] for m in metrics if m.get("type") == "imitation") == 8  # the planner first
+    scalars = [m for m in metrics if m.get("type") == "scalars"]
+    assert len(scalars) == 3 and all("charts/steps_per_second" in m for m in scalars)
+    assert not any("charts/noise_sigma" in m for m in scalars)  # PPO samples: it has no noise to log
 
 
 def test_trainer_puts_process_wide_settings_back_on_close():
@@ -248,6 +251,7 @@ def test_vlm_stats_are_logged_each_interval(tmp_path):
     scalars = [json.loads(line) for line in run.metrics_path.read_text().splitlines()]
     scalars = [r for r in scalars if r["type"] == "scalars"]
     assert [r["step"] for r in scalars] == [40, 80, 120]
+    assert all(0 < r["charts/noise_sigma"] <= 1 for r in scalars)  # DDPG's exploration noise
     for r in scalars:
         for key in ("queries", "failures", "retries", "cost_usd", "latency_mean_s"):
             assert f"vlm/{key}" in r, key
