@@ -19,6 +19,7 @@ a low obstacle still counts through its individual floor pixels.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -46,6 +47,14 @@ class ColumnRays:
     floor_points: np.ndarray
 
 
+@functools.lru_cache(maxsize=64)
+def _samples(size: int, most: int) -> np.ndarray:
+    """At most ``most`` evenly spaced pixel indices in ``range(size)`` (read-only, shared)."""
+    out = np.unique(np.linspace(0, size - 1, min(size, most)).round().astype(int))
+    out.setflags(write=False)
+    return out
+
+
 def column_rays(
     depth: np.ndarray,
     pose: Pose,
@@ -66,8 +75,7 @@ def column_rays(
     # the frame may have been rendered at another size than the intrinsics say: rescale
     k = camera.resized(w, h)
     fx, fy, cx, cy = k.fx, k.fy, k.cx, k.cy
-    cols = np.unique(np.linspace(0, w - 1, min(w, max_columns)).round().astype(int))
-    rows = np.unique(np.linspace(0, h - 1, min(h, max_rows)).round().astype(int))
+    cols, rows = _samples(w, max_columns), _samples(h, max_rows)
     sub = d[np.ix_(rows, cols)]
     u = cols[None, :].astype(np.float64)
     v = rows[:, None].astype(np.float64)
@@ -111,7 +119,8 @@ def _sample_segments(
     b, a, z = bearing[ok], r0[ok], r1[ok]
     n = np.ceil((z - a) / step).astype(int) + 1
     idx = np.repeat(np.arange(len(b)), n)
-    offs = np.concatenate([np.arange(k) for k in n]) * step
+    # 0, 1, …, n_i − 1 along each ray, without a Python loop over the columns
+    offs = (np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)) * step
     dist = np.minimum(a[idx] + offs, z[idx])
     return np.stack(
         [origin[0] + dist * np.cos(b[idx]), origin[1] + dist * np.sin(b[idx])], axis=1

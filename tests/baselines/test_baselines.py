@@ -310,3 +310,17 @@ def test_privileged_tour_beats_random(env):
     assert any(c.title.startswith("privileged-tour (privileged)") for c in table2(rnd + tour).columns)
     agent = [dataclasses.replace(r, label="Phase 1", phase=1, training_seed=0) for r in rnd]
     assert [c.baseline for c in comparisons(agent + rnd + tour)] == ["random", "privileged-tour (privileged)"]
+
+
+def test_unique_cells_returns_what_numpys_row_unique_returns():
+    from semx.baselines.lattice import unique_cells
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 57, 4000):
+        rc = rng.integers(-4, 90, size=(n, 2)).astype(np.int64)
+        u, inv = unique_cells(rc)
+        ref_u, ref_inv = np.unique(rc, axis=0, return_inverse=True)
+        assert np.array_equal(u, ref_u) and np.array_equal(inv, ref_inv.reshape(-1))
+        assert np.array_equal(u[inv], rc)
+    empty_u, empty_inv = unique_cells(np.zeros((0, 2), np.int64))
+    assert empty_u.shape == (0, 2) and empty_inv.shape == (0,)
