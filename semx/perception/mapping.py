@@ -70,13 +70,33 @@ def column_rays(
     Returns higher than ``overhead_m`` above the camera (a ceiling, a high shelf) are neither
     floor nor obstacle: the agent passes under them.
     """
-    d = np.asarray(depth, dtype=np.float64)
+    d = np.asarray(depth)
     h, w = d.shape
+    cols, rows = _samples(w, max_columns), _samples(h, max_rows)
+    # every pixel when the frame is no larger than the samples (the CPU configurations' 128×96)
+    sub = (d if (len(rows), len(cols)) == (h, w) else d[np.ix_(rows, cols)]).astype(np.float64)
+    # the coverage meter, the agent's own map and a planner's map each reduce the same frame:
+    # the same samples from the same pose give the same rays
+    key = (pose, camera, floor_tol_m, overhead_m, w, h, max_columns, max_rows)
+    for k_, sub_, rays_ in _RECENT:
+        if k_ == key and np.array_equal(sub_, sub):
+            return rays_
+    rays = _column_rays(sub, rows, cols, w, h, pose, camera, floor_tol_m, overhead_m)
+    _RECENT.append((key, sub, rays))
+    del _RECENT[:-_RECENT_SIZE]
+    return rays
+
+
+#: the last few reductions of :func:`column_rays` (their arrays are read-only)
+_RECENT: list[tuple[tuple[Any, ...], np.ndarray, ColumnRays]] = []
+_RECENT_SIZE = 4
+
+
+def _column_rays(sub: np.ndarray, rows: np.ndarray, cols: np.ndarray, w: int, h: int, pose: Pose,
+                 camera: CameraIntrinsics, floor_tol_m: float, overhead_m: float) -> ColumnRays:
     # the frame may have been rendered at another size than the intrinsics say: rescale
     k = camera.resized(w, h)
     fx, fy, cx, cy = k.fx, k.fy, k.cx, k.cy
-    cols, rows = _samples(w, max_columns), _samples(h, max_rows)
-    sub = d[np.ix_(rows, cols)]
     u = cols[None, :].astype(np.float64)
     v = rows[:, None].astype(np.float64)
     valid = np.isfinite(sub) & (sub > camera.near * 0.5) & (sub < camera.far * 0.999)
@@ -99,7 +119,7 @@ def column_rays(
     left_f = left[floor]
     px = pose.x + c * fwd_f - s * left_f
     py = pose.y + s * fwd_f + c * left_f
-    return ColumnRays(
+    rays = ColumnRays(
         origin=(pose.x, pose.y),
         bearing=bearing,
         floor_near=floor_near,
@@ -107,6 +127,9 @@ def column_rays(
         block=block,
         floor_points=np.stack([px, py], axis=1) if px.size else np.zeros((0, 2)),
     )
+    for a in (rays.bearing, rays.floor_near, rays.floor_far, rays.block, rays.floor_points):
+        a.setflags(write=False)  # shared by every caller that reduces the same frame
+    return rays
 
 
 def _sample_segments(

@@ -36,6 +36,26 @@ def frame_at(pose: Pose, depth: np.ndarray) -> Frame:
                  camera=CAM)
 
 
+def test_column_rays_of_a_frame_reduced_again_are_the_first_ones_and_never_stale():
+    from semx.perception import mapping
+
+    depth, pose = wall_depth(2.5), Pose(0.0, 0.0, 0.0)
+    first = column_rays(depth, pose, CAM)
+    assert column_rays(depth, pose, CAM) is first  # the meter, the own map and a planner share it
+    assert column_rays(depth.copy(), pose, CAM) is first  # the same samples, another array
+    with pytest.raises(ValueError):
+        first.block[0] = 0.0  # shared: no caller may change it
+    moved = column_rays(depth, Pose(1.0, 0.0, 0.0), CAM)
+    assert moved is not first and moved.floor_points[:, 0].min() > first.floor_points[:, 0].min()
+    depth[:, :] = wall_depth(1.5)  # a buffer rewritten in place is a new frame
+    nearer = column_rays(depth, pose, CAM)
+    assert nearer is not first and np.nanmax(nearer.block) < np.nanmax(first.block)
+    mapping._RECENT.clear()
+    fresh = column_rays(wall_depth(2.5), pose, CAM)
+    for name in ("bearing", "floor_near", "floor_far", "block", "floor_points"):
+        assert np.array_equal(getattr(fresh, name), getattr(first, name), equal_nan=True)
+
+
 def test_floor_seen_in_front_of_a_wall_lies_between_the_blind_zone_and_the_wall():
     rays = column_rays(wall_depth(2.5), Pose(0.0, 0.0, 0.0), CAM)
     # the central column sees floor from h / tan(fov/2) = 1.5 m (the blind zone) up to the wall
