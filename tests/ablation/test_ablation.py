@@ -234,15 +234,18 @@ def test_the_mask_query_screen_varies_only_the_mask_and_evaluates_on_val():
     assert {k for k in off["env"] if off["env"][k] != on["env"][k]} == {"mask_query"}
 
 
-def test_the_seed_grid_trains_its_configuration_unchanged_on_the_evidence_protocol():
-    """examples/explore-imitate-10k-seeds.yaml: one cell, the protocol's 10 seeds, each trial the
+@pytest.mark.parametrize("config", ["explore-imitate-10k", "quickstart"])
+def test_the_seed_grid_trains_its_configuration_unchanged_on_the_evidence_protocol(config):
+    """examples/<config>-seeds.yaml: one cell, the protocol's 10 seeds, each trial the
     configuration's own spec and seed (tensorboard off) evaluated on the protocol benchmarks/learning.py uses."""
     from semx.spec import PROTOCOL, load_spec
 
-    (cell,) = expand(load_grid(ROOT / "examples" / "explore-imitate-10k-seeds.yaml"))
+    grid = load_grid(ROOT / "examples" / f"{config}-seeds.yaml")
+    assert grid.name == config  # the grid's output folder, runs/ablations/<config>
+    (cell,) = expand(grid)
     assert [t.seed for t in cell.trials] == list(range(PROTOCOL.min_seeds))
     for trial in cell.trials:
-        own = load_spec(ROOT / "examples" / "explore-imitate-10k.yaml", [f"seed={trial.seed}"]).model_dump(mode="json")
+        own = load_spec(ROOT / "examples" / f"{config}.yaml", [f"seed={trial.seed}"]).model_dump(mode="json")
         got = trial.spec.model_dump(mode="json")
         assert {k for k in own if own[k] != got[k]} == {"train", "eval"}
         assert {k for k in own["train"] if own["train"][k] != got["train"][k]} == {"tensorboard"}
