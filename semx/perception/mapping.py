@@ -69,6 +69,9 @@ def column_rays(
 
     Returns higher than ``overhead_m`` above the camera (a ceiling, a high shelf) are neither
     floor nor obstacle: the agent passes under them.
+
+    The last few reductions are remembered: a call with the same sampled depths, pose, camera
+    and settings returns the same :class:`ColumnRays`, whose arrays are read-only.
     """
     d = np.asarray(depth)
     h, w = d.shape
