@@ -195,14 +195,15 @@ def print_tables(tables: Any, quiet: bool = False) -> None:
         console.print(fitting(table))
 
 
-def print_summary(run_dir: Path, quiet: bool = False) -> None:
+def print_summary(run_dir: Path, quiet: bool = False, known: Any = None) -> None:
     """Evaluate a freshly trained run with its spec's eval protocol and print the Table-1 summary
-    (``semx train`` of the built-in quickstart ends with this)."""
+    (``semx train`` of the built-in quickstart ends with this). ``known``: the episodes that ran
+    while it trained (:class:`~semx.evaluation.ahead.EvalAhead`), not run again."""
     from semx.evaluation.evaluator import summary_tables
 
     bar, update = eval_progress(quiet)
     try:
-        tables = summary_tables(run_dir, progress=update)
+        tables = summary_tables(run_dir, progress=update, known=known)
     finally:
         if bar is not None:
             bar.stop()

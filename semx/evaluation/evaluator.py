@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Container, Mapping, Sequence
 
 from semx.composition import run_detects_always
 from semx.env import make_env, unwrap_env
@@ -102,9 +102,14 @@ def evaluate(
     figure_scenes: Sequence[str] | None = None,
     workers: int | str | None = None,
     video: VideoRequest | None = None,
+    known: EvalResult | None = None,
 ) -> EvalResult:
     """Evaluate phase checkpoints (1-based numbers, needs ``run_dir``) and baselines
     (:class:`~semx.spec.BaselineSpec` entries, or plugin names with default params).
+
+    ``known``: episodes already run under this protocol (:mod:`semx.evaluation.ahead` runs some
+    while the run trains). Those of the same plan are not run again: their records (and scene
+    maps) join the new ones in the in-process order. A ``known`` of another plan is ignored.
 
     ``figure_scenes`` is only checked here (each must be among the evaluated scenes), so that a
     typo fails before any episode runs. ``workers`` (default the spec's ``eval.workers``): 0 runs
@@ -134,13 +139,17 @@ def evaluate(
             # load every checkpoint first: a bad one fails before any episode runs
             agents = {k: load_phase_agent(run_dir, k, env, spec) for k in phases} if phases and run_dir is not None else {}
             labels = policy_jobs(spec, phases, baselines)
-            n = _workers_for(wanted, len(labels), plan) if own_env else 0
+            have = known_episodes(known, plan, [job.label for job in labels])
+            n = _workers_for(wanted, len(labels), plan, len(have)) if own_env else 0
             if n > 0:
                 from semx.evaluation.parallel import run_parallel
 
-                records, maps = run_parallel(spec, run_dir, labels, plan, n, progress, video=video)
+                records, maps = run_parallel(spec, run_dir, labels, plan, n, progress, video=video, skip=have)
             else:
-                records, maps = _run_here(spec, env, plan, _policies(spec, env, labels, agents), progress, video)
+                records, maps = _run_here(spec, env, plan, _policies(spec, env, labels, agents), progress, video,
+                                          skip=have)
+            if have and known is not None:
+                return _joined(plan, labels, records, maps, have, known.maps)
             return EvalResult(plan, records, maps)
         finally:
             if threads is not None:
@@ -149,16 +158,38 @@ def evaluate(
                 env.close()
 
 
-def _workers_for(wanted: int | str, labels: int, plan: EvalPlan) -> int:
+def _workers_for(wanted: int | str, labels: int, plan: EvalPlan, known: int = 0) -> int:
     from semx.evaluation.parallel import resolve_eval_workers
 
-    episodes = labels * len(plan.scenes) * plan.episodes
+    episodes = labels * len(plan.scenes) * plan.episodes - known
     return resolve_eval_workers(wanted, episodes, episodes * plan.max_steps)
 
 
+def known_episodes(known: EvalResult | None, plan: EvalPlan, labels: Sequence[str]
+                   ) -> dict[tuple[str, str, int], EpisodeRecord]:
+    """``known``'s records of the rows ``labels`` on ``plan``'s episodes, by ``(label, scene,
+    episode)``; none when ``known`` ran another plan."""
+    if known is None or known.plan != plan:
+        return {}
+    wanted = set(labels)
+    planned = set(plan.scenes)
+    return {(r.label, r.scene_id, r.episode): r for r in known.records
+            if r.label in wanted and r.scene_id in planned and r.episode < plan.episodes}
+
+
+def _joined(plan: EvalPlan, labels: Sequence[PolicyJob], records: list[EpisodeRecord], maps: dict[str, TopDownMap],
+            have: Mapping[tuple[str, str, int], EpisodeRecord], known_maps: Mapping[str, TopDownMap]) -> EvalResult:
+    """The new and the known records in the in-process order (policy, scene, episode), and a map per scene."""
+    ran = {(r.label, r.scene_id, r.episode): r for r in records}
+    keys = [(job.label, s, e) for job in labels for s in plan.scenes for e in range(plan.episodes)]
+    joined = [ran[k] if k in ran else have[k] for k in keys]
+    return EvalResult(plan, joined, {s: maps.get(s) or known_maps[s] for s in plan.scenes
+                                     if s in maps or s in known_maps})
+
+
 def _run_here(spec: RunSpec, env: Any, plan: EvalPlan, jobs: list[tuple[str, int | None, Any, Mapping[str, float]]],
-              progress: ProgressFn | None, video: VideoRequest | None = None
-              ) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
+              progress: ProgressFn | None, video: VideoRequest | None = None,
+              skip: Container[tuple[str, str, int]] = ()) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
     """The episodes in this process, on ``env``, with the measuring detector if the plan asks for it."""
     measure = MeasureDetector(env, spec) if plan.detections == "every_step" else None
     base = unwrap_env(env)
@@ -166,7 +197,7 @@ def _run_here(spec: RunSpec, env: Any, plan: EvalPlan, jobs: list[tuple[str, int
     if measure is not None and forced is not None:
         base.force_segmentation = True  # the measuring detector reads every frame
     try:
-        return _run_jobs(env, jobs, plan, measure, progress, record_context(spec), video)
+        return _run_jobs(env, jobs, plan, measure, progress, record_context(spec), video, skip)
     finally:
         if measure is not None and forced is not None:
             base.force_segmentation = forced
@@ -200,10 +231,11 @@ def _policies(spec: RunSpec, env: Any, labels: Sequence[PolicyJob], agents: Mapp
 
 
 def _run_jobs(env: Any, jobs: list[tuple[str, int | None, Any, Mapping[str, float]]], plan: EvalPlan, measure: Any,
-              progress: ProgressFn | None, context: Mapping[str, Any], video: VideoRequest | None = None
-              ) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
-    """Every job's episodes on every planned scene, reporting progress; the records and one top-down map per scene."""
-    total = len(jobs) * len(plan.scenes) * plan.episodes
+              progress: ProgressFn | None, context: Mapping[str, Any], video: VideoRequest | None = None,
+              skip: Container[tuple[str, str, int]] = ()) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
+    """Every job's episodes on every planned scene but those in ``skip``, reporting progress; the
+    records and one top-down map per scene that ran an episode."""
+    total = sum((label, s, e) not in skip for label, *_ in jobs for s in plan.scenes for e in range(plan.episodes))
     records: list[EpisodeRecord] = []
     maps: dict[str, TopDownMap] = {}
     done = 0
@@ -211,6 +243,8 @@ def _run_jobs(env: Any, jobs: list[tuple[str, int | None, Any, Mapping[str, floa
         unwrap_env(env).set_phase(dict(weights), scenes=plan.scenes, max_steps=plan.max_steps)
         for si, scene_id in enumerate(plan.scenes):
             for ep in range(plan.episodes):
+                if (label, scene_id, ep) in skip:
+                    continue
                 tick = None
                 if progress is not None:
                     def tick(step: int, _l: str = label, _s: str = scene_id, _si: int = si, _e: int = ep,
@@ -259,7 +293,7 @@ def quick_summary(run_dir: str | Path, *, progress: ProgressFn | None = None, ep
 
 def summary_tables(run_dir: str | Path, *, progress: ProgressFn | None = None, episodes: int | None = 1,
                    steps: int | None = None, baselines: Sequence[Any] | None = None,
-                   workers: int | str | None = None) -> list[Table]:
+                   workers: int | str | None = None, known: EvalResult | None = None) -> list[Table]:
     """Evaluate every phase checkpoint of a run and the ``baselines`` (default the spec's
     ``eval.baselines``) on its spec's ``eval`` scenes from the same start poses, write the
     outputs into ``<run>/eval/``, and return the Table-1 layout's paper columns and a few more,
@@ -270,7 +304,9 @@ def summary_tables(run_dir: str | Path, *, progress: ProgressFn | None = None, e
     ``semx train`` costs about as much as the quickstart's training, and the tables say so;
     ``episodes=None`` takes ``eval.episodes``, and ``semx eval RUN`` runs the full protocol.
     ``workers`` as for :func:`evaluate` (default the spec's ``eval.workers``, ``auto``: the
-    quickstart's 160 episodes run on one worker per core)."""
+    quickstart's 160 episodes run on one worker per core). ``known``: episodes run already, as
+    :func:`evaluate` takes them (:class:`~semx.evaluation.ahead.EvalAhead` runs them while the run
+    trains); the tables say how many."""
     from semx.spec import load_spec
 
     run_dir = Path(run_dir)
@@ -284,16 +320,18 @@ def summary_tables(run_dir: str | Path, *, progress: ProgressFn | None = None, e
     t0 = time.perf_counter()
     result = evaluate(spec, run_dir=run_dir, phases=phases,
                       baselines=spec.eval.baselines if baselines is None else baselines, progress=progress,
-                      episodes=episodes, steps=steps, workers=workers)
+                      episodes=episodes, steps=steps, workers=workers, known=known)
     out = write_outputs(run_dir / EVAL_DIR, result, merge=False)
+    ahead = len(known_episodes(known, result.plan, sorted({r.label for r in result.records})))
     t1: Table = out["tables"][0]
     p = result.plan
     quick = p.episodes < spec.eval.episodes
     protocol = (f"Quick protocol: {len(p.scenes)} scenes × {p.episodes} start pose(s) × {p.max_steps} steps "
                 f"(`semx eval {run_dir}` runs the full one, {spec.eval.episodes} poses per scene)" if quick else
                 f"{len(p.scenes)} scenes × {p.episodes} start pose(s) × {p.max_steps} steps")
-    t1.note = (t1.note + f" {protocol}, evaluated in {time.perf_counter() - t0:.0f} s; all tables in "
-               f"{run_dir / EVAL_DIR}.")
+    while_training = f" ({ahead} of its {len(result.records)} episodes while training)" if ahead else ""
+    t1.note = (t1.note + f" {protocol}, evaluated in {time.perf_counter() - t0:.0f} s{while_training}; all "
+               f"tables in {run_dir / EVAL_DIR}.")
     tables = [t1.subset(SUMMARY_COLUMNS, title="Evaluation summary (Table 1 layout)"
                         + (", quick protocol" if quick else ""))]
     paired = next((t for t in out["tables"] if t.name == "paired"), None)

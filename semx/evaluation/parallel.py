@@ -29,13 +29,14 @@ from __future__ import annotations
 import collections
 import dataclasses
 import multiprocessing as mp
+import os
 import signal
 import sys
 import traceback
 from dataclasses import dataclass, field
 from multiprocessing.connection import wait
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Container, Mapping, Sequence
 
 from semx.env import unwrap_env
 from semx.envpool import _portable, reap, start_ignoring_sigint, usable_cpus, worker_stopped
@@ -213,9 +214,15 @@ class _Runner:
         self.env.close()
 
 
-def _worker_main(conn: Any, spec: RunSpec, run_dir: str | None, plan: EvalPlan, index: int, count: int) -> None:
+def _worker_main(conn: Any, spec: RunSpec, run_dir: str | None, plan: EvalPlan, index: int, count: int,
+                 nice: int = 0) -> None:
     """A worker: build the runner, then run each job received until ``None`` or the parent is gone."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; SIGTERM (its close) ends us
+    if nice:
+        try:
+            os.nice(nice)
+        except OSError:  # pragma: no cover - a platform without it runs at the parent's priority
+            pass
     runner: _Runner | None = None
     try:
         runner = _Runner(spec, run_dir, plan, index, count)
@@ -251,10 +258,11 @@ def _where(job: EpisodeJob, plan: EvalPlan) -> str:
     return f"{job.policy.label} on {job.scene_id}, episode {job.episode + 1}/{plan.episodes}"
 
 
-class _Workers:
-    """``n`` spawned worker processes, one job in flight each."""
+class Workers:
+    """``n`` spawned worker processes, one job in flight each; ``nice`` lowers their priority
+    (a worker that should only take what the parent leaves idle)."""
 
-    def __init__(self, spec: RunSpec, run_dir: str | None, plan: EvalPlan, n: int):
+    def __init__(self, spec: RunSpec, run_dir: str | None, plan: EvalPlan, n: int, nice: int = 0):
         ctx: Any = mp.get_context("spawn")
         self.plan = plan
         self.conns: list[Any] = []
@@ -262,7 +270,7 @@ class _Workers:
         try:
             for i in range(n):
                 parent, child = ctx.Pipe()
-                proc = ctx.Process(target=_worker_main, args=(child, spec, run_dir, plan, i, n),
+                proc = ctx.Process(target=_worker_main, args=(child, spec, run_dir, plan, i, n, nice),
                                    name=f"semx-eval-{i}", daemon=True)
                 start_ignoring_sigint(proc)
                 child.close()
@@ -358,18 +366,20 @@ class _Queue:
 
 
 def run_parallel(spec: RunSpec, run_dir: str | Path | None, policies: Sequence[PolicyJob], plan: EvalPlan,
-                 workers: int, progress: ProgressFn | None = None, video: VideoRequest | None = None
-                 ) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
+                 workers: int, progress: ProgressFn | None = None, video: VideoRequest | None = None,
+                 skip: Container[tuple[str, str, int]] = ()) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
     """Every policy's episodes on every planned scene over ``workers`` processes: the records in
-    the in-process order and one top-down map per scene (see the module doc)."""
-    jobs = episode_jobs(policies, plan, video)
+    the in-process order and one top-down map per scene that ran an episode (see the module doc).
+    ``skip``: the ``(label, scene, episode)`` episodes not to run (their records are known)."""
+    wanted = [j for j in episode_jobs(policies, plan, video) if (j.policy.label, j.scene_id, j.episode) not in skip]
+    jobs = [dataclasses.replace(j, index=i) for i, j in enumerate(wanted)]
     records: list[EpisodeRecord | None] = [None] * len(jobs)
     maps: dict[str, TopDownMap] = {}
     if not jobs:
         return [], maps
     n = max(1, min(int(workers), len(jobs)))
     queue = _Queue(jobs)
-    pool = _Workers(spec, str(run_dir) if run_dir is not None else None, plan, n)
+    pool = Workers(spec, str(run_dir) if run_dir is not None else None, plan, n)
     finished = False
     try:
         busy: dict[int, EpisodeJob] = {}
