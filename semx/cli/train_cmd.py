@@ -49,6 +49,7 @@ def train(
 ) -> None:
     """Train an agent through the spec's curriculum phases, writing a run folder."""
     from semx.cli._display import ProgressDisplay, print_summary
+    from semx.evaluation.ahead import EvalAhead
     from semx.training.run_training import train as run_training
 
     if resume is not None:
@@ -56,15 +57,22 @@ def train(
         if clashes:
             raise SemxError(f"--resume continues a run with its saved spec; drop {', '.join(clashes)}")
     display = None if quiet else ProgressDisplay()
+    summary = spec is None and resume is None  # the built-in quickstart ends with its Table-1 summary
+    # its baselines and its phases but the last are evaluated on a spare core while it trains
+    ahead = EvalAhead() if summary else None
     try:
-        run = run_training(spec, resume=resume, name=name, output_dir=output_dir, overrides=set_ or (),
-                           callbacks=[display] if display else [], warn=_warn)
+        try:
+            run = run_training(spec, resume=resume, name=name, output_dir=output_dir, overrides=set_ or (),
+                               callbacks=[c for c in (display, ahead) if c is not None], warn=_warn)
+        finally:
+            if display is not None:
+                display.progress.stop()
+        degraded = _report(run)
+        if summary:
+            print_summary(run.path, quiet, known=ahead.result() if ahead is not None else None)
     finally:
-        if display is not None:
-            display.progress.stop()
-    degraded = _report(run)
-    if spec is None and resume is None:  # the built-in quickstart ends with its Table-1 summary
-        print_summary(run.path, quiet)
+        if ahead is not None:
+            ahead.close()
     if degraded:
         _report_degraded(run.path, degraded)
 
@@ -87,6 +95,12 @@ def _report(run: Any) -> str | None:
               f"checkpoint {kept[-1] if kept else '(none)'} holds the last good state (before that update); "
               f"lower the learning rates or check the rewards before resuming", file=sys.stderr)
         raise typer.Exit(1)
+    if result.interrupted and result.imitation_stopped is not None:
+        total = run.spec.agent.imitation.steps if run.spec.agent.imitation is not None else "?"
+        console.print(f"stopped during the imitation, after {result.imitation_stopped} of its {total} steps; "
+                      "no checkpoint written: a resume imitates again from its first step", soft_wrap=True)
+        console.print(f"continue with: semx train --resume {run.path}", soft_wrap=True)
+        raise typer.Exit(_exit_code(run.signum))
     if result.interrupted:
         console.print(f"stopped at step {result.global_step}; checkpoint written in {run.folder.checkpoints}",
                       soft_wrap=True)

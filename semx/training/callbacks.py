@@ -73,6 +73,9 @@ class StopOnSignal(Callback):
     def on_step(self, trainer: Trainer, event: StepEvent) -> bool:
         return self.signum is None
 
+    def on_imitation(self, trainer: Trainer, done: int, total: int) -> bool:
+        return self.signum is None
+
 
 class CheckpointCallback(Callback):
     """Step checkpoints every N env steps, at each phase end and on a stop; phase checkpoints."""
@@ -137,6 +140,8 @@ class CheckpointCallback(Callback):
             self.save(trainer)
 
     def on_train_end(self, trainer: Trainer, result: TrainResult) -> None:
+        if result.imitation_stopped is not None:
+            return  # a half-done imitation is not a state to resume from: the resume imitates again
         if self.last_saved != trainer.global_step:
             self.save(trainer)
 

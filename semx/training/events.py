@@ -82,6 +82,9 @@ class TrainResult:
     #: why the run's inputs were broken beyond the spec's limits (``vlm.max_failure_share``,
     #: ``scene.max_repaired_share``), set at the end by the run folder's checks; else None
     degraded_reason: str | None = None
+    #: the imitation steps done when a stop ended the run during ``agent.imitation`` (no
+    #: checkpoint is written then: a resume imitates again from its first step); else None
+    imitation_stopped: int | None = None
 
     @property
     def status(self) -> str:
@@ -106,8 +109,11 @@ class Callback:
 
     def on_phase_end(self, trainer: Trainer, phase_index: int) -> None: ...
 
-    def on_imitation(self, trainer: Trainer, done: int, total: int) -> None:
-        """``agent.imitation`` has run ``done`` of its ``total`` env steps (before the first phase)."""
+    def on_imitation(self, trainer: Trainer, done: int, total: int) -> bool | None:
+        """``agent.imitation`` has run ``done`` of its ``total`` env steps (before the first
+        phase). Return False to stop the run: the imitation is dropped and no checkpoint is
+        written, so a resume imitates again from its first step."""
+        return None
 
     def on_imitation_end(self, trainer: Trainer, rounds: list[dict[str, Any]]) -> None:
         """``agent.imitation`` is done: one stats dict per DAgger round."""

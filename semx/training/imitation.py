@@ -13,9 +13,11 @@ the value net, so the first policy updates do not follow an untrained value's ad
 The imitation runs once, at the start of the first phase, in that phase's scenes and episode
 length, with its own episode seeds (``derive(seed, "imitation-episode", k)``) and its own
 generator (``"imitation"``): the curriculum's episodes, counters and seeds are those of the same
-run without it. Its steps are extra to the curriculum's. A run stopped during it does it again
-on ``--resume``; when it ends the checkpoint callback writes a step-0 checkpoint, and that one and
-every later one say it is done, so a resume never repeats it.
+run without it. Its steps are extra to the curriculum's. A run asked to stop during it (a
+callback's ``on_imitation`` returns False: the first Ctrl-C) stops after the current step with
+:class:`ImitationStopped` and writes no checkpoint, so ``--resume`` does it again from its first
+step and the run ends as the uninterrupted one; when it ends the checkpoint callback writes a
+step-0 checkpoint, and that one and every later one say it is done, so a resume never repeats it.
 """
 
 from __future__ import annotations
@@ -31,8 +33,17 @@ from semx.seeding import derive, generator
 if TYPE_CHECKING:
     from semx.training.trainer import Trainer
 
-#: progress(done steps, total steps) while it runs
-ImitationProgress = Callable[[int, int], None]
+#: progress(done steps, total steps) after each step; False stops the imitation (ImitationStopped)
+ImitationProgress = Callable[[int, int], "bool | None"]
+
+
+class ImitationStopped(Exception):
+    """The imitation was asked to stop after ``done`` of its ``total`` steps; what it learned is
+    dropped, as a resume does it again from its first step."""
+
+    def __init__(self, done: int, total: int):
+        super().__init__(f"stopped after {done} of {total} imitation steps")
+        self.done, self.total = int(done), int(total)
 
 
 def round_steps(steps: int, rounds: int) -> list[int]:
@@ -49,7 +60,8 @@ def teacher_share(round_index: int, rounds: int) -> float:
 def imitate(trainer: Trainer, progress: ImitationProgress | None = None) -> list[dict[str, Any]]:
     """Run ``trainer.spec.agent.imitation`` on ``trainer.env`` and ``trainer.agent``; one stats dict
     per round (teacher share, the learner's agreement with the labels of the round before it was
-    fitted on them, and the fit's loss and accuracy on all labels so far)."""
+    fitted on them, and the fit's loss and accuracy on all labels so far). Raises
+    :class:`ImitationStopped` when ``progress`` returns False."""
     spec, agent = trainer.spec, trainer.agent
     im = spec.agent.imitation
     if im is None:
@@ -85,8 +97,8 @@ def imitate(trainer: Trainer, progress: ImitationProgress | None = None) -> list
             if terminated or truncated:
                 obs = None
             done += 1
-            if progress is not None:
-                progress(done, total)
+            if progress is not None and progress(done, total) is False:
+                raise ImitationStopped(done, total)
         fit = agent.fit_labels(np.stack(observations), np.asarray(labels), epochs=im.epochs,
                                batch_size=im.batch_size, lr=im.lr, rng=rng)
         stats.append({"round": r + 1, "steps": budget, "teacher_share": teacher_steps / max(budget, 1),

@@ -214,6 +214,8 @@ def _record_end(run: Run, trainer: Trainer, result: TrainResult) -> None:
     save_vlm_state(run.folder, trainer)
     status = "completed" if result.completed else "interrupted"
     extra: dict[str, Any] = {}
+    if result.imitation_stopped is not None:
+        extra = {"stopped": "during the imitation", "imitation_steps_done": result.imitation_stopped}
     if result.error:
         status, extra = "failed", {"error": "NonFiniteLoss", "message": result.error}
     run.folder.write_metadata(run.spec, trainer, status=status, global_step=result.global_step,

@@ -62,6 +62,9 @@ class Trainer:
     def __init__(self, spec: RunSpec, callbacks: Iterable[Callback] = (),
                  env_factory: Callable[..., Any] | None = None, run_dir: str | None = None, registry: Any = None):
         self.spec = spec
+        self.run_dir = run_dir  #: the run folder (None: a trainer without one, as in tests)
+        #: the imitation steps done when a stop request ended the imitation (None: it was not stopped)
+        self.imitation_stopped: int | None = None
         self.callbacks = list(callbacks)
         a = spec.agent
         # process-wide: torch's thread count and the global RNGs (network init draws from torch's);
@@ -186,7 +189,8 @@ class Trainer:
                 cb.on_phase_end(self, index)
         self.stopped = interrupted
         outcome = TrainResult(self.global_step, self.phase_index, self.completed, interrupted,
-                              self.collector.episodes, time.perf_counter() - t0, error)
+                              self.collector.episodes, time.perf_counter() - t0, error,
+                              imitation_stopped=self.imitation_stopped)
         for cb in self.callbacks:
             cb.on_train_end(self, outcome)
         return outcome
@@ -198,7 +202,13 @@ class Trainer:
         self._start_phase(index, fresh=self.phase_step == 0)
         if index == 0 and self.phase_step == 0 and getattr(self.agent, "imitation", None) is not None \
                 and not self.agent.imitated:
-            self._imitate()
+            from semx.training.imitation import ImitationStopped
+
+            try:
+                self._imitate()
+            except ImitationStopped as stop:  # nothing to keep: a resume imitates from the start
+                self.imitation_stopped = stop.done
+                return True, None
         self.between_steps = True
         self.collector.phase_end = self.global_step + budget - self.phase_step  # no prefetch past it
         while self.phase_step < budget:
@@ -228,9 +238,11 @@ class Trainer:
         """``agent.imitation`` (:mod:`semx.training.imitation`), before the first phase's first step."""
         from semx.training.imitation import imitate
 
-        def progress(done: int, total: int) -> None:
+        def progress(done: int, total: int) -> bool:
+            keep_going = True
             for cb in self.callbacks:
-                cb.on_imitation(self, done, total)
+                keep_going = (cb.on_imitation(self, done, total) is not False) and keep_going
+            return keep_going
 
         imitation = self.spec.agent.imitation
         progress(0, int(imitation.steps) if imitation is not None else 0)

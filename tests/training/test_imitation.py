@@ -240,3 +240,58 @@ def test_a_run_stopped_after_its_imitation_resumes_from_it_and_ends_as_the_unint
     assert a["counters"] == b["counters"]
     policy_a, policy_b = a["agent"]["policy"], b["agent"]["policy"]
     assert policy_a.keys() == policy_b.keys() and all(torch.equal(policy_a[k], policy_b[k]) for k in policy_a)
+
+
+def test_a_stop_during_the_imitation_ends_the_run_at_once_and_its_resume_is_the_uninterrupted_run(tmp_path,
+                                                                                                   tiny_spec_dict):
+    """A stop request during the imitation (what the first Ctrl-C is) ends the run after the
+    current step, not after the whole imitation; nothing half-imitated is checkpointed, and the
+    resume imitates from its first step and ends on the uninterrupted run's policy and counters."""
+    import json
+
+    import yaml
+
+    from semx.training import checkpoints as ckpt
+    from semx.training.run_training import train
+
+    class StopAt(Callback):
+        def __init__(self, at):
+            self.at, self.calls = at, []
+
+        def on_imitation(self, trainer, done, total):
+            self.calls.append(done)
+            return done < self.at
+
+    data = imitating_spec(tiny_spec_dict).model_dump(mode="json")
+    data["train"].update(checkpoint_every=1000, keep_checkpoints=10, tensorboard=False)
+    path = tmp_path / "imitate.yaml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    whole = train(path, name="whole", output_dir=tmp_path, handle_signals=False)
+
+    stop = StopAt(25)  # in the second of the 3 rounds
+    stopped = train(path, name="stopped", output_dir=tmp_path, handle_signals=False, callbacks=[stop])
+    assert stopped.result is not None and stopped.result.interrupted and not stopped.result.completed
+    assert stopped.result.imitation_stopped == 25 and stop.calls[-1] == 25 and stopped.result.global_step == 0
+    assert list((stopped.path / "checkpoints").glob("*.pt")) == []
+    meta = json.loads((stopped.path / "metadata.json").read_text(encoding="utf-8"))
+    assert meta["status"] == "interrupted" and meta["stopped"] == "during the imitation"
+    assert meta["imitation_steps_done"] == 25
+
+    resumed = train(resume=stopped.path, handle_signals=False)
+    assert resumed.result is not None and resumed.result.completed and resumed.resumed_from is None
+    records = [json.loads(line) for line in (stopped.path / "metrics.jsonl").read_text(encoding="utf-8").splitlines()]
+    assert [r["round"] for r in records if r["type"] == "imitation"] == [1, 2, 3]  # all of it, once
+    a = ckpt.load(whole.path / "checkpoints" / "phase-1.pt")
+    b = ckpt.load(stopped.path / "checkpoints" / "phase-1.pt")
+    assert a["counters"] == b["counters"]
+    policy_a, policy_b = a["agent"]["policy"], b["agent"]["policy"]
+    assert policy_a.keys() == policy_b.keys() and all(torch.equal(policy_a[k], policy_b[k]) for k in policy_a)
+
+
+def test_the_first_ctrl_c_stops_the_imitation_after_its_step():
+    from semx.training.callbacks import StopOnSignal
+
+    stopper = StopOnSignal()
+    assert stopper.on_imitation(None, 3, 10) is True
+    stopper.signum = 2  # what its handler sets on the first signal
+    assert stopper.on_imitation(None, 4, 10) is False
