@@ -3,7 +3,7 @@
 # `semx train` with no spec runs this file (a copy ships inside the package). It trains on the
 # built-in pybullet `rooms` at a low resolution, with the oracle detector and the scene-oracle
 # VLM (no network, no API key): 5 000 steps of learning from the nbv planner, then the
-# curriculum's 10 000 env steps, then its closing summary, in about 4 minutes on 2 CPU cores.
+# curriculum's 10 000 env steps, then its closing summary, in 3 to 4 minutes on 2 CPU cores.
 # The settings marked "beyond the paper" differ from the paper's so that the trained agent
 # explores; docs/training.md gives the measured rows that chose each. The paper's own learner
 # (DDPG) at this size is examples/quickstart-ddpg.yaml; examples/paper.yaml is the paper's
