@@ -120,21 +120,23 @@ def split(records: Sequence[EpisodeRecord]) -> tuple[list[EpisodeRecord], dict[s
 
 
 #: the per-cell table's measures (semx.evaluation.measures), each the mean ± 95 % interval over seeds
-CELL_MEASURES = ("coverage", "unique_instances", "path_length_m", "collisions", "vlm_query_rate")
+#: (a baseline's over its episodes; Max PL's over its rooms)
+CELL_MEASURES = ("coverage", "unique_instances", "path_length_m", "max_pl", "collisions", "vlm_query_rate")
 
 
-def cell_table(records: Sequence[EpisodeRecord]) -> str:
-    """Each cell's measures over its seeds, and the share of its steps that moved forward."""
+def cell_table(records: Sequence[EpisodeRecord], baselines: dict[str, list[EpisodeRecord]] | None = None) -> str:
+    """Each cell's measures over its seeds, and the share of its steps that moved forward; then
+    each baseline's row (``seeds`` –), evaluated once on the same start poses."""
     from semx.evaluation.measures import MEASURES
 
     head = ["cell", "seeds", *(MEASURES[k].header for k in CELL_MEASURES), "forward (% of steps)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for label in dict.fromkeys(r.label for r in records):
-        mine = [r for r in records if r.label == label]
+    rows = [(label, [r for r in records if r.label == label]) for label in dict.fromkeys(r.label for r in records)]
+    for label, mine in rows + list((baselines or {}).items()):
         cells = [MEASURES[k].format(MEASURES[k].summarize(mine), compact=True) for k in CELL_MEASURES]
         steps = sum(sum(r.actions) for r in mine) or 1
         forward = 100 * sum(r.actions[1] for r in mine) / steps
-        seeds = len({r.training_seed for r in mine})
+        seeds = len({r.training_seed for r in mine}) if mine[0].training_seed is not None else "–"
         lines.append("| " + " | ".join([label, str(seeds), *cells, f"{forward:.0f}"]) + " |")
     return "\n".join(lines)
 
@@ -195,7 +197,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for label in dict.fromkeys(r.label for r in records):
         seeds = sorted({r.training_seed for r in records if r.label == label}, key=lambda s: -1 if s is None else s)
         print(f"{label}: training seeds {seeds}")
-    print(cell_table(records))
+    print(cell_table(records, baselines))
     print()
     # the table's rows read "cell minus reference"; the power lines come with it
     print(to_markdown(paired_table(records, comps)))

@@ -38,6 +38,8 @@ def test_two_sources_join_into_one_screen_and_a_seed_in_both_is_refused(screen, 
     out = capsys.readouterr().out
     assert "option=quickstart: training seeds [0, 1, 2]" in out and "option=n-step-3: training seeds [0, 1, 2]" in out
     assert "each cell minus random" in out  # the baseline of the first source is kept
+    assert "| Max PL (m) |" in out.splitlines()[2]  # the cell table's head, the paper-cpu targets' measure
+    assert any(line.startswith("| random | – | ") for line in out.splitlines())  # its row beside the cells
     joined = [json.loads(line) for line in (tmp_path / "all.jsonl").read_text().splitlines()]
     assert len(joined) == len(rows())
     assert screen.main([str(early), str(early)]) == 2
@@ -89,4 +91,7 @@ def test_a_configurations_csv_is_a_source_with_a_cell_per_phase(screen, tmp_path
     assert screen.main([str(path), "--reference", "Phase 3 (sampled)"]) == 0
     out = capsys.readouterr().out
     assert "| Phase 1 (sampled) | Phase 3 (sampled) | Coverage (%) | 3 | 2 | +10.0" in out
-    assert "random" not in out.split("Phase 1 (sampled) | Phase 3")[0]  # the baseline row is no cell
+    # the baseline row is no cell: no seeds of its own, and never compared as one
+    assert "random: training seeds" not in out
+    assert any(line.startswith("| random | – | ") for line in out.splitlines())
+    assert "| random | Phase 3" not in out
