@@ -461,6 +461,10 @@ def targets(summary: dict[str, dict[str, Any]], which: str, comps: list[Any] | N
         return float(summary[label][key]["mean"])
 
     phases = sorted((k for k in summary if k.startswith("Phase")), key=lambda k: int(k.split()[1]))
+    if not phases:
+        raise SystemExit("the records hold no phase rows (labels 'Phase k …'): the targets judge a trained "
+                         "agent's phases; a screen's relabelled records (scripts/screen.py --records) are read "
+                         "by scripts/screen.py")
     last = phases[-1]
     judged = last if phase is None else _phase_label(phases, phase)
     out: list[tuple[str, bool, str]] = []
@@ -491,13 +495,14 @@ def targets(summary: dict[str, dict[str, Any]], which: str, comps: list[Any] | N
     if which == "planners":
         out += planner_targets(summary, comps or [], judged, last)
     if which == "paper-cpu" and "random" in summary:
-        p1 = phases[0]
-        pl, rpl = m(p1, "max_pl"), m("random", "max_pl")
-        out.append(("Phase 1 Max PL ≥ random's", pl >= rpl, f"{pl:.2f} m vs {rpl:.2f} m"))
-        d = _paired(comps or [], p1, "random", "coverage")
-        if d is not None:
-            out.append(("Phase 1 coverage ≥ random + 5 points, interval over seeds above 0",
-                        100 * d.mean >= 5 and d.over_seeds.low > 0, _paired_text(d, 100, " points")))
+        # each Phase 1 row on its own: greedy, and sampled where eval.acting made one too
+        for p1 in (p for p in phases if int(p.split()[1]) == 1):
+            pl, rpl = m(p1, "max_pl"), m("random", "max_pl")
+            out.append((f"{p1} Max PL ≥ random's", pl >= rpl, f"{pl:.2f} m vs {rpl:.2f} m"))
+            d = _paired(comps or [], p1, "random", "coverage")
+            if d is not None:
+                out.append((f"{p1} coverage ≥ random + 5 points, interval over seeds above 0",
+                            100 * d.mean >= 5 and d.over_seeds.low > 0, _paired_text(d, 100, " points")))
     if which == "explore-cpu" and "frontier" in summary:
         cov, fcov = m(last, "coverage"), m("frontier", "coverage")
         out.append((f"{last} coverage within 5 points of frontier", cov >= fcov - 0.05,

@@ -139,23 +139,31 @@ def evaluate(
             # load every checkpoint first: a bad one fails before any episode runs
             agents = {k: load_phase_agent(run_dir, k, env, spec) for k in phases} if phases and run_dir is not None else {}
             labels = policy_jobs(spec, phases, baselines)
-            have = known_episodes(known, plan, [job.label for job in labels])
-            n = _workers_for(wanted, len(labels), plan, len(have)) if own_env else 0
-            if n > 0:
-                from semx.evaluation.parallel import run_parallel
-
-                records, maps = run_parallel(spec, run_dir, labels, plan, n, progress, video=video, skip=have)
-            else:
-                records, maps = _run_here(spec, env, plan, _policies(spec, env, labels, agents), progress, video,
-                                          skip=have)
-            if have and known is not None:
-                return _joined(plan, labels, records, maps, have, known.maps)
-            return EvalResult(plan, records, maps)
+            return _run_plan(spec, run_dir, env, plan, labels, agents, wanted if own_env else 0, progress, video,
+                             known)
         finally:
             if threads is not None:
                 _torch_threads(threads)
             if own_env:
                 env.close()
+
+
+def _run_plan(spec: RunSpec, run_dir: str | Path | None, env: Any, plan: EvalPlan, labels: list[PolicyJob],
+              agents: Mapping[int, Any], wanted: int | str, progress: ProgressFn | None, video: VideoRequest | None,
+              known: EvalResult | None) -> EvalResult:
+    """``labels``' episodes on ``plan`` but those ``known`` holds: on worker processes (``wanted``,
+    as ``--workers``; 0 here on ``env``), joined with the known ones in the in-process order."""
+    have = known_episodes(known, plan, [job.label for job in labels])
+    n = _workers_for(wanted, len(labels), plan, len(have))
+    if n > 0:
+        from semx.evaluation.parallel import run_parallel
+
+        records, maps = run_parallel(spec, run_dir, labels, plan, n, progress, video=video, skip=have)
+    else:
+        records, maps = _run_here(spec, env, plan, _policies(spec, env, labels, agents), progress, video, skip=have)
+    if have and known is not None:
+        return _joined(plan, labels, records, maps, have, known.maps)
+    return EvalResult(plan, records, maps)
 
 
 def _workers_for(wanted: int | str, labels: int, plan: EvalPlan, known: int = 0) -> int:

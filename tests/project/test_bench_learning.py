@@ -143,3 +143,12 @@ def test_the_query_timing_target_compares_the_agent_with_the_new_cell_rule_over_
     assert bench.query_timing_target(path)[1] is False
     with pytest.raises(SystemExit, match="no such file"):
         bench.query_timing_target(tmp_path / "missing.jsonl")
+
+
+def test_paper_cpu_targets_judge_the_greedy_and_the_sampled_phase_1_each_on_its_own(bench):
+    s = _summary(0.30, 0.5, 5.0, 13.0, 0.10)  # greedy Phase 1: below random (3.0 m, 50 %)
+    s["Phase 1 (sampled)"] = {**s["Phase 1"], "max_pl": {"mean": 4.0, "ci95": 0.0, "n": 3}}
+    res = dict((n, ok) for n, ok, _ in bench.targets(s, "paper-cpu"))
+    assert res == {"Phase 1 Max PL ≥ random's": False, "Phase 1 (sampled) Max PL ≥ random's": True}
+    greedy_only = {k: v for k, v in s.items() if k != "Phase 1 (sampled)"}
+    assert [n for n, _, _ in bench.targets(greedy_only, "paper-cpu")] == ["Phase 1 Max PL ≥ random's"]
