@@ -191,8 +191,8 @@ def _joined(plan: EvalPlan, labels: Sequence[PolicyJob], records: list[EpisodeRe
     ran = {(r.label, r.scene_id, r.episode): r for r in records}
     keys = [(job.label, s, e) for job in labels for s in plan.scenes for e in range(plan.episodes)]
     joined = [ran[k] if k in ran else have[k] for k in keys]
-    return EvalResult(plan, joined, {s: maps.get(s) or known_maps[s] for s in plan.scenes
-                                     if s in maps or s in known_maps})
+    scene_maps = {s: maps[s] if s in maps else known_maps[s] for s in plan.scenes if s in maps or s in known_maps}
+    return EvalResult(plan, joined, scene_maps, reused=len(joined) - len(records))
 
 
 def _run_here(spec: RunSpec, env: Any, plan: EvalPlan, jobs: list[tuple[str, int | None, Any, Mapping[str, float]]],
@@ -330,14 +330,13 @@ def summary_tables(run_dir: str | Path, *, progress: ProgressFn | None = None, e
                       baselines=spec.eval.baselines if baselines is None else baselines, progress=progress,
                       episodes=episodes, steps=steps, workers=workers, known=known)
     out = write_outputs(run_dir / EVAL_DIR, result, merge=False)
-    ahead = len(known_episodes(known, result.plan, sorted({r.label for r in result.records})))
     t1: Table = out["tables"][0]
     p = result.plan
     quick = p.episodes < spec.eval.episodes
     protocol = (f"Quick protocol: {len(p.scenes)} scenes × {p.episodes} start pose(s) × {p.max_steps} steps "
                 f"(`semx eval {run_dir}` runs the full one, {spec.eval.episodes} poses per scene)" if quick else
                 f"{len(p.scenes)} scenes × {p.episodes} start pose(s) × {p.max_steps} steps")
-    while_training = f" ({ahead} of its {len(result.records)} episodes while training)" if ahead else ""
+    while_training = f" ({result.reused} of its {len(result.records)} episodes while training)" if result.reused else ""
     t1.note = (t1.note + f" {protocol}, evaluated in {time.perf_counter() - t0:.0f} s{while_training}; all "
                f"tables in {run_dir / EVAL_DIR}.")
     tables = [t1.subset(SUMMARY_COLUMNS, title="Evaluation summary (Table 1 layout)"

@@ -29,6 +29,8 @@ class EvalResult:
     plan: EvalPlan
     records: list[EpisodeRecord]
     maps: dict[str, TopDownMap] = field(default_factory=dict)
+    #: how many of ``records`` were not run here but taken from ``evaluate(..., known=...)``
+    reused: int = 0
 
     def tables(self) -> list[Table]:
         """Table 1, Table 2 and, when there is a phase and a baseline, the paired comparison."""
