@@ -20,6 +20,8 @@ set:
   agent.noise.decay_steps: 20000
   train.checkpoint_every: 2500
   train.tensorboard: false
+  # the reading paper-cpu.yaml had when this screen ran: r_geom = C_t / 40
+  reward.layers.0.params.normalizer: 40
 axes:
   reading:
     raw-count: {reward.layers.0.params.normalizer: 1, info: "r_geom = C_t, the raw count of new keypoints"}
@@ -35,3 +37,4 @@ eval:
   episodes: 4
   max_steps: 100
   detections: every_step
+  acting: greedy   # paper-cpu.yaml's evaluation when this screen ran

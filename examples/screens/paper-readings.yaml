@@ -20,9 +20,11 @@ set:
   agent.noise.decay_steps: 6667
   train.checkpoint_every: 2500
   train.tensorboard: false
+  # the reading paper-cpu.yaml had when this screen ran: r_geom = C_t / 40
+  reward.layers.0.params.normalizer: 40
 axes:
   reading:
-    paper-cpu: {info: "examples/paper-cpu.yaml's readings"}
+    paper-cpu: {info: "examples/paper-cpu.yaml's readings when this screen ran (r_geom = C_t / 40)"}
     collision-0.25: {reward.collision_penalty: -0.25, info: "R_C = -0.25 instead of -1"}
     raw-count: {reward.layers.0.params.normalizer: 1, info: "r_geom = C_t, the raw count of new keypoints"}
     obstacles: {env.state_reduction: obstacles, info: "the state is the nearest obstacle per column over the whole frame"}
@@ -48,3 +50,4 @@ eval:
   episodes: 4
   max_steps: 100
   detections: every_step
+  acting: greedy   # paper-cpu.yaml's evaluation when this screen ran

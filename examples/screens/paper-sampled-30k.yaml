@@ -21,6 +21,8 @@ set:
   agent.noise.decay_steps: 20000
   train.checkpoint_every: 2500
   train.tensorboard: false
+  # the reading paper-cpu.yaml had when this screen ran: r_geom = C_t / 40
+  reward.layers.0.params.normalizer: 40
 axes:
   reading:
     raw-count: {reward.layers.0.params.normalizer: 1, info: "r_geom = C_t, the raw count of new keypoints"}

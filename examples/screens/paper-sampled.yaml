@@ -21,9 +21,11 @@ set:
   agent.noise.decay_steps: 6667
   train.checkpoint_every: 2500
   train.tensorboard: false
+  # the reading paper-cpu.yaml had when this screen ran: r_geom = C_t / 40
+  reward.layers.0.params.normalizer: 40
 axes:
   reading:
-    paper-cpu: {info: "examples/paper-cpu.yaml's readings"}
+    paper-cpu: {info: "examples/paper-cpu.yaml's readings when this screen ran (r_geom = C_t / 40)"}
     raw-count: {reward.layers.0.params.normalizer: 1, info: "r_geom = C_t, the raw count of new keypoints"}
     combined:
       reward.collision_penalty: -0.25

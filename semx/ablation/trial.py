@@ -70,6 +70,14 @@ def summarize(records: Sequence[Any]) -> dict[str, Any]:
     }
 
 
+def table_records(records: Sequence[Any], phase: int) -> list[Any]:
+    """The records Table 3 summarizes: the last phase's, acting greedy where the evaluation ran both
+    ways (``eval.acting: both``; a sampled row is never averaged with the greedy one)."""
+    last = [r for r in records if r.phase == phase]
+    greedy = [r for r in last if not r.sampled]
+    return greedy or last
+
+
 def continuation(run_dir: Path, spec_hash: str) -> str | None:
     """Why the run folder ``run_dir`` cannot be continued as the run of the spec with
     ``spec_hash``, or None when it can (it holds that spec's run and a checkpoint)."""
@@ -159,13 +167,13 @@ def train_and_evaluate(spec_data: Mapping[str, Any], run_dir: str | Path, thread
     for step_ckpt in run.checkpoints.glob("step-*.pt"):
         step_ckpt.unlink()
     phase = len(spec.curriculum)
-    ev = evaluate(spec, run_dir=run.path, phases=[phase])
+    ev = evaluate(spec, run_dir=run.path, phases=list(range(1, phase + 1)) if spec.eval.phases == "all" else [phase])
     out = run.path / "eval"
     out.mkdir(parents=True, exist_ok=True)
     write_records(out / "episodes.jsonl", ev.records)
     (out / "protocol.json").write_text(json.dumps(ev.plan.to_json(), indent=2) + "\n", encoding="utf-8")
     return {
-        "summary": summarize(ev.records),
+        "summary": summarize(table_records(ev.records, phase)),
         "phase": phase,
         "global_step": result.global_step,
         "train_episodes": result.episodes,

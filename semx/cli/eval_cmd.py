@@ -26,7 +26,9 @@ def evaluate(
         "list. Default: the spec's eval.scenes."),
     episodes: Optional[int] = typer.Option(None, "--episodes", help="Episodes per scene (default eval.episodes)."),
     steps: Optional[int] = typer.Option(None, "--steps", help="Steps per episode (default eval.max_steps or env.max_steps)."),
-    phases: str = typer.Option("all", "--phases", help="Phase checkpoints to evaluate: all, or e.g. 1,3."),
+    phases: Optional[str] = typer.Option(
+        None, "--phases", help="Phase checkpoints to evaluate: all, or e.g. 1,3. Default: the spec's eval.phases "
+        "(every phase unless it says last)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed of the start poses (default eval.seed)."),
     policy: Optional[str] = typer.Option(
         None, "--policy", help="What to evaluate, comma-separated: agent, a row label of the spec's "

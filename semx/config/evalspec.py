@@ -120,6 +120,13 @@ class EvalSpec(StrictModel):
         **assumed("DDPG's policy is deterministic and the paper evaluates it so; a sampled row is its own "
                   "row, never averaged with the greedy one.", added=True),
     )
+    phases: Literal["auto", "all", "last"] = Field(
+        "auto",
+        description="The agent's phase checkpoints evaluated: `all`, `last`, or `auto`: every phase in "
+        "`semx eval` (its `--phases` overrides it), the last in a `semx ablate` trial (Table 3 reads the last).",
+        **assumed("A trial's table compares cells by their final policy, so it evaluates the last phase only; "
+                  "`all` serves a grid of one configuration's seeds whose tables show every phase.", added=True),
+    )
     baselines: list[BaselineSpec] = Field(
         default_factory=_default_baselines, max_length=MAX_LIST,
         description="Baselines `semx eval` runs beside the agent when `--policy` names none, and the rows "

@@ -30,7 +30,7 @@ def evaluate_run(
     run: str | Path | None = None,
     *,
     policy: str | None = None,
-    phases: str = "all",
+    phases: str | None = None,
     scenes: str | None = None,
     episodes: int | None = None,
     steps: int | None = None,
@@ -60,7 +60,7 @@ def evaluate_run(
     run_dir, spec = _spec_for(run, spec_path, overrides, wants_agent)
     _, baselines = choose_baselines(spec, policy, default_agent=run is not None)
     check_baselines(baselines)
-    phase_numbers = _phases_to_evaluate(run_dir, phases, len(spec.curriculum)) if wants_agent else []
+    phase_numbers = _phases_to_evaluate(run_dir, phases, len(spec.curriculum), spec.eval.phases) if wants_agent else []
     default_out = out is None
     target = Path(out) if out is not None else (
         run_dir / EVAL_DIR if run_dir is not None else Path(spec.output_dir) / "baselines" / EVAL_DIR)
@@ -123,10 +123,12 @@ def _spec_for(run: Any, spec_path: Any, overrides: Sequence[str], wants_agent: b
     return None, load_spec(spec_path or quickstart_path(), overrides)
 
 
-def _phases_to_evaluate(run_dir: Path | None, phases: str, n_phases: int) -> list[int]:
+def _phases_to_evaluate(run_dir: Path | None, phases: str | None, n_phases: int, spec_phases: str = "auto") -> list[int]:
     from semx.evaluation.evaluator import parse_phases, run_phases_present
 
     present = run_phases_present(run_dir) if run_dir is not None else []
+    if phases is None:  # the spec's eval.phases: `last`, or every phase (`all`, `auto`)
+        phases = "all" if spec_phases != "last" else str(n_phases)
     if not present:
         raise CheckpointError(f"{run_dir}: no phase checkpoints (checkpoints/phase-<k>.pt); "
                               "a run gets one at the end of each curriculum phase")
