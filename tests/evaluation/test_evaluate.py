@@ -245,3 +245,20 @@ def test_progress_display_and_figure_scene_checks(run_dir: Path, tmp_path: Path)
     assert res.exit_code == 2 and "not among the evaluated scenes" in res.output
     res = runner.invoke(app, ["eval", str(run_dir), "--scenes", SCENES, "--phases", "4", "-q"])
     assert res.exit_code == 2 and "phase number 1..3" in res.output
+
+
+def test_eval_reads_the_spec_s_eval_phases_unless_phases_is_given(run_dir: Path, tmp_path: Path):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run, ignore=shutil.ignore_patterns("eval"))
+    data = yaml.safe_load((run / "spec.yaml").read_text())
+    data["eval"]["phases"] = "last"
+    (run / "spec.yaml").write_text(yaml.safe_dump(data))
+    common = ["eval", str(run), "--scenes", "boxes-02", "--episodes", "1", "--steps", "5", "--policy", "agent", "-q"]
+    res = runner.invoke(app, [*common, "--out", str(tmp_path / "last")])
+    assert res.exit_code == 0, res.output
+    assert [r["label"] for r in _csv(tmp_path / "last" / "table1.csv")] == ["Phase 3 (semantic)"]
+    res = runner.invoke(app, [*common, "--phases", "all", "--out", str(tmp_path / "all")])
+    assert res.exit_code == 0, res.output
+    assert len(_csv(tmp_path / "all" / "table1.csv")) == 3
