@@ -105,8 +105,9 @@ class EvalSpec(StrictModel):
     )
     detections: Literal["every_step", "as_run"] = Field(
         "every_step",
-        description="`every_step`: the evaluator runs the detector on every step, so TDO/TCS of "
-        "every phase and baseline are comparable; `as_run`: count only the detections the env "
+        description="`every_step`: the evaluator runs its own detector on every step whose frame is new (a "
+        "query or a blocked move repeats the frame before and counts nothing), whatever the env detected for "
+        "its reward, so TDO/TCS of every phase and baseline are comparable; `as_run`: count only the detections the env "
         "made for its reward (none in a phase without a detection layer, shown as '/').",
         **assumed("The paper prints '/' for phase 1, where no detector ran; detecting on every step makes "
                   "every row comparable. `as_run` is the paper's reading."),

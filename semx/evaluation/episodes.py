@@ -4,8 +4,8 @@
 episodes per scene, the same episode length and the same start pose for a given (scene,
 episode), drawn from ``derive(eval.seed, "eval", scene_id, episode)``. :func:`run_episode` runs
 one of its episodes and measures it (:class:`~semx.evaluation.metrics.EpisodeMeter`), with the
-spec's detector run on every frame the env did not already detect on where the protocol asks
-(:class:`MeasureDetector`). The agent acts deterministically (:class:`AgentPolicy`).
+evaluator's own instance of the spec's detector counting every new frame where the protocol asks
+(:class:`MeasureDetector`), whatever the env detected for its reward. The agent acts deterministically (:class:`AgentPolicy`).
 """
 
 from __future__ import annotations
@@ -162,7 +162,9 @@ def to_env_action(env: Any, action: Any) -> Any:
 
 
 class MeasureDetector:
-    """The spec's detector, run on frames where the env ran none (``eval.detections``)."""
+    """The spec's detector, run by the evaluator on every step (``eval.detections: every_step``),
+    whatever the env ran for its reward: the env detects or not by the spec's layers and
+    ``agent.relabel``, so its own detections would measure the same policy differently in two specs."""
 
     def __init__(self, env: Any, spec: RunSpec):
         base = unwrap_env(env)
@@ -224,7 +226,7 @@ def run_episode(
     for t in range(plan.max_steps):
         action = policy(obs, env)
         obs, reward, terminated, truncated, info = env.step(to_env_action(env, action))
-        if measure is not None and "detections" not in info:
+        if measure is not None:  # every_step: the evaluator's detector, whatever the env ran for its reward
             info = _measured(info, measure, base.last_frame)
         meter.step(base.last_frame, info)
         if recorder is not None:

@@ -9,9 +9,10 @@ and a baseline are compared on identical episodes.
   executes (:func:`load_phase_agent` loads ``checkpoints/phase-<k>.pt``).
 * While phase ``k`` is evaluated the env carries phase ``k``'s reward weights (so the VLM is only
   asked where the semantic layer is on); baselines run with the last phase's weights.
-* With ``eval.detections = every_step`` (the default) the evaluator runs the spec's detector on
-  every frame the env did not already detect on, so TDO/TCS measure what came into view for
-  every row, phase 1 and baselines included.
+* With ``eval.detections = every_step`` (the default) the evaluator runs its own instance of the
+  spec's detector on every new frame (not on a query's or a blocked move's repeated one), whatever
+  the env detected for its reward, so TDO/TCS measure what came into view alike for every row,
+  phase 1 and baselines included, under any spec.
 
 :func:`evaluate` plans the rows and runs their episodes (here, or on worker processes:
 :mod:`semx.evaluation.parallel`), each with :func:`~semx.evaluation.episodes.run_episode`; it

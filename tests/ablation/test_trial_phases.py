@@ -11,7 +11,7 @@ import pytest
 from semx.ablation import run_ablation
 from semx.ablation.trial import summarize, table_records
 from semx.evaluation.metrics import EpisodeRecord
-from tests.ablation.test_ablation import BASE, write_grid
+from tests.ablation.test_ablation import write_grid
 
 EVAL = {"scenes": "test", "episodes": 1, "max_steps": 10}
 

@@ -1,0 +1,33 @@
+"""scripts/remeasure.py: two measurements of the same episodes, refused when a path changed."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from tests.helpers.scripts import load_script
+
+
+def _write(path: Path, rows: list[dict]) -> Path:
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return path
+
+
+def _row(scene: str, episode: int, tdo: int, path_m: float = 1.0) -> dict:
+    return {"label": "random", "scene_id": scene, "episode": episode, "tdo": tdo, "tcs": tdo / 2,
+            "unique_instances": 3, "instance_confidence": 2.0, "path_length_m": path_m, "coverage": 0.5,
+            "collisions": 1, "actions": [1, 1, 1, 1], "steps": 4}
+
+
+def test_it_prints_each_label_s_totals_and_refuses_episodes_that_moved(tmp_path, capsys):
+    remeasure = load_script("scripts/remeasure.py")
+    before = _write(tmp_path / "b.jsonl", [_row("a", 0, 10), _row("a", 1, 20), _row("b", 0, 6)])
+    after = _write(tmp_path / "a.jsonl", [_row("a", 0, 8), _row("a", 1, 12), _row("b", 0, 6)])
+    assert remeasure.main([str(before), str(after)]) == 0
+    out = capsys.readouterr().out
+    assert "| random | 3 | 21 | 16 |" in out  # scene a's mean 15 (then 10) plus scene b's 6
+    moved = _write(tmp_path / "m.jsonl", [_row("a", 0, 8, path_m=2.0)])
+    assert remeasure.main([str(before), str(moved)]) == 1
+    assert "took another path" in capsys.readouterr().err
+    extra = _write(tmp_path / "x.jsonl", [_row("c", 0, 1)])
+    assert remeasure.main([str(before), str(extra)]) == 1
