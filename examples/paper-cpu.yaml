@@ -1,14 +1,16 @@
-# The paper's method as written, at a size one CPU core trains in about 40 minutes.
+# The paper's method, at a size one CPU core trains in about 15 minutes.
 #
 # It is examples/paper.yaml with the paper's settings (640x480 -> 128x96 frames aside), changed
-# only in size and in its perception: the oracle detector and the scene-oracle VLM replace
-# YOLO-World and GPT-4o, so it runs with no network and no weights. Each size change and its
-# reason is in docs/results.md ("Configurations"). It keeps everything the quickstarts change
-# "beyond the paper": no map in the state, no last action, class (not instance) novelty, R_C = -1
-# in every phase, gamma 0.99 and queries paid on repeated views.
+# only in size, in its perception and in the readings of what the paper leaves unstated: the
+# oracle detector and the scene-oracle VLM replace YOLO-World and GPT-4o, so it runs with no
+# network and no weights, and r_geom is the raw count of new keypoints, the reading the `val`
+# screens chose (docs/training.md). Each change and its reason is in docs/results.md
+# ("Configurations"). It keeps everything the quickstarts change "beyond the paper": no map in
+# the state, no last action, class (not instance) novelty, R_C = -1 in every phase, gamma 0.99
+# and queries paid on repeated views.
 #
 #   semx train examples/paper-cpu.yaml
-#   python benchmarks/results.py run paper-cpu          # 3 seeds, evaluated on test (docs/results.md)
+#   semx ablate examples/paper-cpu-seeds.yaml      # the protocol's 10 seeds on test (docs/results.md)
 seed: 0
 scene:
   plugin: rooms

@@ -4,14 +4,16 @@ The raw records live in ``results/<config>/``; every table and figure in docs/re
 derived from them by this script, and ``tests/project/test_results.py`` re-derives the tables so the
 document cannot drift from its data::
 
-    # 1. train 3 seeds and evaluate them, with random and frontier, on the 32 test scenes
-    python benchmarks/learning.py examples/paper-cpu.yaml --targets none --out runs/results/paper-cpu
-    # 2. copy the per-episode records and training curves into results/paper-cpu/ (added to the
+    # 1. train a configuration's seeds and evaluate them on the 32 test scenes: a one-cell
+    #    `semx ablate` grid of its seeds, or benchmarks/learning.py (with random and frontier)
+    semx ablate examples/paper-cpu-seeds.yaml
+    python benchmarks/learning.py examples/explore-cpu.yaml --targets none --out runs/results/explore-cpu
+    # 2. copy the per-episode records and training curves into results/<config>/ (added to the
     #    seeds already there for the same protocol, so seeds can be trained in several sessions)
-    python scripts/results.py collect paper-cpu runs/results/paper-cpu
-    python scripts/results.py collect explore-imitate-10k runs/ablations/explore-imitate-10k   # a seed grid
+    python scripts/results.py collect paper-cpu runs/ablations/paper-cpu
+    python scripts/results.py collect explore-cpu runs/results/explore-cpu
     # 3. the trajectory figure: seed 0's phases and the baselines on the four Table-2 scenes
-    python scripts/results.py trajectories paper-cpu runs/results/paper-cpu
+    python scripts/results.py trajectories paper-cpu runs/ablations/paper-cpu
     # 4. the ablation grid's trials and Table 3
     python scripts/results.py collect-ablation runs/ablations/paper-table3
     # 5. tables into docs/results.md and results/summary.json, figures into docs/img/results/
@@ -539,10 +541,13 @@ def table3_markdown(t3: Sequence[dict[str, Any]]) -> str:
 
 
 def trajectories(config: str, runs: Path, seed: int = 0) -> Path:
-    """``semx eval`` of one seed's phases and the baselines on the Table-2 scenes, for its figure."""
-    out = runs / f"seed-{seed}" / "eval-trajectories"
+    """``semx eval`` of one seed's phases and the baselines on the Table-2 scenes, for its figure:
+    the seed's ``seed-<n>`` folder of benchmarks/learning.py, or its trial of a one-cell grid."""
+    trials = _grid_runs(runs) if (runs / "grid.json").is_file() else {}
+    run = trials[seed][0] if seed in trials else runs / f"seed-{seed}"
+    out = run / "eval-trajectories"
     scenes = ",".join(TABLE2_SCENES)
-    cmd = [sys.executable, "-m", "semx.cli", "eval", str(runs / f"seed-{seed}"), "--scenes", scenes,
+    cmd = [sys.executable, "-m", "semx.cli", "eval", str(run), "--phases", "all", "--scenes", scenes,
            "--episodes", "1", "--steps", str(EVAL_PROTOCOL["steps"]), "--seed", str(EVAL_PROTOCOL["seed"]),
            "--policy", "agent,random,frontier", "--figure-scenes", scenes, "--out", str(out), "--quiet"]
     subprocess.run(cmd, check=True)
