@@ -1,4 +1,5 @@
-# The paper's method, at a size one CPU core trains in about 15 minutes.
+# The paper's method, at a size one CPU core trains in about 8 minutes (and evaluates on the
+# protocol, greedy and sampled, in about 8 more).
 #
 # It is examples/paper.yaml with the paper's settings (640x480 -> 128x96 frames aside), changed
 # only in size, in its perception and in the readings of what the paper leaves unstated: the

@@ -4,7 +4,8 @@ evaluated by two versions of semx (``semx eval`` records, ``episodes.jsonl``).
 It checks that each episode's trajectory is the same in both (path, coverage, collisions, actions:
 a change of measurement must not change what the policy did) and prints, per row label, the
 measures that depend on the detections counted: TDO and TCS (the sum over scenes of each scene's
-per-episode mean, as Table 1 adds them), instances and instance confidence per episode::
+per-episode mean, as Table 1 adds them, averaged over training seeds where a file holds several),
+instances and instance confidence per episode::
 
     python scripts/remeasure.py results/baselines/test-4ep/episodes.jsonl \\
         results/baselines/test-4ep-new-frames/episodes.jsonl
@@ -25,16 +26,18 @@ from typing import Any
 SAME = ("path_length_m", "coverage", "collisions", "actions", "steps")
 
 
-def _records(path: Path) -> dict[tuple[str, str, int], dict[str, Any]]:
+def _records(path: Path) -> dict[tuple[str, str, int, Any], dict[str, Any]]:
+    """An episode's records by (row label, room, pose, training seed): several seeds may share a file."""
     rows = [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
-    return {(r["label"], r["scene_id"], int(r["episode"])): r for r in rows}
+    return {(r["label"], r["scene_id"], int(r["episode"]), r.get("training_seed")): r for r in rows}
 
 
 def _total(rows: list[dict[str, Any]], field: str) -> float:
-    scenes: dict[str, list[float]] = {}
+    """Table 1's total: per training seed, the sum over scenes of each scene's mean; then the mean over seeds."""
+    seeds: dict[Any, dict[str, list[float]]] = {}
     for r in rows:
-        scenes.setdefault(r["scene_id"], []).append(float(r[field]))
-    return sum(statistics.mean(v) for v in scenes.values())
+        seeds.setdefault(r.get("training_seed"), {}).setdefault(r["scene_id"], []).append(float(r[field]))
+    return statistics.mean(sum(statistics.mean(v) for v in scenes.values()) for scenes in seeds.values())
 
 
 def main(argv: Sequence[str] | None = None) -> int:

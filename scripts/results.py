@@ -784,9 +784,11 @@ def _query_figure(plt: Any, summary: dict[str, Any]) -> Path:
         (line,) = ax.plot(xs, m, label=f"{config}, training (Phase {last})")
         ax.fill_between(xs, [max(0.0, a - b) for a, b in zip(m, c)], [a + b for a, b in zip(m, c)], alpha=0.2,
                         color=line.get_color())
-        for row in (k for k in summary[config]["table1"] if k.split(" (")[0] == f"Phase {last}"):
+        rows = [k for k in summary[config]["table1"] if k.split(" (")[0] == f"Phase {last}"]
+        for row in rows:
             ev = summary[config]["table1"][row]["vlm_query_rate"]  # greedy, or sampled: the row says
-            ax.axhline(ev["mean"], ls="--", color=line.get_color(),
+            dotted = len(rows) > 1 and "sampled" in row  # evaluated both ways: the sampled line apart
+            ax.axhline(ev["mean"], ls=":" if dotted else "--", color=line.get_color(),
                        label=f"{config}, evaluation (test{', sampled' if 'sampled' in row else ''})")
     ax.set_xlabel("env steps into the semantic phase")
     ax.set_ylabel("VLM queries (% of steps)")

@@ -26,6 +26,7 @@ env:
   observe_map: false
   mask_query: false
   observe_loop: false
+  observe_grid: false
   observe_advice: null
   domain_randomization:
     textures: false
@@ -38,7 +39,7 @@ reward:
   - name: geometric
     plugin: null
     params:
-      normalizer: 40
+      normalizer: 1
   - name: objects
     plugin: null
     params: {}
@@ -82,7 +83,7 @@ agent:
     kind: gaussian
     sigma: 0.3
     sigma_final: 0.05
-    decay_steps: 60000
+    decay_steps: 6667
     theta: 0.15
     epsilon: 0.2
     epsilon_final: 0.05
@@ -101,6 +102,7 @@ agent:
     - 64
     - 64
   quantiles: 50
+  imitation: null
   relabel: relabel
   device: cpu
   torch_threads: 1
@@ -108,7 +110,7 @@ curriculum:
 - name: geometric
   weights:
     geometric: 1.0
-  steps: 30000
+  steps: 10000
   scenes: null
   max_steps: null
   collision_penalty: null
@@ -116,7 +118,7 @@ curriculum:
   weights:
     geometric: 0.25
     objects: 0.75
-  steps: 30000
+  steps: 10000
   scenes: null
   max_steps: null
   collision_penalty: null
@@ -125,7 +127,7 @@ curriculum:
     geometric: 0.25
     objects: 0.75
     semantic: 2.0
-  steps: 30000
+  steps: 10000
   scenes: null
   max_steps: null
   collision_penalty: null
@@ -142,12 +144,13 @@ train:
   val_video: true
 eval:
   scenes: test
-  episodes: 1
-  max_steps: null
+  episodes: 4
+  max_steps: 100
   seed: 1000
   visibility_m: 3.0
   detections: every_step
-  acting: greedy
+  acting: both
+  phases: all
   baselines:
   - name: random
     label: null

@@ -31,3 +31,12 @@ def test_it_prints_each_label_s_totals_and_refuses_episodes_that_moved(tmp_path,
     assert "took another path" in capsys.readouterr().err
     extra = _write(tmp_path / "x.jsonl", [_row("c", 0, 1)])
     assert remeasure.main([str(before), str(extra)]) == 1
+
+
+def test_the_seeds_of_one_file_are_kept_apart_and_their_totals_averaged(tmp_path, capsys):
+    remeasure = load_script("scripts/remeasure.py")
+    rows = [{**_row("a", 0, tdo), "training_seed": seed} for seed, tdo in ((0, 10), (1, 30))]
+    before = _write(tmp_path / "b.jsonl", rows)
+    after = _write(tmp_path / "a.jsonl", [{**r, "tdo": r["tdo"] // 2} for r in rows])
+    assert remeasure.main([str(before), str(after)]) == 0
+    assert "| random | 2 | 20 | 10 |" in capsys.readouterr().out
