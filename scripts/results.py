@@ -273,7 +273,8 @@ def _learning_runs(runs: Path, key: str) -> dict[int, tuple[Path, Path]]:
 
 def _grid_runs(grid_out: Path) -> dict[int, tuple[Path, Path]]:
     """A one-cell ``semx ablate`` grid's completed trials: seed → (run folder, its records), each
-    trial's evaluation checked to be the protocol's (its last phase only, as a grid trial evaluates)."""
+    trial's evaluation checked to be the protocol's (its last phase, or every phase where the grid
+    sets ``eval.phases: all``)."""
     grid = json.loads((grid_out / "grid.json").read_text(encoding="utf-8"))
     if len(grid["cells"]) != 1:
         raise SystemExit(f"{grid_out}: a grid of {len(grid['cells'])} cells; collect takes one configuration "
@@ -301,7 +302,8 @@ def _grid_runs(grid_out: Path) -> dict[int, tuple[Path, Path]]:
 def collect(config: str, runs: Path, commit: str | None = None) -> Path:
     """Copy the per-episode records and training logs of a configuration's seeds into
     results/<config>/: benchmarks/learning.py's ``seed-<n>`` folders (every phase evaluated), or
-    a one-cell ``semx ablate`` grid of the configuration's seeds (its last phase evaluated).
+    a one-cell ``semx ablate`` grid of the configuration's seeds (its last phase evaluated, or
+    every phase with ``eval.phases: all``).
 
     Seeds are added to what an earlier collection of the same protocol holds: a seed collected
     before whose run folder is not here (run folders are not committed; another machine, another
@@ -434,9 +436,13 @@ def collect_grid(name: str, grid_out: Path) -> Path:
                                     **{k: result[k] for k in ("train_s", "eval_s", "global_step") if k in result}}
             if result.get("status") != "completed":
                 continue
-            for rec in _jsonl(run / "eval" / "episodes.jsonl"):
+            recs = _jsonl(run / "eval" / "episodes.jsonl")
+            last = max((r["phase"] for r in recs if r.get("phase") is not None), default=None)
+            for rec in recs:
+                if rec.get("phase") != last:  # `eval.phases: all`: a cell is read by its last phase
+                    continue
                 row = _episode_row(rec, trial["seed"])
-                row["policy"] = policy
+                row["policy"] = policy + (" (sampled)" if rec.get("sampled") else "")  # never pooled with greedy
                 episodes.append({"cell": cell["id"], **row})
     write_csv(out / "episodes.csv", ("cell", *EPISODE_FIELDS), episodes)
     (out / "grid.json").write_text(json.dumps(grid, indent=2) + "\n", encoding="utf-8")
@@ -543,8 +549,13 @@ def table3_markdown(t3: Sequence[dict[str, Any]]) -> str:
 def trajectories(config: str, runs: Path, seed: int = 0) -> Path:
     """``semx eval`` of one seed's phases and the baselines on the Table-2 scenes, for its figure:
     the seed's ``seed-<n>`` folder of benchmarks/learning.py, or its trial of a one-cell grid."""
-    trials = _grid_runs(runs) if (runs / "grid.json").is_file() else {}
-    run = trials[seed][0] if seed in trials else runs / f"seed-{seed}"
+    if (runs / "grid.json").is_file():
+        trials = _grid_runs(runs)
+        if seed not in trials:
+            raise SystemExit(f"{runs}: seed {seed}'s trial is not completed yet (run the grid again)")
+        run = trials[seed][0]
+    else:
+        run = runs / f"seed-{seed}"
     out = run / "eval-trajectories"
     scenes = ",".join(TABLE2_SCENES)
     cmd = [sys.executable, "-m", "semx.cli", "eval", str(run), "--phases", "all", "--scenes", scenes,

@@ -44,8 +44,8 @@ from semx.evaluation.tables import paired_table, read_records, to_markdown
 
 
 def grid_records(grid_out: Path) -> list[EpisodeRecord]:
-    """The completed trials' records, each labelled with its cell (``mask_query=true``; a sampled
-    evaluation's as ``mask_query=true (sampled)``), in cell order."""
+    """The completed trials' last-phase records, each labelled with its cell (``mask_query=true``; a
+    sampled evaluation's as ``mask_query=true (sampled)``), in cell order."""
     grid = json.loads((grid_out / "grid.json").read_text(encoding="utf-8"))
     out: list[EpisodeRecord] = []
     for cell in grid["cells"]:
@@ -53,7 +53,11 @@ def grid_records(grid_out: Path) -> list[EpisodeRecord]:
             path = grid_out / "runs" / trial["key"] / "eval" / "episodes.jsonl"
             if not path.is_file():
                 continue
-            for r in read_records(path):
+            records = read_records(path)
+            last = max((r.phase for r in records if r.phase is not None), default=None)
+            for r in records:
+                if r.phase != last:  # `eval.phases: all`: a cell is read by its last phase, as Table 3
+                    continue
                 # a sampled evaluation (eval.acting) is its own row, never pooled with the greedy one
                 r.label, r.phase = cell["label"] + (" (sampled)" if r.sampled else ""), None
                 out.append(r)

@@ -74,6 +74,9 @@ def table_records(records: Sequence[Any], phase: int) -> list[Any]:
     """The records Table 3 summarizes: the last phase's, acting greedy where the evaluation ran both
     ways (``eval.acting: both``; a sampled row is never averaged with the greedy one)."""
     last = [r for r in records if r.phase == phase]
+    if not last:
+        raise ValueError(f"no records of phase {phase} to summarize (the phases evaluated: "
+                         f"{sorted({r.phase for r in records if r.phase is not None})})")
     greedy = [r for r in last if not r.sampled]
     return greedy or last
 

@@ -37,6 +37,9 @@ class EvalPlan:
     seed: int
     visibility_m: float
     detections: str = "every_step"
+    #: how ``every_step`` counts detections: 2, the evaluator's own detector on every new frame; 1 (in
+    #: records made before it, whose protocol.json lacks the field) took the env's own where it ran one
+    counting: int = 2
 
     def episode_seed(self, scene_id: str, episode: int) -> int:
         return derive(self.seed, "eval", scene_id, episode)
@@ -178,6 +181,18 @@ class MeasureDetector:
 
     def detect(self, frame: Any) -> list[Any]:
         return list(self.detector.detect(frame))
+
+
+def measuring_detector(env: Any, spec: RunSpec, plan: EvalPlan) -> MeasureDetector | None:
+    """The evaluator's detector where ``plan`` measures every step (the env's frames then carry the
+    segmentation it reads: ``force_segmentation``), else None."""
+    if plan.detections != "every_step":
+        return None
+    measure = MeasureDetector(env, spec)
+    base = unwrap_env(env)
+    if getattr(base, "force_segmentation", None) is not None:
+        base.force_segmentation = True
+    return measure
 
 
 #: cell size of the top-down map used for coverage and the figure, when the scene offers a choice

@@ -30,8 +30,8 @@ from semx.composition import run_detects_always
 from semx.env import make_env, unwrap_env
 from semx.errors import CheckpointError, RunError, SemxError
 from semx.evaluation.videos import VideoRequest, stem_for
-from semx.evaluation.episodes import (MAP_CELL_M, AgentPolicy, EvalPlan, EvalProgress, MeasureDetector, PolicyFn,
-                                      ProgressFn, agent_policy, build_baseline, load_phase_agent, record_context,
+from semx.evaluation.episodes import (MAP_CELL_M, AgentPolicy, EvalPlan, EvalProgress, PolicyFn,
+                                      ProgressFn, agent_policy, measuring_detector, build_baseline, load_phase_agent, record_context,
                                       run_episode, scene_map, to_env_action)
 from semx.evaluation.metrics import EpisodeRecord
 from semx.evaluation.outputs import (COVERAGE_FIGURE_FILE, EVAL_DIR, FIGURE_FILE, PROTOCOL_FILE, RECORDS_FILE,
@@ -200,11 +200,9 @@ def _run_here(spec: RunSpec, env: Any, plan: EvalPlan, jobs: list[tuple[str, int
               progress: ProgressFn | None, video: VideoRequest | None = None,
               skip: Container[tuple[str, str, int]] = ()) -> tuple[list[EpisodeRecord], dict[str, TopDownMap]]:
     """The episodes in this process, on ``env``, with the measuring detector if the plan asks for it."""
-    measure = MeasureDetector(env, spec) if plan.detections == "every_step" else None
     base = unwrap_env(env)
     forced = getattr(base, "force_segmentation", None)
-    if measure is not None and forced is not None:
-        base.force_segmentation = True  # the measuring detector reads every frame
+    measure = measuring_detector(env, spec, plan)
     try:
         return _run_jobs(env, jobs, plan, measure, progress, record_context(spec), video, skip)
     finally:

@@ -45,7 +45,7 @@ from semx.evaluation.episodes import (
     agent_policy,
     EvalPlan,
     EvalProgress,
-    MeasureDetector,
+    measuring_detector,
     ProgressFn,
     build_baseline,
     load_phase_agent,
@@ -179,10 +179,7 @@ class _Runner:
         # env_index/env_count as the trainer's workers: each backend keeps to its share of a VLM budget;
         # the same env and observation wrappers as the evaluator's own (make_env)
         self.env = make_env(spec, run_dir, env_index=index, env_count=count, detect_always=run_detects_always(spec))
-        self.measure = MeasureDetector(self.env, spec) if plan.detections == "every_step" else None
-        base = unwrap_env(self.env)
-        if self.measure is not None and getattr(base, "force_segmentation", None) is not None:
-            base.force_segmentation = True  # the measuring detector reads every frame
+        self.measure = measuring_detector(self.env, spec, plan)
         self.policies: dict[str, Any] = {}
         self.label: str | None = None
 

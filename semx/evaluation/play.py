@@ -30,7 +30,7 @@ def play(run: str | Path | None = None, *, policy: str | None = None, phase: int
     stem or file (default ``<run or output_dir>/play/<policy>-<scene>-pose<k>``)."""
     from semx.composition import run_detects_always
     from semx.env import make_env, unwrap_env
-    from semx.evaluation.episodes import (MeasureDetector, agent_policy, build_baseline, load_phase_agent,
+    from semx.evaluation.episodes import (agent_policy, build_baseline, load_phase_agent, measuring_detector,
                                           record_context, run_episode)
     from semx.evaluation.evaluator import plan_from
     from semx.evaluation.run_evaluation import _check_writable
@@ -62,10 +62,7 @@ def play(run: str | Path | None = None, *, policy: str | None = None, phase: int
             else:
                 fn = build_baseline(spec, env, job)
             unwrap_env(env).set_phase(dict(job.weights), scenes=plan.scenes, max_steps=plan.max_steps)
-            measure = MeasureDetector(env, spec) if plan.detections == "every_step" else None
-            base = unwrap_env(env)
-            if measure is not None and getattr(base, "force_segmentation", None) is not None:
-                base.force_segmentation = True
+            measure = measuring_detector(env, spec, plan)
             record, _ = run_episode(env, fn, plan, plan.scenes[0], pose, job.label, phase=job.phase, measure=measure,
                                     video=str(stem), video_fps=fps, video_progress=progress,
                                     **record_context(spec))

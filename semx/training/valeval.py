@@ -51,18 +51,14 @@ class ValEvaluation(Callback):
     def on_train_start(self, trainer: Trainer) -> None:
         from semx.composition import run_detects_always
         from semx.env import make_env, unwrap_env
-        from semx.evaluation.episodes import EvalPlan, MeasureDetector
+        from semx.evaluation.episodes import EvalPlan, measuring_detector
 
         spec = self.spec
         self.env = make_env(spec, str(self.run.path), detect_always=run_detects_always(spec))
         e = spec.eval
         self.plan = EvalPlan(list(unwrap_env(self.env).scene.resolve("val")), spec.train.val_episodes,
                              int(e.max_steps or spec.env.max_steps), int(e.seed), float(e.visibility_m), e.detections)
-        if self.plan.detections == "every_step":
-            self.detector = MeasureDetector(self.env, spec)
-            base = unwrap_env(self.env)
-            if getattr(base, "force_segmentation", None) is not None:
-                base.force_segmentation = True
+        self.detector = measuring_detector(self.env, spec, self.plan)
 
     def on_step(self, trainer: Trainer, event: StepEvent) -> bool:
         if self.every and event.phase_step % self.every == 0 and event.phase_step < event.phase_steps:

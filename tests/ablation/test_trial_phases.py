@@ -54,3 +54,5 @@ def test_the_summary_never_averages_sampled_rows_with_greedy_ones():
     assert summarize(table_records(recs, 2))["coverage"] == pytest.approx(0.4)
     only_sampled = [_rec(2, True, 0.9)]
     assert table_records(only_sampled, 2) == only_sampled  # `acting: sampled`: its rows are the table's
+    with pytest.raises(ValueError, match="no records of phase 3"):
+        table_records(recs, 3)

@@ -38,3 +38,20 @@ def test_a_policy_s_detections_are_counted_alike_whatever_the_env_detected_for_i
     for r in plain:
         moved = {t for t, _ in r["detect_steps"]}
         assert len(moved) <= 40 - r["collisions"] - r["actions"][3]
+
+
+def test_records_counted_the_old_way_are_not_merged_with_new_ones(tmp_path):
+    import json
+
+    from semx.evaluation.outputs import PROTOCOL_FILE, RECORDS_FILE, merge_previous
+    from semx.evaluation.tables import write_records
+
+    spec = _spec(False)
+    result = evaluate(spec, baselines=["random"])
+    old_plan = {k: v for k, v in result.plan.to_json().items() if k != "counting"}  # a protocol.json before it
+    (tmp_path / PROTOCOL_FILE).write_text(json.dumps(old_plan))
+    old = [type(r)(**{**vars(r), "label": "frontier"}) for r in result.records]
+    write_records(tmp_path / RECORDS_FILE, old)
+    assert [r.label for r in merge_previous(tmp_path, result)] == ["random"] * len(result.records)
+    (tmp_path / PROTOCOL_FILE).write_text(json.dumps(result.plan.to_json()))  # the same counting: merged
+    assert {r.label for r in merge_previous(tmp_path, result)} == {"random", "frontier"}

@@ -262,3 +262,7 @@ def test_eval_reads_the_spec_s_eval_phases_unless_phases_is_given(run_dir: Path,
     res = runner.invoke(app, [*common, "--phases", "all", "--out", str(tmp_path / "all")])
     assert res.exit_code == 0, res.output
     assert len(_csv(tmp_path / "all" / "table1.csv")) == 3
+    (run / "checkpoints" / "phase-3.pt").unlink()  # a run stopped after phase 2: `last` is its last checkpoint
+    res = runner.invoke(app, [*common, "--out", str(tmp_path / "partial")])
+    assert res.exit_code == 0, res.output
+    assert [r["label"] for r in _csv(tmp_path / "partial" / "table1.csv")] == ["Phase 2 (object-aware)"]

@@ -301,3 +301,15 @@ def test_two_configurations_last_phases_pair_on_seed_room_and_pose(tmp_path, mon
     assert d.per_seed == {0: pytest.approx(0.2), 1: pytest.approx(0.2)} and d.pairs == 4
     assert "| new Phase 3 (sampled) − old Phase 3 | Coverage (%) | 2 × 2 | +20.0" in results.paired_markdown(
         [c], what="configuration − configuration")
+
+
+def test_collect_grid_reads_a_trial_by_its_last_phase_and_keeps_sampled_rows_apart(tmp_path, monkeypatch):
+    monkeypatch.setattr(results, "RESULTS", tmp_path / "results")
+    _grid_out(tmp_path / "grid", [(0, "k0")], completed={"k0"})
+    ev = tmp_path / "grid" / "runs" / "k0" / "eval" / "episodes.jsonl"
+    base = json.loads(ev.read_text(encoding="utf-8"))
+    recs = [{**base, "phase": 1, "coverage": 0.9}, {**base, "phase": 2}, {**base, "phase": 2, "sampled": True}]
+    ev.write_text("".join(json.dumps(r) + "\n" for r in recs), encoding="utf-8")
+    rows = results.read_csv(results.collect_grid("g", tmp_path / "grid") / "episodes.csv")
+    assert sorted(r["policy"] for r in rows) == ["a", "a (sampled)"]  # Phase 1's row left out (eval.phases: all)
+    assert all(r["coverage"] == 0.25 for r in rows)

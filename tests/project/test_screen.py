@@ -63,6 +63,17 @@ def test_a_grid_keeps_its_sampled_evaluations_apart(screen, tmp_path):
     assert labels.count("option=quickstart (sampled)") == labels.count("option=quickstart") == 32
 
 
+def test_a_grid_evaluating_every_phase_is_read_by_its_last(screen, tmp_path):
+    grid = tmp_path / "grid"
+    ev = grid / "runs" / "k" / "eval"
+    ev.mkdir(parents=True)
+    mine = [r for r in rows(cells=("option=quickstart",), seeds=(0,)) if r["training_seed"] is not None]
+    write(ev / "episodes.jsonl", [{**r, "phase": 1, "coverage": 0.0} for r in mine] + [{**r, "phase": 2} for r in mine])
+    (grid / "grid.json").write_text(json.dumps({"cells": [{"label": "option=quickstart", "trials": [{"key": "k"}]}]}))
+    got = screen.grid_records(grid)
+    assert len(got) == len(mine) and all(r.coverage > 0 for r in got)  # `eval.phases: all`: Phase 1 left out
+
+
 def test_cells_and_reference_pick_what_is_compared_with_what(screen, tmp_path, capsys):
     both = write(tmp_path / "both.jsonl", rows(cells=("option=quickstart", "option=n-step-3", "option=floor-reward")))
     assert screen.main([str(both), "--cells", "option=n-step-3", "--cells", "option=f*",
