@@ -5,7 +5,8 @@ episodes per scene, the same episode length and the same start pose for a given 
 episode), drawn from ``derive(eval.seed, "eval", scene_id, episode)``. :func:`run_episode` runs
 one of its episodes and measures it (:class:`~semx.evaluation.metrics.EpisodeMeter`), with the
 evaluator's own instance of the spec's detector counting every new frame where the protocol asks
-(:class:`MeasureDetector`), whatever the env detected for its reward. The agent acts deterministically (:class:`AgentPolicy`).
+(:class:`MeasureDetector`), whatever the env detected for its reward. The agent acts
+deterministically (:class:`AgentPolicy`), or sampled where ``eval.acting`` asks.
 """
 
 from __future__ import annotations
