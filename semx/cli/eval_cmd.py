@@ -11,6 +11,8 @@ import typer
 from semx.cli._common import app, console, handles_errors
 
 
+PHASES_HELP = ("Phase checkpoints to evaluate: all, or e.g. 1,3. Default: the spec's eval.phases (every phase "
+               "unless it says last).")
 VIDEO_HELP = ("Film the first N episodes of each policy (the same scenes and start poses for every row) into "
               "OUT/videos: RGB, depth, own map beside the ground truth, actions and rewards, as WebM (or GIF where "
               "no WebM encoder opens). 0: none.")
@@ -26,9 +28,7 @@ def evaluate(
         "list. Default: the spec's eval.scenes."),
     episodes: Optional[int] = typer.Option(None, "--episodes", help="Episodes per scene (default eval.episodes)."),
     steps: Optional[int] = typer.Option(None, "--steps", help="Steps per episode (default eval.max_steps or env.max_steps)."),
-    phases: Optional[str] = typer.Option(
-        None, "--phases", help="Phase checkpoints to evaluate: all, or e.g. 1,3. Default: the spec's eval.phases "
-        "(every phase unless it says last)."),
+    phases: Optional[str] = typer.Option(None, "--phases", help=PHASES_HELP),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed of the start poses (default eval.seed)."),
     policy: Optional[str] = typer.Option(
         None, "--policy", help="What to evaluate, comma-separated: agent, a row label of the spec's "

@@ -62,10 +62,13 @@ def test_table1_has_the_paper_columns_and_one_row_per_phase_and_baseline(evaluat
 
 
 def test_mc_is_tcs_over_tdo_in_both_tables(evaluated: Path):
-    for r in _csv(evaluated / "table1.csv"):
+    rows = _csv(evaluated / "table1.csv")
+    # the baselines move, and every_step counts each new frame they see (a row that only asks or
+    # bumps into walls sees none: the tiny agent's may)
+    assert all(float(r["tdo_total"]) > 0 for r in rows if r["label"] in ("random", "frontier"))
+    for r in rows:
         tdo, tcs, mc = float(r["tdo_total"]), float(r["tcs_total"]), float(r["mc"])
-        assert tdo > 0  # every row measured detections (eval.detections = every_step)
-        assert mc == pytest.approx(tcs / tdo, rel=1e-9)
+        assert mc == pytest.approx(tcs / tdo, rel=1e-9) if tdo else mc == 0.0
     t2 = json.loads((evaluated / "table2.json").read_text())
     assert [row["scene"] for row in t2["rows"]] == ["boxes-01", "boxes-02"]
     labels = {c["key"].split("|")[0] for c in t2["columns"][1:]}
@@ -73,7 +76,7 @@ def test_mc_is_tcs_over_tdo_in_both_tables(evaluated: Path):
     for row in t2["rows"]:
         for label in labels:
             tdo, tcs, mc = row[f"{label}|tdo"]["mean"], row[f"{label}|tcs"]["mean"], row[f"{label}|mc"]
-            assert mc == pytest.approx(tcs / tdo, rel=1e-9)
+            assert mc == pytest.approx(tcs / tdo, rel=1e-9) if tdo else mc == 0.0
 
 
 def test_path_length_matches_the_pose_trace(evaluated: Path, run_dir: Path):
