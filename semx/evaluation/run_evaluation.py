@@ -127,9 +127,9 @@ def _phases_to_evaluate(run_dir: Path | None, phases: str | None, n_phases: int,
     from semx.evaluation.evaluator import parse_phases, run_phases_present
 
     present = run_phases_present(run_dir) if run_dir is not None else []
-    if phases is None:  # the spec's eval.phases: the last checkpoint present, or every phase (`all`, `auto`)
-        phases = "all" if spec_phases != "last" else str(present[-1])
     if not present:
         raise CheckpointError(f"{run_dir}: no phase checkpoints (checkpoints/phase-<k>.pt); "
                               "a run gets one at the end of each curriculum phase")
+    if phases is None:  # the spec's eval.phases: the last checkpoint present, or every phase (`all`, `auto`)
+        phases = "all" if spec_phases != "last" else str(present[-1])
     return present if phases.strip().lower() == "all" else parse_phases(phases, n_phases)

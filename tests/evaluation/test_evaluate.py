@@ -269,3 +269,13 @@ def test_eval_reads_the_spec_s_eval_phases_unless_phases_is_given(run_dir: Path,
     res = runner.invoke(app, [*common, "--out", str(tmp_path / "partial")])
     assert res.exit_code == 0, res.output
     assert [r["label"] for r in _csv(tmp_path / "partial" / "table1.csv")] == ["Phase 2 (object-aware)"]
+
+
+def test_a_run_without_phase_checkpoints_says_so_whatever_eval_phases_says(tmp_path: Path):
+    from semx.errors import CheckpointError
+    from semx.evaluation.run_evaluation import _phases_to_evaluate
+
+    (tmp_path / "checkpoints").mkdir()
+    for spec_phases in ("last", "auto"):
+        with pytest.raises(CheckpointError, match="no phase checkpoints"):
+            _phases_to_evaluate(tmp_path, None, 3, spec_phases)
