@@ -28,6 +28,14 @@ so the PASS/FAIL lines of results trained over several sessions can be re-derive
 (``--scenes val``) before test is read; the query-rate line stays the last phase's, the one that
 queries.
 
+``--reference FILE`` adds another trained configuration's records (stable-baselines3's PPO on the
+same env, say) as rows of their own, paired by training seed and start pose, and the targets
+"judged phase − reference: lower 95 % bound over seeds ≥ −2 coverage points and ≥ −0.3
+instances", sampling compared with sampling::
+
+    python benchmarks/learning.py examples/quickstart.yaml --targets planners \
+        --records results/quickstart/episodes.csv --reference results/quickstart-ppo/episodes.csv
+
 ``--when-to-ask FILE`` adds the query-timing target, read from ``scripts/when_to_ask.py``'s records
 for the same runs (the agent's mean level per query above the "query on entering a new floor
 cell" rule's). Evaluations are cached per seed in
@@ -47,7 +55,7 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 ACTION_NAMES = ("left", "fwd", "right", "query")
 BASELINE_NAMES = ("random", "frontier")
@@ -201,6 +209,49 @@ def read_committed(paths: list[Path]) -> dict[str, dict[int, list[dict]]]:
             if label not in by_label:
                 by_label[label] = per
     return by_label
+
+
+def read_references(paths: list[Path]) -> dict[str, dict[int, list[dict]]]:
+    """``--reference FILE``: another trained configuration's committed records, each policy a row
+    of its own, paired with this configuration's phases by training seed and start pose. A label
+    that names a phase ("Phase 3 (sampled)") is prefixed with the records' folder name
+    ("explore-ppo Phase 3 (sampled)"); a grid's cells keep theirs ("ppo (sampled)"). Baseline rows
+    (no training seed) are left to ``--records``."""
+    out: dict[str, dict[int, list[dict]]] = {}
+    for path in paths:
+        trained = {label: per for label, per in read_committed([path]).items() if -1 not in per}
+        if not trained:
+            raise SystemExit(f"{path}: no trained policy's records (--reference takes a configuration's "
+                             "episodes.csv, e.g. results/quickstart-ppo/episodes.csv)")
+        for label, per in trained.items():
+            out[f"{path.parent.name} {label}" if label.startswith("Phase") else label] = per
+    return out
+
+
+#: semx's configuration against a reference learner on the same env (``--reference``): the lower
+#: end of the paired 95 % interval over seeds of configuration minus reference, in record units
+REFERENCE_FLOORS = {"coverage": -0.02, "unique_instances": -0.3}
+
+
+def reference_targets(comps: list[Any], judged: str, references: list[str]) -> list[tuple[str, bool, str]]:
+    """``judged − reference`` for each reference row that acts as ``judged`` does (sampled with
+    sampled, greedy with greedy): the lower 95 % bound over seeds at or above
+    :data:`REFERENCE_FLOORS` (−2 coverage points, −0.3 unique instances)."""
+    acting = judged.endswith("(sampled)")
+    matched = [r for r in references if r.endswith("(sampled)") == acting]
+    if references and not matched:
+        raise SystemExit(f"--reference: none of its rows ({', '.join(references)}) acts as {judged} does "
+                         f"({'sampled' if acting else 'greedy'}); sampling is compared with sampling only")
+    out: list[tuple[str, bool, str]] = []
+    for ref in matched:
+        for key, floor in REFERENCE_FLOORS.items():
+            d = _paired(comps, judged, ref, key)
+            if d is None:
+                raise SystemExit(f"--reference: {ref} and {judged} share no start pose and training seed")
+            k, unit = MEASURE_SCALE[key], " points" if key == "coverage" else ""
+            out.append((f"{judged} − {ref} {key.replace('_', ' ')}: lower 95 % bound over seeds ≥ {k * floor:+.2f}{unit}",
+                        d.over_seeds.low >= floor, _paired_text(d, k, unit)))
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -453,10 +504,11 @@ def _phase_label(phases: list[str], phase: int) -> str:
 
 
 def targets(summary: dict[str, dict[str, Any]], which: str, comps: list[Any] | None = None,
-            phase: int | None = None) -> list[tuple[str, bool, str]]:
+            phase: int | None = None, references: Sequence[str] = ()) -> list[tuple[str, bool, str]]:
     """``(name, passed, measured)`` for the targets (means compared; the paired ones on
     ``comps``, :func:`compare_all`). ``phase``: the phase the planner targets judge, picked on val
-    before test is read (default: the last)."""
+    before test is read (default: the last). ``references``: the rows of :func:`read_references`,
+    each judged by :func:`reference_targets` against that phase."""
     def m(label: str, key: str) -> float:
         return float(summary[label][key]["mean"])
 
@@ -503,6 +555,7 @@ def targets(summary: dict[str, dict[str, Any]], which: str, comps: list[Any] | N
             if d is not None:
                 out.append((f"{p1} coverage ≥ random + 5 points, interval over seeds above 0",
                             100 * d.mean >= 5 and d.over_seeds.low > 0, _paired_text(d, 100, " points")))
+    out += reference_targets(comps or [], judged, list(references))
     if which == "explore-cpu" and "frontier" in summary:
         cov, fcov = m(last, "coverage"), m("frontier", "coverage")
         out.append((f"{last} coverage within 5 points of frontier", cov >= fcov - 0.05,
@@ -539,6 +592,12 @@ def main() -> None:
     ap.add_argument("--phase", type=int, default=None, metavar="K",
                     help="with --targets planners: the phase judged against the planners, picked on val "
                     "before test is read (default: the last); the query-rate line stays the last phase's")
+    ap.add_argument("--reference", action="append", default=[], type=Path, metavar="FILE",
+                    help="another trained configuration's records on the same protocol (an episodes.csv of "
+                    "results/, e.g. stable-baselines3's PPO on the same env: results/quickstart-ppo/episodes.csv); "
+                    "each of its policies becomes a row, paired by training seed and start pose, and adds the "
+                    "targets 'judged phase − reference: lower 95 %% bound ≥ −2 coverage points and ≥ −0.3 "
+                    "instances', sampling compared with sampling, greedy with greedy (repeatable)")
     ap.add_argument("--no-baselines", action="store_true", help="skip the baseline rows (the spec's eval.baselines)")
     ap.add_argument("--json", default=None, help="also write the summary and targets to this JSON file")
     args = ap.parse_args()
@@ -571,6 +630,8 @@ def main() -> None:
               f"{platform.machine()}, {os.cpu_count()} cores; runs in {out}", flush=True)
         train_all(args, out, seeds)
         by_label = evaluate_all(args, out, seeds)
+    references = read_references(args.reference)
+    by_label.update(references)
     summary = summarise(by_label)
     comps = compare_all(by_label)
     print()
@@ -580,7 +641,7 @@ def main() -> None:
     print_table(summary)
     print()
     print_comparisons(comps)
-    results = targets(summary, which, comps, phase=args.phase)
+    results = targets(summary, which, comps, phase=args.phase, references=list(references))
     if args.when_to_ask is not None:
         results.append(query_timing_target(args.when_to_ask))
     print()

@@ -70,7 +70,8 @@ def _clock(seconds: float) -> str:
 def _print_plan(result: Any) -> None:
     from rich.table import Table as RichTable
 
-    console.print(f"{result.grid.source}: {len(result.cells)} cells, {result.trials} trials; "
+    n, k = len(result.cells), result.trials
+    console.print(f"{result.grid.source}: {n} cell{'' if n == 1 else 's'}, {k} trial{'' if k == 1 else 's'}; "
                   f"output: {result.output}", soft_wrap=True, highlight=False)
     t = RichTable()
     for col in ("ID", "Input Shape", "Reward Type", "Cell", "Seeds", "Status", "Info"):

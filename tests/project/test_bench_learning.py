@@ -152,3 +152,39 @@ def test_paper_cpu_targets_judge_the_greedy_and_the_sampled_phase_1_each_on_its_
     assert res == {"Phase 1 Max PL ≥ random's": False, "Phase 1 (sampled) Max PL ≥ random's": True}
     greedy_only = {k: v for k, v in s.items() if k != "Phase 1 (sampled)"}
     assert [n for n, _, _ in bench.targets(greedy_only, "paper-cpu")] == ["Phase 1 Max PL ≥ random's"]
+
+
+def _reference(by, label, shift, seeds=(0, 1, 2)):
+    """A reference learner's rows: Phase 3's episodes with coverage moved by ``shift`` (record
+    units) and one seed's instances one fewer, at the same training seeds and start poses."""
+    return {s: [{**r, "coverage": r["coverage"] - shift[s], "unique_instances": r["unique_instances"] - (s == 1),
+                 "label": label} for r in by["Phase 3"][s]] for s in seeds}
+
+
+def test_a_reference_learner_is_judged_by_the_lower_bound_of_the_paired_difference(bench):
+    by = _paired_by(bench, p3_cov=0.66, p3_inst=11)
+    by["close"] = _reference(by, "close", {0: 0.00, 1: 0.01, 2: 0.02})  # Phase 3 − close: 0, +1, +2 points
+    by["ahead"] = _reference(by, "ahead", {0: -0.04, 1: -0.02, 2: -0.03})  # −4, −2, −3 points
+    summary, comps = bench.summarise(by), bench.compare_all(by)
+    lines = bench.targets(summary, "planners", comps, references=["close", "ahead"])
+    ok, measured = _line(lines, "Phase 3 − close coverage: lower 95 % bound over seeds ≥ -2.00 points")
+    assert ok and measured.startswith("+1.00 points [-1.48, +3.48]")  # t(2) interval of 0, 1, 2
+    ok, measured = _line(lines, "Phase 3 − ahead coverage: lower 95 % bound over seeds ≥ -2.00 points")
+    assert ok is False and measured.startswith("-3.00 points [")
+    ok, measured = _line(lines, "Phase 3 − close unique instances: lower 95 % bound over seeds ≥ -0.30")
+    assert ok is False and measured.startswith("+0.33 [-1.10, +1.77]")  # 0, 1, 0: the interval reaches below
+    # sampling is compared with sampling only: a greedy phase has no sampled reference to meet
+    with pytest.raises(SystemExit, match=r"none of its rows \(close \(sampled\)\) acts as Phase 3 does \(greedy\)"):
+        bench.targets(summary, "planners", comps, references=["close (sampled)"])
+
+
+def test_references_read_a_configurations_trained_rows_under_its_folder_name(bench, tmp_path):
+    refs = bench.read_references([ROOT / "results" / "explore-ppo" / "episodes.csv"])
+    assert set(refs) == {f"explore-ppo Phase {k} (sampled)" for k in (1, 2, 3)}  # its baseline rows dropped
+    assert sorted(refs["explore-ppo Phase 3 (sampled)"]) == list(range(10))
+    only_baselines = tmp_path / "baselines" / "episodes.csv"
+    only_baselines.parent.mkdir()
+    src = (ROOT / "results" / "explore-ppo" / "episodes.csv").read_text(encoding="utf-8").splitlines()
+    only_baselines.write_text("\n".join([src[0], *(r for r in src[1:] if r.startswith("random,"))]) + "\n", encoding="utf-8")
+    with pytest.raises(SystemExit, match="baselines/episodes.csv: no trained policy's records"):
+        bench.read_references([only_baselines])
