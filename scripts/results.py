@@ -52,8 +52,10 @@ DOC = ROOT / "docs" / "results.md"
 IMG = ROOT / "docs" / "img" / "results"
 CONFIGS = ("paper-cpu", "explore-cpu", "explore-ppo", "explore-imitate", "explore-imitate-10k", "quickstart")
 #: configurations whose last phases are compared, paired on (training seed, room, pose)
+#: (``config/cell`` names one cell of a grid's records, ``results/quickstart-ppo/``'s ``ppo`` say)
 CONFIG_PAIRS = (("explore-ppo", "explore-cpu"), ("explore-imitate", "explore-ppo"),
-                ("explore-imitate-10k", "explore-imitate"), ("quickstart", "explore-imitate"))
+                ("explore-imitate-10k", "explore-imitate"), ("quickstart", "explore-imitate"),
+                ("quickstart", "quickstart-ppo/ppo"), ("quickstart", "quickstart-ppo/ppo-15k"))
 BASELINES = ("random", "frontier")
 #: the Table-2 scenes: the first test room of each type, fixed before any result was seen
 TABLE2_SCENES = ("kitchen-23", "living_room-23", "bedroom-23", "bathroom-23")
@@ -151,11 +153,19 @@ def comparisons(rows: Sequence[dict[str, Any]]) -> list[Comparison]:
 
 def last_phase(rows: Sequence[dict[str, Any]], config: str) -> list[EpisodeRecord]:
     """A configuration's last phase's records (greedy or sampled, as it was evaluated), each
-    labelled ``<config> <phase>``."""
+    labelled ``<config> <phase>``. ``config`` ``name/cell`` takes the rows of one cell of a grid's
+    records (``collect-grid``: their policy is the cell's, ``ppo (sampled)``), labelled
+    ``name/cell Phase k (sampled)``."""
+    cell = config.partition("/")[2]
+    if cell:
+        rows = [r for r in rows if str(r["policy"]).removesuffix(" (sampled)") == cell]
+        if not rows:
+            raise SystemExit(f"{config}: no rows of cell {cell!r} in its records")
     last = max(int(r["phase"] or 0) for r in rows)
     out = [r for r in to_records(rows) if r.phase == last]
     for r in out:
-        r.label = f"{config} {r.label}"
+        sampled = " (sampled)" if r.label.endswith(" (sampled)") else ""
+        r.label = f"{config} Phase {r.phase}{sampled}" if cell else f"{config} {r.label}"
     return out
 
 
@@ -163,7 +173,7 @@ def config_comparisons() -> list[Comparison]:
     """:data:`CONFIG_PAIRS`' last phases, each pair on the same training seeds and start poses."""
     comps = []
     for a, b in CONFIG_PAIRS:
-        pa, pb = RESULTS / a / "episodes.csv", RESULTS / b / "episodes.csv"
+        pa, pb = (RESULTS / c.partition("/")[0] / "episodes.csv" for c in (a, b))
         if not (pa.is_file() and pb.is_file()):
             continue
         ra, rb = read_csv(pa), read_csv(pb)

@@ -313,3 +313,25 @@ def test_collect_grid_reads_a_trial_by_its_last_phase_and_keeps_sampled_rows_apa
     rows = results.read_csv(results.collect_grid("g", tmp_path / "grid") / "episodes.csv")
     assert sorted(r["policy"] for r in rows) == ["a", "a (sampled)"]  # Phase 1's row left out (eval.phases: all)
     assert all(r["coverage"] == 0.25 for r in rows)
+
+
+def test_a_pair_may_name_one_cell_of_a_grids_records(tmp_path, monkeypatch):
+    """``config/cell`` in :data:`CONFIG_PAIRS`: that cell's rows only (collect-grid names a row by
+    its cell), labelled by its phase; a cell the records lack is one clear line."""
+    def rows(policy, cov0, phase=3, cell=1):
+        return [{**_ep(policy, seed, room, phase=phase, cov=cov0 + 0.1 * seed), "cell": cell}
+                for seed in (0, 1) for room in ("a", "b")]
+
+    new = [{k: v for k, v in r.items() if k != "cell"} for r in rows("Phase 3 (sampled)", 0.8)]
+    grid = rows("ppo (sampled)", 0.5) + rows("ppo-15k (sampled)", 0.7, cell=2)
+    results.write_csv(tmp_path / "new" / "episodes.csv", results.EPISODE_FIELDS, new)
+    results.write_csv(tmp_path / "ref" / "episodes.csv", ("cell", *results.EPISODE_FIELDS), grid)
+    monkeypatch.setattr(results, "RESULTS", tmp_path)
+    monkeypatch.setattr(results, "CONFIG_PAIRS", (("new", "ref/ppo"), ("new", "ref/ppo-15k")))
+    short, long = results.config_comparisons()
+    assert (short.label, short.baseline, long.baseline) == ("new Phase 3 (sampled)", "ref/ppo Phase 3 (sampled)",
+                                                            "ref/ppo-15k Phase 3 (sampled)")
+    assert short.differences["coverage"].mean == pytest.approx(0.3) and long.differences["coverage"].mean == pytest.approx(0.1)
+    monkeypatch.setattr(results, "CONFIG_PAIRS", (("new", "ref/dqn"),))
+    with pytest.raises(SystemExit, match="ref/dqn: no rows of cell 'dqn' in its records"):
+        results.config_comparisons()
