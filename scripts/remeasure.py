@@ -10,6 +10,9 @@ instances and instance confidence per episode::
     python scripts/remeasure.py results/baselines/test-4ep/episodes.jsonl \\
         results/baselines/test-4ep-new-frames/episodes.jsonl
 
+Either file may be a ``results/<config>/episodes.csv`` instead (an earlier commit's, say, through
+``git show``), whose policy column is the label and whose training seed −1 is a baseline's.
+
 Exit 1 when a trajectory differs or an episode of the second file is missing from the first.
 """
 
@@ -26,9 +29,21 @@ from typing import Any
 SAME = ("path_length_m", "coverage", "collisions", "actions", "steps")
 
 
+def _csv_rows(path: Path) -> list[dict[str, Any]]:
+    """A ``results/<config>/episodes.csv`` as records: its policy the label, −1 no training seed,
+    its four action columns the action counts."""
+    from semx.evaluation.episodes_csv import read_csv
+
+    return [{**r, "label": r["policy"], "training_seed": None if r["train_seed"] == -1 else r["train_seed"],
+             "actions": [r[f"a_{a}"] for a in ("left", "forward", "right", "query")]} for r in read_csv(path)]
+
+
 def _records(path: Path) -> dict[tuple[str, str, int, Any], dict[str, Any]]:
     """An episode's records by (row label, room, pose, training seed): several seeds may share a file."""
-    rows = [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
+    if path.suffix == ".csv":
+        rows = _csv_rows(path)
+    else:
+        rows = [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
     return {(r["label"], r["scene_id"], int(r["episode"]), r.get("training_seed")): r for r in rows}
 
 
@@ -42,8 +57,8 @@ def _total(rows: list[dict[str, Any]], field: str) -> float:
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("before", type=Path, help="episodes.jsonl of the first measurement")
-    ap.add_argument("after", type=Path, help="episodes.jsonl of the second, the same episodes (or some of them)")
+    ap.add_argument("before", type=Path, help="episodes.jsonl (or a results/ episodes.csv) of the first measurement")
+    ap.add_argument("after", type=Path, help="the same of the second, the same episodes (or some of them)")
     args = ap.parse_args(argv)
     before, after = _records(args.before), _records(args.after)
     missing = sorted(set(after) - set(before))

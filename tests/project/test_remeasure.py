@@ -40,3 +40,21 @@ def test_the_seeds_of_one_file_are_kept_apart_and_their_totals_averaged(tmp_path
     after = _write(tmp_path / "a.jsonl", [{**r, "tdo": r["tdo"] // 2} for r in rows])
     assert remeasure.main([str(before), str(after)]) == 0
     assert "| random | 2 | 20 | 10 |" in capsys.readouterr().out
+
+
+def test_a_results_csv_is_read_as_its_records(tmp_path, capsys):
+    """An episodes.csv of results/ (policy, train_seed −1 for a baseline, a_* action counts) reads
+    as the same records as the JSONL: a CSV before, a JSONL after."""
+    remeasure = load_script("scripts/remeasure.py")
+    results = load_script("scripts/results.py", "results_for_remeasure")
+    csv_rows = [{"policy": "random", "phase": 0, "train_seed": -1, "scene_id": "a", "episode": e, "steps": 4,
+                 "path_length_m": 1.0, "tdo": tdo, "tcs": tdo / 2, "unique_instances": 3, "instance_confidence": 2.0,
+                 "coverage": 0.5, "collisions": 1, "a_left": 1, "a_forward": 1, "a_right": 1, "a_query": 1}
+                for e, tdo in ((0, 10), (1, 20))]
+    before = tmp_path / "episodes.csv"
+    results.write_csv(before, results.EPISODE_FIELDS, csv_rows)
+    after = _write(tmp_path / "a.jsonl", [{**_row("a", 0, 8), "training_seed": None}, _row("a", 1, 12)])
+    assert remeasure.main([str(before), str(after)]) == 0
+    assert "| random | 2 | 15 | 10 |" in capsys.readouterr().out
+    turned = _write(tmp_path / "t.jsonl", [{**_row("a", 0, 8), "actions": [2, 1, 0, 1]}])
+    assert remeasure.main([str(before), str(turned)]) == 1  # the CSV's action counts are compared too
