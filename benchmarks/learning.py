@@ -235,10 +235,15 @@ REFERENCE_FLOORS = {"coverage": -0.02, "unique_instances": -0.3}
 
 def reference_targets(comps: list[Any], judged: str, references: list[str]) -> list[tuple[str, bool, str]]:
     """``judged − reference`` for each reference row that acts as ``judged`` does (sampled with
-    sampled, greedy with greedy): the lower 95 % bound over seeds at or above
-    :data:`REFERENCE_FLOORS` (−2 coverage points, −0.3 unique instances)."""
+    sampled, greedy with greedy) and, where the reference names its phases, is of the same phase:
+    the lower 95 % bound over seeds at or above :data:`REFERENCE_FLOORS` (−2 coverage points,
+    −0.3 unique instances)."""
     acting = judged.endswith("(sampled)")
-    matched = [r for r in references if r.endswith("(sampled)") == acting]
+
+    def phase(label: str) -> str | None:
+        return label.split("Phase ", 1)[1].split()[0] if "Phase " in label else None
+
+    matched = [r for r in references if r.endswith("(sampled)") == acting and phase(r) in (None, phase(judged))]
     if references and not matched:
         raise SystemExit(f"--reference: none of its rows ({', '.join(references)}) acts as {judged} does "
                          f"({'sampled' if acting else 'greedy'}); sampling is compared with sampling only")

@@ -188,3 +188,13 @@ def test_references_read_a_configurations_trained_rows_under_its_folder_name(ben
     only_baselines.write_text("\n".join([src[0], *(r for r in src[1:] if r.startswith("random,"))]) + "\n", encoding="utf-8")
     with pytest.raises(SystemExit, match="baselines/episodes.csv: no trained policy's records"):
         bench.read_references([only_baselines])
+
+
+def test_a_reference_with_phases_is_judged_at_the_judged_phase_only(bench):
+    by = _paired_by(bench, p3_cov=0.66, p3_inst=11)
+    by["cfg Phase 1"] = _reference(by, "cfg Phase 1", {0: 0.0, 1: 0.0, 2: 0.0})
+    by["cfg Phase 3"] = _reference(by, "cfg Phase 3", {0: 0.01, 1: 0.02, 2: 0.03})
+    lines = bench.targets(bench.summarise(by), "planners", bench.compare_all(by), references=["cfg Phase 1", "cfg Phase 3"])
+    assert [n for n, _, _ in lines if "cfg" in n] == [
+        "Phase 3 − cfg Phase 3 coverage: lower 95 % bound over seeds ≥ -2.00 points",
+        "Phase 3 − cfg Phase 3 unique instances: lower 95 % bound over seeds ≥ -0.30"]
