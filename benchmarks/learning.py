@@ -251,8 +251,8 @@ def reference_targets(comps: list[Any], judged: str, references: list[str]) -> l
     for ref in matched:
         for key, floor in REFERENCE_FLOORS.items():
             d = _paired(comps, judged, ref, key)
-            if d is None:
-                raise SystemExit(f"--reference: {ref} and {judged} share no start pose and training seed")
+            if d is None or d.over_seeds.n == 0:
+                raise SystemExit(f"--reference: {ref} and {judged} share no training seed and start pose")
             k, unit = MEASURE_SCALE[key], " points" if key == "coverage" else ""
             out.append((f"{judged} − {ref} {key.replace('_', ' ')}: lower 95 % bound over seeds ≥ {k * floor:+.2f}{unit}",
                         d.over_seeds.low >= floor, _paired_text(d, k, unit)))

@@ -176,6 +176,9 @@ def test_a_reference_learner_is_judged_by_the_lower_bound_of_the_paired_differen
     # sampling is compared with sampling only: a greedy phase has no sampled reference to meet
     with pytest.raises(SystemExit, match=r"none of its rows \(close \(sampled\)\) acts as Phase 3 does \(greedy\)"):
         bench.targets(summary, "planners", comps, references=["close (sampled)"])
+    by["elsewhere"] = {s + 10: rows for s, rows in _reference(by, "elsewhere", {0: 0, 1: 0, 2: 0}).items()}
+    with pytest.raises(SystemExit, match="elsewhere and Phase 3 share no training seed and start pose"):
+        bench.targets(bench.summarise(by), "planners", bench.compare_all(by), references=["elsewhere"])
 
 
 def test_references_read_a_configurations_trained_rows_under_its_folder_name(bench, tmp_path):
