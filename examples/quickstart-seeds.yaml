@@ -3,7 +3,7 @@
 # on the evidence protocol: the 32 test rooms x 4 start poses x 100 steps, eval seed 1000,
 # detections on every step. A stopped grid resumes, each unfinished trial from its last
 # checkpoint; it runs on local workers (the default: one per core) or on a Ray cluster
-# (--executor ray). About 9 minutes per trial on one core of a 2-core machine.
+# (--executor ray). About 11 minutes per trial, two side by side on a 2-core machine.
 #
 #   semx ablate examples/quickstart-seeds.yaml --dry-run     # the 10 trials
 #   semx ablate examples/quickstart-seeds.yaml               # run it again to continue
