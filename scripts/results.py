@@ -761,8 +761,10 @@ def _bars(ax: Any, rows: Sequence[dict[str, Any]], t1: dict[str, dict[str, Any]]
         if p.startswith("Phase"):
             vals = [m.scaled(v) for v in m.per_seed(to_records(by_policy[p])).values()]
             ax.plot([i] * len(vals), vals, "o", ms=3, color="black", zorder=3)
-    ax.set_xticks(range(len(names)), [p.replace("Phase ", "P").replace(" (sampled)", "\nsampled") for p in names],
-                  fontsize=8)
+    crowded = len(names) > 6  # greedy and sampled phases beside the baselines: turned, or the names run together
+    ax.set_xticks(range(len(names)), [p.replace("Phase ", "P").replace(" (sampled)", " s" if crowded else "\nsampled")
+                                      for p in names], fontsize=8, rotation=40 if crowded else 0,
+                  ha="right" if crowded else "center")
     ax.set_title(title, fontsize=9 if len(title) <= 48 else 8)
     ax.grid(axis="y", alpha=0.3)
 
