@@ -795,7 +795,7 @@ def figures() -> list[Path]:
 
 
 def _query_figure(plt: Any, summary: dict[str, Any]) -> Path:
-    fig, ax = plt.subplots(figsize=(6.4, 3.2))
+    fig, ax = plt.subplots(figsize=(9.6, 3.4))
     for config in (c for c in CONFIGS if c in summary):
         training = read_csv(RESULTS / config / "training.csv")
         last = max(r["phase"] for r in training)
@@ -817,10 +817,10 @@ def _query_figure(plt: Any, summary: dict[str, Any]) -> Path:
     ax.set_ylabel("VLM queries (% of steps)")
     ax.set_title("Phase-3 query rate: training (mean over seeds, 95 % band) and evaluation", fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside, not over, the curves
     fig.tight_layout()
     path = IMG / "query-rate.png"
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
 
