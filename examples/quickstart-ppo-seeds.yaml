@@ -5,9 +5,9 @@
 # with its 5 000 imitation steps. 10 training seeds each, every seed's last phase evaluated on
 # the evidence protocol: the 32 test rooms x 4 start poses x 100 steps, eval seed 1000,
 # detections on every step, the same start poses as examples/quickstart-seeds.yaml, so the two
-# pair up by seed (`benchmarks/learning.py --targets ppo`, docs/results.md). A stopped grid
-# resumes; it runs on local workers or on a Ray cluster (--executor ray). About 5 minutes per
-# trial on one core of a 2-core machine.
+# pair up by seed (`benchmarks/learning.py ... --reference results/quickstart-ppo/episodes.csv`,
+# docs/results.md). A stopped grid resumes; it runs on local workers or on a Ray cluster
+# (--executor ray). 3 to 5 minutes per trial, two side by side on a 2-core machine.
 #
 #   semx ablate examples/quickstart-ppo-seeds.yaml --dry-run     # the 20 trials
 #   semx ablate examples/quickstart-ppo-seeds.yaml               # run it again to continue
